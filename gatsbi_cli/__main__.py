@@ -1,0 +1,3 @@
+from gatsbi_cli.cli.main import main
+
+main()
