@@ -48,7 +48,9 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
         raise
 
 
-def write_json_artifact(path: str | os.PathLike[str], kind: str, version: int, body: dict[str, Any]) -> None:
+def write_json_artifact(
+    path: str | os.PathLike[str], kind: str, version: int, body: dict[str, Any]
+) -> None:
     """Write ``body`` as a JSON artifact tagged ``{"format": kind, "version": version}``."""
     doc = {"format": kind, "version": version, **body}
     with atomic_write(path) as fh:
@@ -57,7 +59,10 @@ def write_json_artifact(path: str | os.PathLike[str], kind: str, version: int, b
 
 
 def read_json_artifact(
-    path: str | os.PathLike[str], kind: str, max_version: int, error: type[GatsbiError] = GatsbiError
+    path: str | os.PathLike[str],
+    kind: str,
+    max_version: int,
+    error: type[GatsbiError] = GatsbiError,
 ) -> dict[str, Any]:
     """Read a JSON artifact written by :func:`write_json_artifact`, checking kind and version."""
     p = Path(path)

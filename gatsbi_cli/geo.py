@@ -29,26 +29,44 @@ class GeoHome:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not (-90.0 <= self.lat <= 90.0) or not (-180.0 <= self.lon <= 180.0) or not math.isfinite(self.alt):
+        if (
+            not (-90.0 <= self.lat <= 90.0)
+            or not (-180.0 <= self.lon <= 180.0)
+            or not math.isfinite(self.alt)
+        ):
             raise GatsbiError(
                 f"home {self.lat!r},{self.lon!r},{self.alt!r} is not a valid latitude,longitude,altitude"
             )
 
     def to_json(self) -> dict[str, Any]:
-        return {"lat": self.lat, "lon": self.lon, "alt": self.alt, "p_map": list(self.p_map), "source": self.source}
+        return {
+            "lat": self.lat,
+            "lon": self.lon,
+            "alt": self.alt,
+            "p_map": list(self.p_map),
+            "source": self.source,
+        }
 
     @classmethod
     def from_json(cls, d: dict[str, Any] | None) -> GeoHome | None:
         if d is None:
             return None
-        return cls(float(d["lat"]), float(d["lon"]), float(d["alt"]), tuple(float(v) for v in d.get("p_map", (0, 0, 0))), str(d.get("source", "")))  # type: ignore[arg-type]
+        return cls(
+            float(d["lat"]),
+            float(d["lon"]),
+            float(d["alt"]),
+            tuple(float(v) for v in d.get("p_map", (0, 0, 0))),
+            str(d.get("source", "")),
+        )  # type: ignore[arg-type]
 
     def map_to_geodetic(self, p_map: NDArray[np.float64]) -> NDArray[np.float64]:
         """Map-frame points ``(N, 3)`` -> ``(N, 3)`` of lat, lon (degrees), alt (metres)."""
         import pymap3d
 
         p = np.asarray(p_map, dtype=np.float64).reshape(-1, 3) - np.asarray(self.p_map)
-        lat, lon, alt = pymap3d.enu2geodetic(p[:, 0], p[:, 1], p[:, 2], self.lat, self.lon, self.alt)
+        lat, lon, alt = pymap3d.enu2geodetic(
+            p[:, 0], p[:, 1], p[:, 2], self.lat, self.lon, self.alt
+        )
         return np.column_stack([lat, lon, alt])
 
     def geodetic_to_map(self, lla: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -66,7 +84,9 @@ def parse_home(text: str) -> GeoHome:
     try:
         lat, lon, alt = (float(v) for v in parts)
     except ValueError:
-        raise GatsbiError(f"--home {text!r} must be LAT,LON,ALT in degrees and metres, e.g. 38.98,-76.94,40") from None
+        raise GatsbiError(
+            f"--home {text!r} must be LAT,LON,ALT in degrees and metres, e.g. 38.98,-76.94,40"
+        ) from None
     return GeoHome(lat, lon, alt, source="--home")
 
 

@@ -46,7 +46,13 @@ CLASS_FREE = 1
 CLASS_OBSTACLE = 2  # occupied, not bridge
 CLASS_BRIDGE = 3  # V_BN: bridge, not yet inspected
 CLASS_INSPECTED = 4  # V_BI: bridge, already inspected
-CLASS_NAMES = {CLASS_UNSET: "unset", CLASS_FREE: "free", CLASS_OBSTACLE: "obstacle", CLASS_BRIDGE: "bridge", CLASS_INSPECTED: "inspected"}
+CLASS_NAMES = {
+    CLASS_UNSET: "unset",
+    CLASS_FREE: "free",
+    CLASS_OBSTACLE: "obstacle",
+    CLASS_BRIDGE: "bridge",
+    CLASS_INSPECTED: "inspected",
+}
 
 DEFAULT_THRESHOLD_LOGODDS = 0.0  # p >= 0.5 means occupied
 
@@ -138,7 +144,9 @@ class SiteMap:
         if len(self.keys) != len(self.logodds):
             raise MapError(f"map has {len(self.keys)} keys but {len(self.logodds)} log-odds values")
         self.bridge_keys = np.ascontiguousarray(self.bridge_keys, dtype=np.int32).reshape(-1, 3)
-        self.bridge_logodds = np.ascontiguousarray(self.bridge_logodds, dtype=np.float32).reshape(-1)
+        self.bridge_logodds = np.ascontiguousarray(self.bridge_logodds, dtype=np.float32).reshape(
+            -1
+        )
         if self.classes is None:
             self.classes = np.zeros(len(self.keys), dtype=np.int8)
         self.classes = np.ascontiguousarray(self.classes, dtype=np.int8).reshape(-1)
@@ -167,14 +175,23 @@ class SiteMap:
                     out[name] = int((self.classes == code).sum())
         return out
 
-    def bounds_keys(self, occupied_only: bool = False) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    def bounds_keys(
+        self, occupied_only: bool = False
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Inclusive min and max key ``(3,)`` of known (or occupied) voxels."""
         k = self.keys[self.occupied] if occupied_only else self.keys
         if len(k) == 0:
-            raise MapError("the map holds no known voxels; map a log with scans inside pose coverage")
+            raise MapError(
+                "the map holds no known voxels; map a log with scans inside pose coverage"
+            )
         return k.min(axis=0).astype(np.int64), k.max(axis=0).astype(np.int64)
 
-    def dense(self, pad: int = 0, lo_key: NDArray[np.int64] | None = None, hi_key: NDArray[np.int64] | None = None) -> DenseVoxels:
+    def dense(
+        self,
+        pad: int = 0,
+        lo_key: NDArray[np.int64] | None = None,
+        hi_key: NDArray[np.int64] | None = None,
+    ) -> DenseVoxels:
         """Dense view over the known voxels' bounding box (grown by ``pad`` voxels), or the given keys."""
         assert self.classes is not None
         if lo_key is None or hi_key is None:
@@ -190,7 +207,9 @@ class SiteMap:
         idx = self.keys.astype(np.int64) - lo_key
         ok = np.all((idx >= 0) & (idx < np.asarray(shape)), axis=1)
         i = idx[ok]
-        state[i[:, 0], i[:, 1], i[:, 2]] = np.where(self.occupied[ok], STATE_OCCUPIED, STATE_FREE).astype(np.int8)
+        state[i[:, 0], i[:, 1], i[:, 2]] = np.where(
+            self.occupied[ok], STATE_OCCUPIED, STATE_FREE
+        ).astype(np.int8)
         cls[i[:, 0], i[:, 1], i[:, 2]] = self.classes[ok]
         return DenseVoxels(self.res, lo_key, state, cls)
 
@@ -236,11 +255,23 @@ class SiteMap:
 
             return read_octomap(p)
         if not p.is_file():
-            raise MapError(f"map {str(path)!r} does not exist; make one with 'gatsbi map LOG -o {p.name}'")
+            raise MapError(
+                f"map {str(path)!r} does not exist; make one with 'gatsbi map LOG -o {p.name}'"
+            )
         try:
             with np.load(p, allow_pickle=False) as z:
                 meta = json.loads(str(z["meta"][()]))
-                arrays = {k: z[k] for k in ("keys", "logodds", "bridge_keys", "bridge_logodds", "classes", "trajectory")}
+                arrays = {
+                    k: z[k]
+                    for k in (
+                        "keys",
+                        "logodds",
+                        "bridge_keys",
+                        "bridge_logodds",
+                        "classes",
+                        "trajectory",
+                    )
+                }
         except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError) as exc:
             raise MapError(
                 f"{str(path)!r} is not a readable gatsbi map ({type(exc).__name__}: {exc}); "
@@ -249,7 +280,9 @@ class SiteMap:
         if meta.get("format") != MAP_FORMAT:
             raise MapError(f"{str(path)!r} is not a gatsbi map (format {meta.get('format')!r})")
         if not isinstance(meta.get("version"), int) or meta["version"] > MAP_VERSION:
-            raise MapError(f"{str(path)!r} has map version {meta.get('version')!r}; this gatsbi reads 1..{MAP_VERSION}")
+            raise MapError(
+                f"{str(path)!r} has map version {meta.get('version')!r}; this gatsbi reads 1..{MAP_VERSION}"
+            )
         takeoff = meta.get("takeoff")
         return cls(
             res=float(meta["res"]),

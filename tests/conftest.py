@@ -52,7 +52,9 @@ def run_cli(args: list[str], stdin: str | None = None) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def run_gatsbi(args: list[str], stdin: str | None = None, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+def run_gatsbi(
+    args: list[str], stdin: str | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
     """Run ``python -m gatsbi_cli ARGS`` in a child process (real exit status, real stderr)."""
     return subprocess.run(
         [sys.executable, "-m", "gatsbi_cli", *args],

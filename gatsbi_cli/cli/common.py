@@ -67,7 +67,9 @@ def parse_floats(text: str, n: int, option: str, example: str) -> tuple[float, .
     return vals
 
 
-def parse_range(text: str, option: str, example: str, allow_equal: bool = False) -> tuple[float, float]:
+def parse_range(
+    text: str, option: str, example: str, allow_equal: bool = False
+) -> tuple[float, float]:
     """Parse ``MIN:MAX`` with MIN < MAX (or <= with ``allow_equal``)."""
     import math
 
@@ -81,7 +83,9 @@ def parse_range(text: str, option: str, example: str, allow_equal: bool = False)
     return lo, hi
 
 
-def parse_box(text: str, option: str = "--box") -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+def parse_box(
+    text: str, option: str = "--box"
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Parse ``x0,y0,z0:x1,y1,z1`` into (lower, upper) corners; every lower < upper."""
     ex = "10,-4,2:52,6,14"
     halves = text.split(":")
@@ -90,5 +94,7 @@ def parse_box(text: str, option: str = "--box") -> tuple[tuple[float, float, flo
     lo = parse_floats(halves[0], 3, option, ex)
     hi = parse_floats(halves[1], 3, option, ex)
     if not all(a < b for a, b in zip(lo, hi, strict=True)):
-        raise UsageError(f"{option} {text!r} is inverted or empty: each of x0,y0,z0 must be below x1,y1,z1")
+        raise UsageError(
+            f"{option} {text!r} is inverted or empty: each of x0,y0,z0 must be below x1,y1,z1"
+        )
     return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])

@@ -27,7 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("plan", "Find viewpoints and write the GTSP instance (GTSPLIB)."),
     "solve": ("solve", "Solve a GTSP instance (any GTSPLIB file)."),
     "route": ("route", "Collision-free legs with RRT-Connect, lazy edge checks and re-solves."),
-    "export-mission": ("export_mission", "Export a route as a QGroundControl .plan, WPL, KML, GeoJSON or CSV."),
+    "export-mission": (
+        "export_mission",
+        "Export a route as a QGroundControl .plan, WPL, KML, GeoJSON or CSV.",
+    ),
     "run": ("run", "Run map, segment, plan, solve, route and export in one go."),
     "report": ("report", "Re-render the report and pictures of a 'gatsbi run' output folder."),
 }
@@ -55,7 +58,12 @@ class LazyGroup(click.Group):
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "-V", "--version", prog_name="gatsbi")
-@click.option("-v", "--verbose", count=True, help="More messages on stderr (-vv for debug); tracebacks on errors.")
+@click.option(
+    "-v",
+    "--verbose",
+    count=True,
+    help="More messages on stderr (-vv for debug); tracebacks on errors.",
+)
 @click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr; no progress bars.")
 @click.pass_context
 def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
@@ -66,7 +74,9 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     ctx.ensure_object(dict)
     ctx.obj["verbose"] = 0 if quiet else verbose
     ctx.obj["quiet"] = quiet
-    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    level = (
+        logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    )
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr)
 
 
@@ -74,7 +84,9 @@ def _verbose_requested(argv: list[str]) -> bool:
     for a in argv:
         if a == "--":
             break
-        if a == "--verbose" or (a.startswith("-") and not a.startswith("--") and "v" in a[1:] and a[1:].strip("v") == ""):
+        if a == "--verbose" or (
+            a.startswith("-") and not a.startswith("--") and "v" in a[1:] and a[1:].strip("v") == ""
+        ):
             return True
     return False
 
