@@ -1,0 +1,416 @@
+"""Candidate viewpoints of every bridge inspection cell, and why some cells have none.
+
+Pipeline (all on a dense box cut out of the map around the bridge, see :func:`find_candidates`):
+
+1. clusters: bridge voxels (``CLASS_BRIDGE``, occupied) grouped into cells of ``inspect_res``
+   (default: one cluster per voxel); ``CLASS_INSPECTED`` voxels are no clusters but still occlude;
+2. faces: the six faces of every member voxel whose neighbour voxel is not occupied (exposed);
+3. per face direction, the table of voxel offsets inside band, cone and gimbal range
+   (:func:`gatsbi_cli.inspect.view.offset_table`);
+4. per candidate voxel, the viewpoint tests in this order: known free -> altitude limits ->
+   keep-out boxes -> clearance -> line of sight;
+5. per cluster, the distinct candidate voxels (the best face per voxel: smallest angle off the
+   normal, then distance), thinned to ``max_candidates`` by farthest-point sampling.
+
+A cluster without candidates is uninspectable, with the reason of the furthest test any of its
+candidates passed (the most specific one): ``no free space in the band`` (no candidate voxel is
+known free), ``outside altitude limits``, ``inside keep-out boxes``, ``too close to obstacles``,
+``occluded``. Clusters whose faces are all buried say ``no exposed face``; those whose exposed
+faces need a pitch the gimbal lacks (an underside with a gimbal that cannot look up) say
+``no face within the gimbal pitch limits``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import PlanError, UsageError
+from gatsbi_cli.inspect.view import (
+    FACE_NAMES,
+    FACE_NORMALS,
+    OffsetTable,
+    ViewConfig,
+    auto_max_candidates,
+    offset_table,
+)
+from gatsbi_cli.sitemap import (
+    CLASS_BRIDGE,
+    CLASS_INSPECTED,
+    STATE_FREE,
+    STATE_OCCUPIED,
+    DenseVoxels,
+    SiteMap,
+    centers_of,
+    keys_of,
+)
+
+REASON_NOT_FREE = "no free space in the band"
+REASON_ALTITUDE = "outside altitude limits"
+REASON_KEEP_OUT = "inside keep-out boxes"
+REASON_CLEARANCE = "too close to obstacles"
+REASON_OCCLUDED = "occluded"
+REASON_BURIED = "no exposed face"
+REASON_GIMBAL = "no face within the gimbal pitch limits"
+#: Reason per furthest stage reached (index = stage code of the kernels).
+STAGE_REASONS = (
+    REASON_NOT_FREE,
+    REASON_ALTITUDE,
+    REASON_KEEP_OUT,
+    REASON_CLEARANCE,
+    REASON_OCCLUDED,
+)
+REASONS = (*STAGE_REASONS, REASON_BURIED, REASON_GIMBAL)
+
+#: Refuse (face, offset) work lists larger than this (about 1 GB of intermediate arrays).
+MAX_PAIRS = 300_000_000
+
+
+@dataclass
+class Candidates:
+    """Viewpoints found for the bridge clusters (start vertex not included).
+
+    position: (V, 3) viewpoint positions (map frame, voxel centres); cluster: (V,) int64 index into
+    ``cluster_center``; voxel: (V, 3) centre of the member voxel whose face is seen; aim: (V, 3) the
+    face centre on the optical axis; face: (V,) int64 index into FACE_NAMES; yaw: (V,) rad ENU;
+    pitch: (V,) deg; distance: (V,) metres to the face centre; angle: (V,) deg off the face normal.
+    cluster_center: (C, 3); cluster_voxels: (C,) member count; reason: (C,) '' or the reason the
+    cluster has no candidate.
+    """
+
+    position: NDArray[np.float64]
+    cluster: NDArray[np.int64]
+    voxel: NDArray[np.float64]
+    aim: NDArray[np.float64]
+    face: NDArray[np.int64]
+    yaw: NDArray[np.float64]
+    pitch: NDArray[np.float64]
+    distance: NDArray[np.float64]
+    angle: NDArray[np.float64]
+    cluster_center: NDArray[np.float64]
+    cluster_voxels: NDArray[np.int64]
+    reason: list[str]
+    found: int = 0  # distinct (cluster, viewpoint) pairs before thinning
+    max_candidates: int = 0  # effective cap (0: none)
+    clearance: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def clearance_struct(clearance: float, res: float) -> NDArray[np.int64]:
+    """Voxel offsets ``(S, 3)`` whose cube comes closer than ``clearance`` to a voxel's centre.
+
+    A candidate keeps ``clearance`` when every point of every occupied voxel cube is at least
+    ``clearance`` away from it; the default (one voxel) thus needs exactly its 26 neighbours free.
+    """
+    if clearance <= 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    r = int(math.ceil(clearance / res + 0.5))
+    ax = np.arange(-r, r + 1, dtype=np.int64)
+    o = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
+    gap = np.maximum(np.abs(o) - 0.5, 0.0) * res
+    near = np.sqrt((gap**2).sum(axis=1)) < clearance - 1e-9
+    return o[near]
+
+
+def altitude_reference(sm: SiteMap, cfg: ViewConfig) -> tuple[float, str]:
+    """Height that ``min_alt``/``max_alt`` count from: home ``p_map`` z, else the take-off z."""
+    if sm.home is not None:
+        return float(sm.home.p_map[2]), "home"
+    takeoff = cfg.start if cfg.start is not None else sm.takeoff
+    if takeoff is not None:
+        return float(takeoff[2]), "takeoff"
+    if cfg.min_alt is not None or cfg.max_alt is not None:
+        raise PlanError(
+            "the map has neither a geo home nor a take-off position to measure --min-alt/--max-alt "
+            "from; pass --start x,y,z"
+        )
+    return 0.0, "map origin"
+
+
+def viewpoint_stage(
+    dv: DenseVoxels, cfg: ViewConfig, clearance: float, alt_ref: float
+) -> NDArray[np.int8]:
+    """Stage every voxel of ``dv`` passes as a viewpoint (0 not known free .. 4 all tests)."""
+    from gatsbi_cli.inspect import _kernels as K
+
+    res = dv.res
+    nx, ny, nz = dv.shape
+    stage = np.full(dv.shape, K.VP_NOT_FREE, dtype=np.int8)
+    free = dv.state == STATE_FREE
+    stage[free] = K.VP_ALTITUDE
+    zc = (dv.origin_key[2] + np.arange(nz) + 0.5) * res - alt_ref
+    alt_ok = np.ones(nz, dtype=bool)
+    if cfg.min_alt is not None:
+        alt_ok &= zc >= cfg.min_alt - 1e-9
+    if cfg.max_alt is not None:
+        alt_ok &= zc <= cfg.max_alt + 1e-9
+    stage[free & alt_ok[None, None, :]] = K.VP_KEEP_OUT
+    inside = np.zeros(dv.shape, dtype=bool)
+    for lo, hi in cfg.keep_out:
+        sl = []
+        for a in range(3):
+            c = (dv.origin_key[a] + np.arange(dv.shape[a]) + 0.5) * res
+            ok = np.flatnonzero((c >= lo[a]) & (c <= hi[a]))
+            sl.append(slice(int(ok[0]), int(ok[-1]) + 1) if ok.size else slice(0, 0))
+        inside[sl[0], sl[1], sl[2]] = True
+    stage[(stage == K.VP_KEEP_OUT) & ~inside] = K.VP_CLEARANCE
+    struct = clearance_struct(clearance, res)
+    near = K.dilate(dv.state == STATE_OCCUPIED, struct) if len(struct) else np.zeros(dv.shape, bool)
+    stage[(stage == K.VP_CLEARANCE) & ~near] = K.VP_OK
+    return stage
+
+
+def bridge_clusters(
+    sm: SiteMap, cfg: ViewConfig
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], int]:
+    """Bridge voxel keys ``(B, 3)``, their cluster ``(B,)``, cluster centres ``(C, 3)``, V_BI count."""
+    if not sm.segmented:
+        raise PlanError(
+            "the map is not segmented (no bridge voxels marked); run "
+            "'gatsbi segment MAP --box x0,y0,z0:x1,y1,z1 -o MAP' or map with "
+            "--bridge-topic/--bridge-label-field first"
+        )
+    if len(sm.keys) == 0:
+        raise PlanError("the map holds no known voxels; map a log with scans inside pose coverage")
+    assert sm.classes is not None
+    occ = sm.occupied
+    n_inspected = int(((sm.classes == CLASS_INSPECTED) & occ).sum())
+    bkeys = sm.keys[(sm.classes == CLASS_BRIDGE) & occ].astype(np.int64)
+    if len(bkeys) == 0:
+        raise PlanError(
+            f"the map has no bridge voxel left to inspect ({n_inspected} already inspected); "
+            "check the segmentation ('gatsbi segment --box ...')"
+        )
+    res = sm.res
+    if cfg.inspect_res is None:
+        ckeys = bkeys
+        cres = res
+    else:
+        if cfg.inspect_res < res - 1e-9:
+            raise UsageError(
+                f"--inspect-res {cfg.inspect_res!r} is finer than the map resolution {res!r}; "
+                f"use a cell size >= {res!r}"
+            )
+        ckeys = keys_of(centers_of(bkeys, res), cfg.inspect_res)
+        cres = cfg.inspect_res
+    uniq, inv = np.unique(ckeys, axis=0, return_inverse=True)
+    return bkeys, inv.reshape(-1).astype(np.int64), centers_of(uniq, cres), n_inspected
+
+
+def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
+    """Every cluster's viewpoints (after thinning) and the reason for clusters without any."""
+    from gatsbi_cli.inspect import _kernels as K
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    res = sm.res
+    bkeys, bcluster, ccenter, _ = bridge_clusters(sm, cfg)
+    n_clusters = len(ccenter)
+    clearance = cfg.clearance_for(res)
+    alt_ref, _ = altitude_reference(sm, cfg)
+
+    tables = [offset_table(d, res, cfg) for d in range(6)]
+    no_gimbal = offset_table(
+        0, res, ViewConfig(cfg.view_min, cfg.view_max, cfg.cone_deg, gimbal_pitch=(-90, 90))
+    )
+    if len(no_gimbal.offsets) == 0:
+        raise UsageError(
+            f"--view {cfg.view_min!r}:{cfg.view_max!r} with --cone {cfg.cone_deg!r} contains no voxel "
+            f"centre at map resolution {res!r}; widen the band or the cone"
+        )
+    margin = int(math.ceil((cfg.view_max + clearance) / res)) + 2
+    dv = sm.dense(lo_key=bkeys.min(axis=0) - margin, hi_key=bkeys.max(axis=0) + margin)
+    timings["grid_s"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    stage = viewpoint_stage(dv, cfg, clearance, alt_ref)
+    timings["viewpoint_tests_s"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    bidx = bkeys - dv.origin_key
+    tab_len = np.array([len(t.offsets) for t in tables], dtype=np.int64)
+    fv: list[NDArray[np.int64]] = []
+    fd: list[NDArray[np.int64]] = []
+    exposed_any = np.zeros(n_clusters, dtype=bool)
+    for d in range(6):
+        nb = bidx + FACE_NORMALS[d]
+        exposed = np.flatnonzero(dv.state[nb[:, 0], nb[:, 1], nb[:, 2]] != STATE_OCCUPIED)
+        exposed_any[bcluster[exposed]] = True
+        if tab_len[d] and exposed.size:
+            fv.append(exposed)
+            fd.append(np.full(exposed.size, d, dtype=np.int64))
+    face_b = np.concatenate(fv) if fv else np.zeros(0, np.int64)
+    face_dir = np.concatenate(fd) if fd else np.zeros(0, np.int64)
+    face_len = tab_len[face_dir]
+    face_start = np.concatenate([[0], np.cumsum(face_len)[:-1]]).astype(np.int64)
+    total = int(face_len.sum())
+    if total > MAX_PAIRS:
+        raise PlanError(
+            f"{total} face/viewpoint pairs to test exceed {MAX_PAIRS}; use a coarser map, a "
+            "narrower --view band or --cone"
+        )
+    tab_start = np.concatenate([[0], np.cumsum(tab_len)]).astype(np.int64)
+    tab_off = np.concatenate([t.offsets for t in tables]).astype(np.int64).reshape(-1, 3)
+    tab_dist = np.concatenate([t.distance for t in tables])
+    tab_angle = np.concatenate([t.angle for t in tables])
+    tab_yaw = np.concatenate([t.yaw for t in tables])
+    tab_pitch = np.concatenate([t.pitch for t in tables])
+    out = np.zeros(total, dtype=np.uint8)
+    if total:
+        K.evaluate_faces(
+            dv.state,
+            stage,
+            np.ascontiguousarray(bidx[face_b]),
+            face_dir,
+            face_start,
+            np.ascontiguousarray(tab_off),
+            tab_start,
+            bool(cfg.unknown_is_free),
+            out,
+        )
+    timings["line_of_sight_s"] = time.perf_counter() - t2
+
+    t3 = time.perf_counter()
+    face_cluster = bcluster[face_b]
+    reach = np.full(n_clusters, -1, dtype=np.int64)
+    if total:
+        np.maximum.at(reach, face_cluster, np.maximum.reduceat(out, face_start).astype(np.int64))
+    hit = np.flatnonzero(out == K.VP_VISIBLE)
+    f_of = np.searchsorted(face_start, hit, side="right") - 1
+    t_of = hit - face_start[f_of] + tab_start[face_dir[f_of]]
+    vp = bidx[face_b[f_of]] + tab_off[t_of]
+    cl = face_cluster[f_of]
+    lin = np.ravel_multi_index((vp[:, 0], vp[:, 1], vp[:, 2]), dv.shape)
+    ang = tab_angle[t_of]
+    dist = tab_dist[t_of]
+    # best face per (cluster, viewpoint voxel): smallest angle, then distance
+    order = np.lexsort((dist, ang, lin, cl))
+    cl_s, lin_s = cl[order], lin[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = (cl_s[1:] != cl_s[:-1]) | (lin_s[1:] != lin_s[:-1])
+    sel = order[first]
+    # inside each cluster, best view first, so thinning starts from it
+    sel = sel[np.lexsort((lin[sel], dist[sel], ang[sel], cl[sel]))]
+    found = len(sel)
+    has = np.zeros(n_clusters, dtype=bool)
+    has[cl[sel]] = True
+    cap = auto_max_candidates(int(has.sum())) if cfg.max_candidates is None else cfg.max_candidates
+    pos_all = dv.centers(vp[sel])
+    if cap > 0 and found:
+        starts = np.searchsorted(cl[sel], np.arange(n_clusters + 1)).astype(np.int64)
+        rank = K.farthest_points(np.ascontiguousarray(pos_all), starts, int(cap))
+        keep = np.flatnonzero(rank >= 0)
+        keep = keep[np.lexsort((rank[keep], cl[sel][keep]))]
+    else:
+        keep = np.arange(found)
+    sel = sel[keep]
+    timings["select_s"] = time.perf_counter() - t3
+
+    reason: list[str] = []
+    for c in range(n_clusters):
+        if has[c]:
+            reason.append("")
+        elif not exposed_any[c]:
+            reason.append(REASON_BURIED)
+        elif reach[c] < 0:
+            reason.append(REASON_GIMBAL)
+        else:
+            reason.append(STAGE_REASONS[int(reach[c])])
+    fdir = face_dir[f_of[sel]]
+    voxel = dv.centers(bidx[face_b[f_of[sel]]])
+    t_sel = t_of[sel]
+    return Candidates(
+        position=dv.centers(vp[sel]),
+        cluster=cl[sel].astype(np.int64),
+        voxel=voxel,
+        aim=voxel + 0.5 * res * FACE_NORMALS[fdir],
+        face=fdir.astype(np.int64),
+        yaw=tab_yaw[t_sel],
+        pitch=tab_pitch[t_sel],
+        distance=tab_dist[t_sel],
+        angle=tab_angle[t_sel],
+        cluster_center=ccenter,
+        cluster_voxels=np.bincount(bcluster, minlength=n_clusters).astype(np.int64),
+        reason=reason,
+        found=found,
+        max_candidates=int(cap),
+        clearance=clearance,
+        timings=timings,
+    )
+
+
+def start_position(
+    sm: SiteMap, cfg: ViewConfig, clearance: float, alt_ref: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The start vertex straight above the take-off, and the take-off point, both ``(3,)``.
+
+    The start is the lowest height (the take-off height or ``min_alt``, else a voxel centre
+    above it) where the point lies in a known free voxel, keeps ``clearance`` from every occupied
+    voxel cube, is within the altitude limits and outside the keep-out boxes.
+    """
+    takeoff = cfg.start if cfg.start is not None else sm.takeoff
+    if takeoff is None:
+        raise PlanError("the map has no take-off position (first pose); pass --start x,y,z")
+    t = np.asarray(takeoff, dtype=np.float64)
+    res = sm.res
+    z0 = float(t[2])
+    if cfg.min_alt is not None:
+        z0 = max(z0, alt_ref + cfg.min_alt)
+    m = int(math.ceil(clearance / res)) + 1
+    _, hi_all = sm.bounds_keys()
+    k0 = keys_of(np.array([[t[0], t[1], z0]]), res)[0]
+    top = max(int(hi_all[2]), int(k0[2])) + m
+    if cfg.max_alt is not None:
+        top = min(top, int(math.floor((alt_ref + cfg.max_alt) / res)))
+    lo_key = np.array([k0[0] - m, k0[1] - m, k0[2] - m], dtype=np.int64)
+    hi_key = np.array([k0[0] + m, k0[1] + m, max(top, int(k0[2])) + m], dtype=np.int64)
+    col = sm.dense(lo_key=lo_key, hi_key=hi_key)
+    zs = np.concatenate([[z0], (np.arange(k0[2], top + 1) + 0.5) * res])
+    zs = zs[zs >= z0]
+    if cfg.max_alt is not None:
+        zs = zs[zs <= alt_ref + cfg.max_alt + 1e-9]
+    pts = np.column_stack([np.full(len(zs), t[0]), np.full(len(zs), t[1]), zs])
+    ok = col.state_at(pts) == STATE_FREE
+    for lo, hi in cfg.keep_out:
+        ok &= ~np.all((pts >= np.asarray(lo)) & (pts <= np.asarray(hi)), axis=1)
+    occ_idx = np.argwhere(col.state == STATE_OCCUPIED)
+    if len(occ_idx) and clearance > 0:
+        c = col.centers(occ_idx)
+        for i in np.flatnonzero(ok):
+            gap = np.maximum(np.abs(c - pts[i]) - 0.5 * res, 0.0)
+            ok[i] = bool(np.sqrt((gap**2).sum(axis=1)).min() >= clearance - 1e-9)
+            if ok[i]:
+                break
+    good = np.flatnonzero(ok)
+    if good.size == 0:
+        raise PlanError(
+            f"no clear height above the take-off {[round(float(v), 3) for v in t]}: the column "
+            f"needs known free space with {clearance:g} m clearance"
+            + (" within the altitude limits" if cfg.max_alt is not None else "")
+            + "; pass --start x,y,z inside mapped free space"
+        )
+    return pts[int(good[0])], t
+
+
+def summary_of(cand: Candidates) -> dict[str, Any]:
+    """Counts by reason, for reports."""
+    by: dict[str, int] = {}
+    for r in cand.reason:
+        if r:
+            by[r] = by.get(r, 0) + 1
+    return by
+
+
+__all__ = [
+    "FACE_NAMES",
+    "REASONS",
+    "Candidates",
+    "OffsetTable",
+    "find_candidates",
+    "start_position",
+]
