@@ -1,0 +1,393 @@
+"""Log formats: an explicit registry from suffix / directory contents to a reader backend.
+
+Two backends share one small interface (:class:`Backend`): topics with type and count from
+the log's own index/summary, and a stream of decoded messages ``(topic, log_time_ns, msg)``.
+
+- :class:`RosbagsBackend` (rosbags ``AnyReader``): ROS1 ``.bag`` (one or several split bags),
+  ROS2 bag directories (``metadata.yaml`` + ``.db3``/``.mcap``), bare ``.db3``, bare ``.mcap``
+  with the ``ros2`` profile. Logs without embedded message definitions fall back to rosbags'
+  typestores (ROS1 noetic; ROS2 humble, then jazzy); types still unknown are named on use.
+- :class:`McapRos1Backend` (``mcap`` + ``mcap-ros1-support``): plain ``.mcap`` with the ``ros1``
+  profile, which rosbags refuses.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Collection, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gatsbi_cli.errors import LogError
+
+ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+TFMESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+@dataclass
+class TopicInfo:
+    """One topic: ROS2-style type name (``sensor_msgs/msg/PointCloud2``), count, decodable?"""
+
+    name: str
+    msgtype: str
+    count: int
+    known: bool = True
+
+
+def normalize_type(name: str) -> str:
+    """``sensor_msgs/PointCloud2`` -> ``sensor_msgs/msg/PointCloud2`` (ROS2 spelling)."""
+    parts = name.split("/")
+    if len(parts) == 2:
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
+
+
+class Backend:
+    """What :class:`~gatsbi_cli.logs.source.LogSource` needs from a format."""
+
+    format: str = ""
+    paths: list[Path]
+    topics: dict[str, TopicInfo]
+    start_ns: int = 0
+    end_ns: int = 0
+
+    def messages(
+        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        """Decoded messages of ``topics`` in log-time order: ``(topic, log_time_ns, msg)``."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release files."""
+
+
+def ros1_fallback_store() -> Any:
+    """rosbags' ROS1 noetic typestore plus ``tf2_msgs/msg/TFMessage``, which it lacks."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_typestore(Stores.ROS1_NOETIC).fielddefs)
+    store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TFMESSAGE))
+    return store
+
+
+def _read_magic(path: Path, n: int) -> bytes:
+    try:
+        with open(path, "rb") as f:
+            return f.read(n)
+    except OSError as exc:
+        raise LogError(f"cannot read log {str(path)!r}: {exc.strerror}") from None
+
+
+def _check_file(path: Path, magic: bytes, kind: str) -> None:
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise LogError(f"cannot read log {str(path)!r}: {exc.strerror}") from None
+    if size == 0:
+        raise LogError(f"log {str(path)!r} is empty (0 bytes); expected a {kind}")
+    head = _read_magic(path, len(magic))
+    if head != magic:
+        raise LogError(
+            f"log {str(path)!r} is not a {kind}: it starts with {head[:16]!r}, expected {magic!r}"
+        )
+
+
+def _tidy(msg: str) -> str:
+    return " ".join(str(msg).split())
+
+
+class RosbagsBackend(Backend):
+    """rosbags ``AnyReader`` over ROS1 bags or one ROS2 bag (directory, ``.db3`` or ``.mcap``)."""
+
+    def __init__(self, paths: Sequence[Path], fmt: str, ros1: bool) -> None:
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.typesys import Stores, get_typestore
+
+        self.format = fmt
+        self.paths = list(paths)
+        self.ros1 = ros1
+        stores = [Stores.ROS1_NOETIC] if ros1 else [Stores.ROS2_HUMBLE, Stores.ROS2_JAZZY]
+        self.fallbacks = [ros1_fallback_store()] if ros1 else [get_typestore(s) for s in stores]
+        self.fallback_names = [s.value for s in stores]
+        try:
+            self.reader = AnyReader(self.paths, default_typestore=self.fallbacks[0])
+            self.reader.open()
+        except (AnyReaderError, FileNotFoundError) as exc:
+            raise LogError(f"cannot open {fmt} {self._label()!r}: {_explain(exc)}") from None
+        except Exception as exc:  # rosbags raises assorted errors on corrupt files
+            raise LogError(
+                f"cannot open {fmt} {self._label()!r}: {type(exc).__name__}: {_tidy(str(exc))} "
+                "(corrupt or truncated?)"
+            ) from None
+        self.embedded = any(c.msgdef.data for c in self.reader.connections)
+        self._stores: dict[str, Any] = {}
+        self.topics = {}
+        for c in self.reader.connections:
+            mt = c.msgtype
+            known = self._store_for(mt) is not None
+            if c.topic in self.topics:
+                self.topics[c.topic].count += int(c.msgcount)
+            else:
+                self.topics[c.topic] = TopicInfo(c.topic, mt, int(c.msgcount), known)
+        if self.reader.connections:
+            self.start_ns = int(self.reader.start_time)
+            self.end_ns = int(self.reader.end_time)
+
+    def _label(self) -> str:
+        return (
+            str(self.paths[0])
+            if len(self.paths) == 1
+            else f"{self.paths[0]} (+{len(self.paths) - 1})"
+        )
+
+    def _store_for(self, msgtype: str) -> Any:
+        if msgtype in self._stores:
+            return self._stores[msgtype]
+        store = None
+        if msgtype in self.reader.typestore.fielddefs:
+            store = self.reader.typestore
+        else:
+            store = next((s for s in self.fallbacks if msgtype in s.fielddefs), None)
+        self._stores[msgtype] = store
+        return store
+
+    def unknown_reason(self, msgtype: str) -> str:
+        where = (
+            "the log's embedded definitions" if self.embedded else "the log (it has no definitions)"
+        )
+        return (
+            f"message type {msgtype!r} is unknown: not in {where} nor in the rosbags typestores "
+            f"{', '.join(self.fallback_names)}"
+        )
+
+    def messages(
+        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        if not conns:
+            return
+        for c in conns:
+            if self._store_for(c.msgtype) is None:
+                raise LogError(f"cannot decode topic {c.topic!r}: {self.unknown_reason(c.msgtype)}")
+        gen = self.reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+        while True:
+            try:
+                item = next(gen)
+            except StopIteration:
+                return
+            except Exception as exc:
+                raise LogError(
+                    f"cannot read {self._label()!r}: {type(exc).__name__}: {_tidy(str(exc))} "
+                    "(corrupt or truncated log?)"
+                ) from None
+            conn, t, raw = item
+            store = self._store_for(conn.msgtype)
+            try:
+                msg = (
+                    store.deserialize_ros1(raw, conn.msgtype)
+                    if self.ros1
+                    else store.deserialize_cdr(raw, conn.msgtype)
+                )
+            except Exception as exc:
+                raise LogError(
+                    f"cannot decode a {conn.msgtype} message on {conn.topic!r} at log time "
+                    f"{t * 1e-9:.3f}: {type(exc).__name__}: {_tidy(str(exc))}"
+                ) from None
+            yield conn.topic, int(t), msg
+
+    def close(self) -> None:
+        if getattr(self, "reader", None) is not None and self.reader.stack is not None:
+            self.reader.close()
+
+
+def _explain(exc: BaseException) -> str:
+    text = _tidy(" ".join(str(a) for a in exc.args) or str(exc))
+    low = text.lower()
+    if "not indexed" in low or "index" in low and "bag" in low:
+        text += " (truncated or unindexed bag: try `rosbag reindex`)"
+    return text
+
+
+class McapRos1Backend(Backend):
+    """Plain ``.mcap`` with the ``ros1`` profile, decoded by ``mcap_ros1.decoder``."""
+
+    def __init__(self, path: Path) -> None:
+        from mcap.exceptions import McapError
+        from mcap.reader import make_reader
+        from mcap_ros1.decoder import DecoderFactory
+
+        self.format = "mcap (ros1 profile)"
+        self.paths = [path]
+        self._file = open(path, "rb")  # noqa: SIM115 - kept open until close()
+        self._factory: Callable[[], Any] = DecoderFactory
+        try:
+            self.reader = make_reader(self._file, decoder_factories=[DecoderFactory()])
+            summary = self.reader.get_summary()
+        except (McapError, EOFError, ValueError, OSError) as exc:
+            self._file.close()
+            raise LogError(
+                f"cannot open mcap {str(path)!r}: {type(exc).__name__}: {_tidy(str(exc))} "
+                "(truncated file?)"
+            ) from None
+        if summary is None:
+            self._file.close()
+            raise LogError(
+                f"mcap {str(path)!r} has no summary section (truncated, or written without "
+                "one); re-write it with `mcap recover`"
+            )
+        self.topics = {}
+        counts = summary.statistics.channel_message_counts if summary.statistics else {}
+        for cid, ch in summary.channels.items():
+            schema = summary.schemas.get(ch.schema_id)
+            mt = normalize_type(schema.name) if schema is not None else "?"
+            known = (
+                ch.message_encoding == "ros1"
+                and schema is not None
+                and schema.encoding == "ros1msg"
+            )
+            n = int(counts.get(cid, 0))
+            if ch.topic in self.topics:
+                self.topics[ch.topic].count += n
+            else:
+                self.topics[ch.topic] = TopicInfo(ch.topic, mt, n, known)
+        if summary.statistics is not None and summary.statistics.message_count:
+            self.start_ns = int(summary.statistics.message_start_time)
+            self.end_ns = int(summary.statistics.message_end_time)
+
+    def messages(
+        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        wanted = [t for t in topics if t in self.topics]
+        if not wanted:
+            return
+        for t in wanted:
+            if not self.topics[t].known:
+                raise LogError(
+                    f"cannot decode topic {t!r}: type {self.topics[t].msgtype!r} has no ros1msg "
+                    "schema in this mcap"
+                )
+        gen = self.reader.iter_decoded_messages(
+            topics=wanted, start_time=start_ns, end_time=stop_ns, log_time_order=True
+        )
+        while True:
+            try:
+                _schema, channel, message, decoded = next(gen)
+            except StopIteration:
+                return
+            except Exception as exc:
+                raise LogError(
+                    f"cannot read mcap {str(self.paths[0])!r}: {type(exc).__name__}: "
+                    f"{_tidy(str(exc))} (corrupt or truncated?)"
+                ) from None
+            yield channel.topic, int(message.log_time), decoded
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+
+def _mcap_profile(path: Path) -> tuple[str, set[str]]:
+    """(header profile, channel message encodings) of an mcap file."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            profile = reader.get_header().profile
+            summary = reader.get_summary()
+    except (McapError, EOFError, ValueError, OSError) as exc:
+        raise LogError(
+            f"cannot open mcap {str(path)!r}: {type(exc).__name__}: {_tidy(str(exc))} (truncated file?)"
+        ) from None
+    encodings = {c.message_encoding for c in summary.channels.values()} if summary else set()
+    return profile, encodings
+
+
+def _open_bag(path: Path) -> Backend:
+    _check_file(path, ROSBAG1_MAGIC, "ROS1 bag")
+    return RosbagsBackend([path], "ros1 bag", ros1=True)
+
+
+def _open_db3(path: Path) -> Backend:
+    _check_file(path, SQLITE_MAGIC, "ROS2 sqlite3 bag (.db3)")
+    return RosbagsBackend([path], "ros2 bag (sqlite3 file)", ros1=False)
+
+
+def _open_mcap(path: Path) -> Backend:
+    _check_file(path, MCAP_MAGIC, "MCAP file")
+    profile, encodings = _mcap_profile(path)
+    if profile == "ros1" or (not profile and encodings == {"ros1"}):
+        return McapRos1Backend(path)
+    if profile == "ros2" or (not profile and encodings <= {"cdr"}):
+        return RosbagsBackend([path], "mcap (ros2 profile)", ros1=False)
+    raise LogError(
+        f"mcap {str(path)!r} has profile {profile!r} with message encodings {sorted(encodings)!r}; "
+        "gatsbi reads the 'ros1' and 'ros2' profiles"
+    )
+
+
+def _open_dir(path: Path) -> Backend:
+    if (path / "metadata.yaml").is_file():
+        storage = sorted({p.suffix for p in path.iterdir() if p.suffix in (".db3", ".mcap")})
+        kind = "+".join(s.lstrip(".") for s in storage) or "?"
+        return RosbagsBackend([path], f"ros2 bag directory ({kind})", ros1=False)
+    bags = sorted(p for p in path.iterdir() if p.suffix == ".bag" and p.is_file())
+    if bags:
+        return open_split_bags(bags)
+    raise LogError(
+        f"directory {str(path)!r} is neither a ROS2 bag (no metadata.yaml) nor a folder of ROS1 "
+        ".bag files"
+    )
+
+
+def open_split_bags(paths: Sequence[Path]) -> Backend:
+    """Several ROS1 bags of one recording (split with ``rosbag record --split``), read as one."""
+    for p in paths:
+        if p.suffix != ".bag":
+            raise LogError(
+                f"several logs given, but {str(p)!r} is not a ROS1 .bag; only split ROS1 bags "
+                "can be read together"
+            )
+        _check_file(p, ROSBAG1_MAGIC, "ROS1 bag")
+    fmt = "ros1 bag" if len(paths) == 1 else f"ros1 bag ({len(paths)} split files)"
+    return RosbagsBackend(list(paths), fmt, ros1=True)
+
+
+# Exact suffix -> opener. Directories are told apart by their contents (see _open_dir).
+REGISTRY: dict[str, Callable[[Path], Backend]] = {
+    "dir": _open_dir,
+    ".bag": _open_bag,
+    ".db3": _open_db3,
+    ".mcap": _open_mcap,
+}
+
+
+def open_backend(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> Backend:
+    """Pick and open the backend for ``path`` (a file, a directory, or a list of split bags)."""
+    if isinstance(path, (list, tuple)):
+        paths = [Path(p) for p in path]
+        if not paths:
+            raise LogError("no log given")
+        if len(paths) > 1:
+            for p in paths:
+                if not p.exists():
+                    raise LogError(f"log {str(p)!r} does not exist")
+            return open_split_bags(paths)
+        p = paths[0]
+    else:
+        p = Path(path)  # type: ignore[arg-type]
+    if not p.exists():
+        raise LogError(f"log {str(p)!r} does not exist")
+    key = "dir" if p.is_dir() else p.suffix
+    opener = REGISTRY.get(key)
+    if opener is None:
+        raise LogError(
+            f"log {str(p)!r} has unknown suffix {p.suffix!r}; gatsbi reads ROS1 .bag, ROS2 bag "
+            "directories, .db3 and .mcap files"
+        )
+    return opener(p)

@@ -1,0 +1,187 @@
+"""Vectorized ``sensor_msgs/PointCloud2`` decoding (no Python loop per point).
+
+The raw buffer is viewed through one numpy structured dtype built from the message's fields
+(offsets with gaps, ``itemsize = point_step``, any byte order), with row strides of
+``row_step`` so padded and organized (``height > 1``) clouds need no copy until the final
+mask. Invalid returns (any non-finite coordinate, or exactly ``(0, 0, 0)``) are removed with
+one boolean mask applied to xyz and to every other field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import LogError
+
+# sensor_msgs/PointField datatype constants -> numpy type characters (byte order added later).
+DATATYPES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+DATATYPE_NAMES: dict[int, str] = {
+    1: "INT8",
+    2: "UINT8",
+    3: "INT16",
+    4: "UINT16",
+    5: "INT32",
+    6: "UINT32",
+    7: "FLOAT32",
+    8: "FLOAT64",
+}
+
+
+@dataclass(frozen=True)
+class PointField:
+    """One ``sensor_msgs/PointField``: ``datatype`` is the ROS constant 1 (INT8) .. 8 (FLOAT64)."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int = 1
+
+
+@dataclass
+class Cloud:
+    """A decoded cloud in its sensor frame.
+
+    ``xyz``: (N, 3) float64 valid points; ``fields``: name -> (N,) or (N, count) array in native
+    byte order, same mask as ``xyz``; ``raw_points``: height * width before removing invalid ones.
+    """
+
+    stamp: float
+    frame_id: str
+    xyz: NDArray[np.float64]
+    fields: dict[str, NDArray[Any]] = field(default_factory=dict)
+    raw_points: int = 0
+
+
+def describe_fields(fields: Sequence[Any]) -> list[dict[str, Any]]:
+    """PointField-like objects -> ``[{name, offset, datatype: 'FLOAT32', count}]`` for ``gatsbi info``."""
+    return [
+        {
+            "name": str(f.name),
+            "offset": int(f.offset),
+            "datatype": DATATYPE_NAMES.get(int(f.datatype), f"unknown({int(f.datatype)})"),
+            "count": int(f.count),
+        }
+        for f in fields
+    ]
+
+
+def cloud_dtype(fields: Sequence[Any], point_step: int, is_bigendian: bool) -> np.dtype[Any]:
+    """Structured dtype of one point: each field at its offset, ``itemsize == point_step``.
+
+    ``count == 0`` fields are ignored (they carry no data); ``count > 1`` become sub-arrays.
+    """
+    order = ">" if is_bigendian else "<"
+    names: list[str] = []
+    formats: list[Any] = []
+    offsets: list[int] = []
+    for f in fields:
+        name, offset, datatype, count = str(f.name), int(f.offset), int(f.datatype), int(f.count)
+        if count == 0 or not name:
+            continue
+        if datatype not in DATATYPES:
+            raise LogError(
+                f"PointCloud2 field {name!r} has datatype {datatype!r}; expected 1 (INT8) .. 8 (FLOAT64)"
+            )
+        if name in names:
+            raise LogError(f"PointCloud2 field {name!r} appears twice in the field list")
+        base = np.dtype(order + DATATYPES[datatype])
+        size = base.itemsize * count
+        if offset < 0 or offset + size > point_step:
+            raise LogError(
+                f"PointCloud2 field {name!r} at offset {offset} ({count} x {base.itemsize} bytes) "
+                f"does not fit in point_step {point_step}"
+            )
+        names.append(name)
+        formats.append(base if count == 1 else (base, (count,)))
+        offsets.append(offset)
+    return np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": int(point_step)}
+    )
+
+
+def structured_points(
+    height: int,
+    width: int,
+    fields: Sequence[Any],
+    is_bigendian: bool,
+    point_step: int,
+    row_step: int,
+    data: Any,
+) -> NDArray[Any]:
+    """All ``height * width`` points as a flat structured array (a view where possible)."""
+    height, width, point_step, row_step = int(height), int(width), int(point_step), int(row_step)
+    dtype = cloud_dtype(fields, point_step, bool(is_bigendian))
+    buf = data if isinstance(data, np.ndarray) else np.frombuffer(data, dtype=np.uint8)
+    buf = buf.reshape(-1).view(np.uint8)
+    if height * width == 0:
+        return np.zeros(0, dtype=dtype)
+    if point_step <= 0:
+        raise LogError(f"PointCloud2 point_step {point_step!r} must be positive")
+    if height > 1 and row_step < width * point_step:
+        raise LogError(
+            f"PointCloud2 row_step {row_step} is smaller than width {width} x point_step {point_step}"
+        )
+    stride = row_step if height > 1 else width * point_step
+    need = stride * (height - 1) + width * point_step
+    if buf.size < need:
+        raise LogError(
+            f"PointCloud2 data has {buf.size} bytes; {height}x{width} points with point_step "
+            f"{point_step} and row_step {row_step} need {need} (truncated message?)"
+        )
+    if not buf.flags.c_contiguous:
+        buf = np.ascontiguousarray(buf)
+    grid: NDArray[Any] = np.ndarray(
+        shape=(height, width), dtype=dtype, buffer=buf, offset=0, strides=(stride, point_step)
+    )
+    return grid.reshape(-1)
+
+
+def decode_pointcloud2(
+    height: int,
+    width: int,
+    fields: Sequence[Any],
+    is_bigendian: bool,
+    point_step: int,
+    row_step: int,
+    data: Any,
+    stamp: float = 0.0,
+    frame_id: str = "",
+) -> Cloud:
+    """Decode a PointCloud2 payload into a :class:`Cloud` with invalid returns removed.
+
+    Needs float or integer ``x``, ``y``, ``z`` fields with count 1; every other field is kept
+    under its own name. One mask (finite xyz and not exactly the origin) filters all arrays.
+    """
+    pts = structured_points(height, width, fields, is_bigendian, point_step, row_step, data)
+    names = pts.dtype.names or ()
+    missing = [a for a in ("x", "y", "z") if a not in names]
+    if missing:
+        raise LogError(
+            f"PointCloud2 in frame {frame_id!r} has no {'/'.join(missing)} field; fields: {list(names)}"
+        )
+    for a in ("x", "y", "z"):
+        if pts.dtype.fields is not None and pts.dtype.fields[a][0].shape != ():
+            raise LogError(f"PointCloud2 field {a!r} has count > 1; expected one value per point")
+    xyz = np.empty((pts.shape[0], 3), dtype=np.float64)
+    xyz[:, 0] = pts["x"]
+    xyz[:, 1] = pts["y"]
+    xyz[:, 2] = pts["z"]
+    valid = np.isfinite(xyz).all(axis=1) & (xyz != 0.0).any(axis=1)
+    out: dict[str, NDArray[Any]] = {}
+    for name in names:
+        if name in ("x", "y", "z"):
+            continue
+        col = pts[name][valid]
+        out[name] = col.astype(col.dtype.newbyteorder("="), copy=False)
+    return Cloud(
+        stamp=stamp,
+        frame_id=frame_id,
+        xyz=xyz[valid],
+        fields=out,
+        raw_points=int(pts.shape[0]),
+    )

@@ -1,0 +1,250 @@
+"""Pose tracks and a TF buffer: interpolation at a stamp, never extrapolation.
+
+A :class:`Track` is a time series of rigid transforms (linear position, slerp rotation); a
+query outside its coverage by more than ``tol`` seconds returns ``None``. The
+:class:`TfBuffer` holds one parent per child frame (static or dynamic edges) and composes frame
+chains. Transforms are 4x4 float64 matrices named ``T_parent_child`` (``p_parent = T @ p_child``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import LogError
+from gatsbi_cli.logs.messages import PoseSample
+
+DEFAULT_TOL = 0.1  # seconds of pose coverage tolerance at either end of a track
+
+
+def quat_ok(q: NDArray[np.float64]) -> bool:
+    """A usable quaternion: finite and not (near) zero length."""
+    return bool(np.isfinite(q).all()) and float(np.dot(q, q)) > 1e-12
+
+
+def matrix(p: NDArray[np.float64], R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3,) translation and (3, 3) rotation -> (4, 4) transform."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def quat_to_matrix(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Quaternion x, y, z, w (normalised here) -> (3, 3) rotation matrix."""
+    x, y, z, w = np.asarray(q, dtype=np.float64) / math.sqrt(float(np.dot(q, q)))
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def extrinsic_matrix(extrinsic: Sequence[float]) -> NDArray[np.float64]:
+    """``(x, y, z, roll, pitch, yaw)`` (metres, radians; R = Rz(yaw) Ry(pitch) Rx(roll)) -> (4, 4)."""
+    vals = [float(v) for v in extrinsic]
+    if len(vals) != 6 or not all(math.isfinite(v) for v in vals):
+        raise LogError(
+            f"extrinsic {tuple(extrinsic)!r} must be 6 finite numbers x,y,z,roll,pitch,yaw "
+            "(metres, radians)"
+        )
+    x, y, z, roll, pitch, yaw = vals
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
+    R = np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+    return matrix(np.array([x, y, z]), R)
+
+
+class Track:
+    """Transforms over time. ``t``: (M,) seconds sorted, ``p``: (M, 3), ``q``: (M, 4) x, y, z, w."""
+
+    def __init__(
+        self, t: NDArray[np.float64], p: NDArray[np.float64], q: NDArray[np.float64]
+    ) -> None:
+        order = np.argsort(t, kind="stable")
+        t, p, q = t[order], p[order], q[order]
+        # keep the last sample of equal stamps, so times are strictly increasing
+        keep = np.ones(t.shape[0], dtype=bool)
+        keep[:-1] = t[1:] != t[:-1]
+        self.t, self.p, self.q = t[keep], p[keep], q[keep]
+        if self.t.size == 0:
+            raise LogError("a pose track needs at least one pose")
+        self._slerp: Any = None
+
+    @classmethod
+    def from_samples(cls, samples: Sequence[PoseSample]) -> Track:
+        return cls(
+            np.array([s.stamp for s in samples], dtype=np.float64),
+            np.array([s.p for s in samples], dtype=np.float64).reshape(-1, 3),
+            np.array([s.q for s in samples], dtype=np.float64).reshape(-1, 4),
+        )
+
+    @property
+    def start(self) -> float:
+        return float(self.t[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.t[-1])
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def covers(self, t: float, tol: float = DEFAULT_TOL) -> bool:
+        return self.start - tol <= t <= self.end + tol
+
+    def at(self, t: float, tol: float = DEFAULT_TOL) -> NDArray[np.float64] | None:
+        """(4, 4) transform at ``t`` (clamped to the ends within ``tol``), or None outside."""
+        if not self.covers(t, tol):
+            return None
+        if self.t.size == 1:
+            return matrix(self.p[0], quat_to_matrix(self.q[0]))
+        tc = min(max(t, self.start), self.end)
+        i = int(np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, self.t.size - 2))
+        a = (tc - self.t[i]) / (self.t[i + 1] - self.t[i])
+        p = self.p[i] + a * (self.p[i + 1] - self.p[i])
+        return matrix(p, self._rotation_at(tc))
+
+    def _rotation_at(self, t: float) -> NDArray[np.float64]:
+        if self._slerp is None:
+            from scipy.spatial.transform import Rotation, Slerp
+
+            self._slerp = Slerp(self.t, Rotation.from_quat(self.q))
+        R: NDArray[np.float64] = self._slerp([t]).as_matrix()[0]
+        return R
+
+
+class TfBuffer:
+    """All transforms of ``/tf`` and ``/tf_static``: one parent per child, static or dynamic."""
+
+    def __init__(self, tol: float = DEFAULT_TOL) -> None:
+        self.tol = tol
+        self.parent: dict[str, str] = {}
+        self.static: dict[str, NDArray[np.float64]] = {}
+        self.counts: dict[str, int] = {}
+        self.warnings: list[str] = []
+        self._samples: dict[str, list[PoseSample]] = {}
+        self.tracks: dict[str, Track] = {}
+        self._bad_quats = 0
+
+    def add(self, s: PoseSample, static: bool) -> None:
+        """Add one parent->child transform (frame names already without a leading '/')."""
+        if not s.frame or not s.child or s.frame == s.child:
+            return
+        if not quat_ok(s.q) or not np.isfinite(s.p).all():
+            self._bad_quats += 1
+            return
+        old = self.parent.get(s.child)
+        if old is not None and old != s.frame:
+            msg = f"TF frame {s.child!r} has two parents {old!r} and {s.frame!r}; using {old!r}"
+            if msg not in self.warnings:
+                self.warnings.append(msg)
+            return
+        self.parent[s.child] = s.frame
+        self.counts[s.child] = self.counts.get(s.child, 0) + 1
+        if static:
+            self.static[s.child] = matrix(s.p, quat_to_matrix(s.q))
+        else:
+            self._samples.setdefault(s.child, []).append(s)
+
+    def finalize(self) -> None:
+        """Build the dynamic tracks (call once after the last :meth:`add`)."""
+        for child, samples in self._samples.items():
+            if child not in self.static:
+                self.tracks[child] = Track.from_samples(samples)
+        self._samples.clear()
+        if self._bad_quats:
+            self.warnings.append(
+                f"{self._bad_quats} TF transforms with a zero or non-finite quaternion ignored"
+            )
+
+    @property
+    def frames(self) -> list[str]:
+        return sorted(set(self.parent) | set(self.parent.values()))
+
+    def is_static(self, child: str) -> bool:
+        return child in self.static
+
+    def chain(self, frame: str) -> list[str]:
+        """``[frame, parent, grandparent, ..., root]``."""
+        out = [frame]
+        while out[-1] in self.parent:
+            nxt = self.parent[out[-1]]
+            if nxt in out:
+                raise LogError(f"TF frames form a loop: {' -> '.join([*out, nxt])}")
+            out.append(nxt)
+        return out
+
+    def root(self, frame: str) -> str:
+        return self.chain(frame)[-1]
+
+    def to_ancestor(self, frame: str, ancestor: str, t: float) -> NDArray[np.float64] | None:
+        """``T_ancestor_frame`` at ``t``; None when an edge does not cover ``t``.
+
+        Raises LogError when ``ancestor`` is not on the chain of ``frame``.
+        """
+        chain = self.chain(frame)
+        if ancestor not in chain:
+            raise LogError(
+                f"TF has no chain from {frame!r} up to {ancestor!r}; {frame!r} leads to "
+                f"{' -> '.join(chain)}"
+            )
+        T = np.eye(4)
+        for child in chain[: chain.index(ancestor)]:
+            if child in self.static:
+                E = self.static[child]
+            else:
+                E_or_none = self.tracks[child].at(t, self.tol)
+                if E_or_none is None:
+                    return None
+                E = E_or_none
+            T = E @ T
+        return T
+
+    def coverage(self, frame: str, ancestor: str) -> tuple[float, float] | None:
+        """Time span where every dynamic edge from ``frame`` up to ``ancestor`` has data (None: all static)."""
+        chain = self.chain(frame)
+        lo, hi = -math.inf, math.inf
+        dynamic = False
+        for child in chain[: chain.index(ancestor)] if ancestor in chain else []:
+            if child in self.tracks:
+                dynamic = True
+                lo, hi = max(lo, self.tracks[child].start), min(hi, self.tracks[child].end)
+        return (lo, hi) if dynamic else None
+
+    def moving_frame(self, frame: str) -> str:
+        """The deepest frame on ``frame``'s chain with a dynamic parent edge (the body); else the root."""
+        for f in self.chain(frame):
+            if f in self.tracks:
+                return f
+        return self.root(frame)
+
+    def tree(self) -> list[dict[str, Any]]:
+        """``[{child, parent, static, count}]`` sorted by child, for ``gatsbi info``."""
+        return [
+            {
+                "child": c,
+                "parent": p,
+                "static": c in self.static,
+                "count": self.counts.get(c, 0),
+            }
+            for c, p in sorted(self.parent.items())
+        ]

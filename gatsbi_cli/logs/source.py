@@ -1,0 +1,685 @@
+"""``LogSource``: topics, topic choice, poses, scans in the map frame, geo-reference.
+
+Stamp rules: a message's time is its header stamp, or its log (record) time when the header
+stamp is zero. Clouds and poses are matched on that time. Scans whose stamp lies outside the
+pose coverage by more than ``tol`` (0.1 s) are skipped and counted, never extrapolated.
+
+Pose source: a PoseStamped / PoseWithCovarianceStamped / Odometry topic (map frame = its header
+frame) or TF (``pose_topic='/tf'``, or automatically when the log has no pose topic; map frame
+= the TF root of the cloud frame). The LiDAR extrinsic body -> cloud frame comes from TF or the
+``extrinsic`` argument.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import LogError
+from gatsbi_cli.geo import GeoHome
+from gatsbi_cli.logs.formats import Backend, TopicInfo, open_backend
+from gatsbi_cli.logs.messages import (
+    NAVSATFIX,
+    POINTCLOUD2,
+    POSE_TYPES,
+    TFMESSAGE,
+    Fix,
+    PoseSample,
+    cloud_from_msg,
+    fix_from_msg,
+    msg_time,
+    norm_frame,
+    pose_from_msg,
+    stamp_ns,
+    transforms_from_tf,
+)
+from gatsbi_cli.logs.pointcloud import Cloud, describe_fields
+from gatsbi_cli.logs.poses import DEFAULT_TOL, TfBuffer, Track, extrinsic_matrix
+
+TF = "/tf"
+STAMP_DISAGREE_S = 10.0  # header stamps this far from log times are reported
+TF_SAMPLE_INFO = 2000  # `gatsbi info` reads at most this many /tf messages for the tree
+
+
+@dataclass
+class Scan:
+    """One LiDAR scan placed in the map frame.
+
+    ``points``: (N, 3) float64 map frame; ``origin``: (3,) float64 sensor position, map frame;
+    ``fields``: name -> (N,) (or (N, count)) array, same order as ``points``.
+    """
+
+    stamp: float
+    points: NDArray[np.float64]
+    origin: NDArray[np.float64]
+    fields: dict[str, NDArray[Any]] = field(default_factory=dict)
+    frame_id: str = ""
+
+
+def iso(t: float) -> str:
+    """Seconds since the epoch -> ISO 8601 UTC with milliseconds."""
+    return (
+        datetime.fromtimestamp(t, tz=timezone.utc)
+        .isoformat(timespec="milliseconds")
+        .replace("+00:00", "Z")
+    )
+
+
+def _fmt_topics(topics: Sequence[TopicInfo], option: str) -> str:
+    return "; ".join(f"{option} {t.name} ({t.msgtype}, {t.count} msgs)" for t in topics)
+
+
+@dataclass
+class _Poses:
+    """The pose source resolved for one pose topic choice."""
+
+    topic: str  # '/tf' or a pose topic
+    frame: str  # map frame ('' in TF mode: depends on the cloud frame)
+    child: str  # Odometry child frame ('' when unknown)
+    track: Track | None
+    tf: TfBuffer
+    from_header: bool
+    offsets: list[float]  # header - log time of pose messages, seconds
+
+
+class LogSource:
+    """An opened log. Use :func:`open_log`; a context manager (``close()`` releases files)."""
+
+    def __init__(self, backend: Backend, tol: float = DEFAULT_TOL) -> None:
+        self.backend = backend
+        self.tol = tol
+        self.last_stats: dict[str, Any] = {}
+        self._poses: dict[str, _Poses] = {}
+        self._tf: TfBuffer | None = None
+        self._last: tuple[str | None, str | None] = (None, None)
+        self.geo_reason = ""
+
+    # -- plumbing -------------------------------------------------------------------------
+    def __enter__(self) -> LogSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.backend.close()
+
+    @property
+    def format(self) -> str:
+        return self.backend.format
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        return self.backend.topics
+
+    def _of_type(self, *types: str) -> list[TopicInfo]:
+        return [t for t in self.topics.values() if t.msgtype in types and t.count > 0]
+
+    def _first(self, topic: str) -> tuple[int, Any] | None:
+        for _t, log_ns, msg in self.backend.messages([topic]):
+            return log_ns, msg
+        return None
+
+    # -- topic choice ---------------------------------------------------------------------
+    def choose_cloud_topic(self, cloud_topic: str | None = None) -> str:
+        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate."""
+        cands = self._of_type(POINTCLOUD2)
+        if cloud_topic is not None:
+            info = self.topics.get(cloud_topic)
+            if info is None or info.msgtype != POINTCLOUD2:
+                what = "not found" if info is None else f"is {info.msgtype}, not PointCloud2"
+                have = _fmt_topics(cands, "--cloud-topic") or "none"
+                raise LogError(
+                    f"cloud topic {cloud_topic!r} {what}; PointCloud2 topics in this log: {have}"
+                )
+            return cloud_topic
+        if not cands:
+            others = ", ".join(f"{t.name} ({t.msgtype})" for t in self.topics.values()) or "none"
+            raise LogError(
+                f"no sensor_msgs/PointCloud2 topic in {self._label()!r}; gatsbi needs LiDAR point "
+                f"clouds (topics: {others})"
+            )
+        if len(cands) > 1:
+            raise LogError(
+                f"several PointCloud2 topics; choose one: {_fmt_topics(cands, '--cloud-topic')}"
+            )
+        return cands[0].name
+
+    def choose_pose_topic(self, pose_topic: str | None = None) -> str:
+        """A pose topic, or ``'/tf'`` for TF; the only pose topic, else TF when the log has TF."""
+        cands = self._of_type(*POSE_TYPES)
+        tf_topics = self._tf_topics()
+        if pose_topic is not None:
+            if pose_topic == TF:
+                if not tf_topics:
+                    raise LogError(f"--pose-topic /tf given but {self._label()!r} has no TF topic")
+                return TF
+            info = self.topics.get(pose_topic)
+            if info is None or info.msgtype not in POSE_TYPES:
+                what = "not found" if info is None else f"is {info.msgtype}, not a pose type"
+                have = _fmt_topics(cands, "--pose-topic")
+                if tf_topics:
+                    have = (have + "; " if have else "") + "--pose-topic /tf (TF tree)"
+                raise LogError(
+                    f"pose topic {pose_topic!r} {what}; pose sources in this log: {have or 'none'}"
+                )
+            return pose_topic
+        if len(cands) == 1:
+            return cands[0].name
+        if len(cands) > 1:
+            extra = "; --pose-topic /tf (TF tree)" if tf_topics else ""
+            raise LogError(
+                f"several pose topics; choose one: {_fmt_topics(cands, '--pose-topic')}{extra}"
+            )
+        if tf_topics:
+            return TF
+        raise LogError(
+            f"no poses in {self._label()!r}: no PoseStamped, PoseWithCovarianceStamped, Odometry or "
+            "TF topic, so scans cannot be placed in a map frame"
+        )
+
+    def choose_geo_topic(self, geo_topic: str | None = None) -> str | None:
+        """The NavSatFix topic (None when the log has none)."""
+        cands = self._of_type(NAVSATFIX)
+        if geo_topic is not None:
+            if geo_topic not in {t.name for t in cands}:
+                raise LogError(
+                    f"geo topic {geo_topic!r} is not a NavSatFix topic of this log; candidates: "
+                    f"{_fmt_topics(cands, '--geo-topic') or 'none'}"
+                )
+            return geo_topic
+        if len(cands) > 1:
+            raise LogError(
+                f"several NavSatFix topics; choose one: {_fmt_topics(cands, '--geo-topic')}"
+            )
+        return cands[0].name if cands else None
+
+    def _tf_topics(self) -> list[TopicInfo]:
+        return self._of_type(TFMESSAGE)
+
+    def _label(self) -> str:
+        p = self.backend.paths
+        return str(p[0]) if len(p) == 1 else f"{p[0]} (+{len(p) - 1} more)"
+
+    # -- poses ----------------------------------------------------------------------------
+    def _tf_buffer(self) -> TfBuffer:
+        if self._tf is None:
+            tf = TfBuffer(self.tol)
+            topics = self._tf_topics()
+            static = {t.name for t in topics if t.name.endswith("tf_static")}
+            for topic, log_ns, msg in self.backend.messages([t.name for t in topics]):
+                for s, _ in transforms_from_tf(msg, log_ns):
+                    tf.add(s, topic in static)
+            tf.finalize()
+            self._tf = tf
+        return self._tf
+
+    def _load_poses(self, pose_topic: str | None) -> _Poses:
+        topic = self.choose_pose_topic(pose_topic)
+        if topic in self._poses:
+            return self._poses[topic]
+        tf = self._tf_buffer()
+        if topic == TF:
+            if not tf.parent:
+                raise LogError(f"the TF topics of {self._label()!r} hold no usable transform")
+            res = _Poses(TF, "", "", None, tf, True, [])
+        else:
+            msgtype = self.topics[topic].msgtype
+            samples: list[PoseSample] = []
+            offsets: list[float] = []
+            frames: set[str] = set()
+            child = ""
+            from_header = True
+            bad = 0
+            for _t, log_ns, msg in self.backend.messages([topic]):
+                s, fh = pose_from_msg(msg, msgtype, log_ns)
+                from_header = from_header and fh
+                if fh:
+                    offsets.append(s.stamp - log_ns * 1e-9)
+                if not (
+                    np.isfinite(s.p).all() and np.isfinite(s.q).all() and np.dot(s.q, s.q) > 1e-12
+                ):
+                    bad += 1
+                    continue
+                samples.append(s)
+                frames.add(s.frame)
+                child = child or s.child
+            if not samples:
+                raise LogError(
+                    f"pose topic {topic!r} has no usable pose ({bad} with NaN or zero quaternion)"
+                )
+            if len(frames) > 1:
+                raise LogError(f"pose topic {topic!r} changes frame: {sorted(frames)!r}")
+            res = _Poses(
+                topic, frames.pop(), child, Track.from_samples(samples), tf, from_header, offsets
+            )
+        self._poses[topic] = res
+        return res
+
+    def _placer(
+        self, poses: _Poses, cloud_frame: str, extrinsic: Sequence[float] | None
+    ) -> tuple[str, Any, str]:
+        """(map frame, f(t) -> T_map_cloud (4, 4) | None, description) for clouds in ``cloud_frame``."""
+        tf = poses.tf
+        E = extrinsic_matrix(extrinsic) if extrinsic is not None else None
+        if poses.topic == TF:
+            if cloud_frame not in tf.parent and cloud_frame not in tf.parent.values():
+                raise LogError(
+                    f"cloud frame {cloud_frame!r} is not in the TF tree (frames: {', '.join(tf.frames)}); "
+                    "give --pose-topic or an extrinsic"
+                )
+            root = tf.root(cloud_frame)
+            if E is None:
+                return (
+                    root,
+                    (lambda t: tf.to_ancestor(cloud_frame, root, t)),
+                    f"TF {cloud_frame} -> {root}",
+                )
+            body = tf.parent.get(cloud_frame, cloud_frame)
+            E_ = E
+            return (
+                root,
+                (lambda t: _mul(tf.to_ancestor(body, root, t), E_)),
+                f"TF {body} -> {root}, extrinsic {body} -> {cloud_frame} given",
+            )
+        track = poses.track
+        if track is None:  # pragma: no cover - only TF mode has no track
+            raise LogError("internal: pose topic without a track")
+        if E is not None:
+            ext: Any = lambda t: E  # noqa: E731
+            how = "extrinsic given"
+        else:
+            pose_body = self._body_frame(poses, cloud_frame)
+            if pose_body is None or pose_body == cloud_frame:
+                ext, how = (
+                    (lambda t: np.eye(4)),
+                    (
+                        "no TF from the pose's body to the cloud frame: identity extrinsic"
+                        if body is None
+                        else "cloud frame is the body frame"
+                    ),
+                )
+            else:
+                b = pose_body
+                ext, how = (
+                    (lambda t: tf.to_ancestor(cloud_frame, b, t)),
+                    f"extrinsic from TF {b} -> {cloud_frame}",
+                )
+        return (
+            poses.frame,
+            (lambda t: _mul(track.at(t, self.tol), ext(t))),
+            f"{poses.topic} ({how})",
+        )
+
+    def _body_frame(self, poses: _Poses, cloud_frame: str) -> str | None:
+        """The frame a pose topic's poses belong to, found on the cloud frame's TF chain."""
+        tf = poses.tf
+        if cloud_frame not in tf.parent:
+            return cloud_frame if cloud_frame in (poses.child, "") or not tf.parent else None
+        chain = tf.chain(cloud_frame)
+        if poses.child and poses.child in chain:
+            return poses.child
+        if poses.frame in chain:
+            return chain[chain.index(poses.frame) - 1]
+        return chain[-1]
+
+    # -- public API -----------------------------------------------------------------------
+    def iter_clouds(
+        self, cloud_topic: str | None = None, start: float | None = None, end: float | None = None
+    ) -> Iterator[Cloud]:
+        """Decoded clouds in their sensor frame (no poses needed), invalid returns removed."""
+        topic = self.choose_cloud_topic(cloud_topic)
+        lo, hi = self._window(start, end)
+        for _t, log_ns, msg in self.backend.messages([topic], lo, hi):
+            stamp, _ = msg_time(msg.header, log_ns)
+            yield cloud_from_msg(msg, stamp)
+
+    def _window(self, start: float | None, end: float | None) -> tuple[int | None, int | None]:
+        """start/end (seconds from the log's first message, log time) -> reader bounds in ns."""
+        if start is not None and end is not None and end <= start:
+            raise LogError(f"time window start {start!r} s .. end {end!r} s is empty")
+        t0 = self.backend.start_ns
+        lo = None if start is None else t0 + int(round(start * 1e9))
+        hi = None if end is None else t0 + int(round(end * 1e9))
+        return lo, hi
+
+    def iter_scans(
+        self,
+        cloud_topic: str | None = None,
+        pose_topic: str | None = None,
+        extrinsic: Sequence[float] | None = None,
+        start: float | None = None,
+        end: float | None = None,
+    ) -> Iterator[Scan]:
+        """Scans in the map frame, streamed one message at a time.
+
+        ``start``/``end``: seconds from the first message of the log (log time). Poses and TF
+        are read first (one pass over those topics only). After the loop :attr:`last_stats`
+        holds ``scans, placed, skipped_no_pose, points, ...``. No placeable scan -> LogError.
+        """
+        topic = self.choose_cloud_topic(cloud_topic)
+        poses = self._load_poses(pose_topic)
+        self._last = (topic, poses.topic)
+        lo, hi = self._window(start, end)
+        placers: dict[str, tuple[str, Any, str]] = {}
+        stats: dict[str, Any] = {
+            "cloud_topic": topic,
+            "pose_topic": poses.topic,
+            "scans": 0,
+            "placed": 0,
+            "skipped_no_pose": 0,
+            "points": 0,
+            "raw_points": 0,
+            "invalid_points": 0,
+            "map_frame": None,
+            "placement": None,
+            "stamp_source": None,
+            "warnings": [],
+        }
+        self.last_stats = stats
+        stamps: list[float] = []
+        offsets: list[float] = []
+        header_count = 0
+        for _t, log_ns, msg in self.backend.messages([topic], lo, hi):
+            stamp, from_header = msg_time(msg.header, log_ns)
+            if from_header:
+                header_count += 1
+                offsets.append(stamp - log_ns * 1e-9)
+            stats["scans"] += 1
+            stamps.append(stamp)
+            cloud = cloud_from_msg(msg, stamp)
+            stats["raw_points"] += cloud.raw_points
+            stats["invalid_points"] += cloud.raw_points - cloud.xyz.shape[0]
+            if cloud.frame_id not in placers:
+                placers[cloud.frame_id] = self._placer(poses, cloud.frame_id, extrinsic)
+            map_frame, place, how = placers[cloud.frame_id]
+            if stats["map_frame"] is None:
+                stats["map_frame"], stats["placement"] = map_frame, how
+            elif map_frame != stats["map_frame"]:
+                raise LogError(
+                    f"clouds of {topic!r} resolve to two map frames {stats['map_frame']!r} and "
+                    f"{map_frame!r}; give --pose-topic"
+                )
+            T = place(stamp)
+            if T is None:
+                stats["skipped_no_pose"] += 1
+                continue
+            R, p = T[:3, :3], T[:3, 3]
+            pts = cloud.xyz @ R.T + p
+            stats["placed"] += 1
+            stats["points"] += int(pts.shape[0])
+            yield Scan(stamp, pts, p.copy(), cloud.fields, cloud.frame_id)
+        stats["stamp_source"] = (
+            "header"
+            if header_count == stats["scans"]
+            else "log time"
+            if header_count == 0
+            else "mixed"
+        )
+        all_offsets = offsets + poses.offsets
+        if all_offsets:
+            worst = max(all_offsets, key=abs)
+            stats["stamp_offset_s"] = worst
+            if abs(worst) > STAMP_DISAGREE_S:
+                stats["warnings"].append(_disagree(worst))
+        if stats["placed"] == 0:
+            raise LogError(self._why_none(topic, poses, stamps, placers, stats))
+
+    def _why_none(
+        self,
+        topic: str,
+        poses: _Poses,
+        stamps: list[float],
+        placers: dict[str, tuple[str, Any, str]],
+        stats: dict[str, Any],
+    ) -> str:
+        if not stamps:
+            return f"no message on {topic!r} in the requested time window"
+        lo, hi = min(stamps), max(stamps)
+        if poses.track is not None:
+            cov = f"poses of {poses.topic!r} cover {_span(poses.track.start, poses.track.end)}"
+        else:
+            frame = next(iter(placers))
+            root = poses.tf.root(frame)
+            c = poses.tf.coverage(frame, root)
+            cov = "TF covers " + (_span(*c) if c else "nothing") + f" for {frame!r} -> {root!r}"
+        msg = (
+            f"no scan of {topic!r} could be placed: {stats['scans']} scans at {_span(lo, hi)} but "
+            f"{cov} (tolerance {self.tol} s)"
+        )
+        if "stamp_offset_s" in stats and abs(stats["stamp_offset_s"]) > STAMP_DISAGREE_S:
+            msg += f"; {_disagree(stats['stamp_offset_s'])}"
+        return msg
+
+    @property
+    def map_frame(self) -> str:
+        """The frame scans are placed in (from the last :meth:`iter_scans`, else the default choice)."""
+        if self.last_stats.get("map_frame"):
+            return str(self.last_stats["map_frame"])
+        cloud_topic, pose_topic = self._last
+        poses = self._load_poses(pose_topic)
+        if poses.topic != TF:
+            return poses.frame
+        frame = self._cloud_frame(cloud_topic)
+        return poses.tf.root(frame)
+
+    def _cloud_frame(self, cloud_topic: str | None) -> str:
+        first = self._first(self.choose_cloud_topic(cloud_topic))
+        if first is None:
+            raise LogError("the cloud topic has no message")
+        return norm_frame(first[1].header.frame_id)
+
+    def _body_position(
+        self, poses: _Poses, t: float, cloud_topic: str | None
+    ) -> NDArray[np.float64] | None:
+        if poses.track is not None:
+            T = poses.track.at(t, self.tol)
+        else:
+            frame = self._cloud_frame(cloud_topic)
+            body = poses.tf.moving_frame(frame)
+            T = poses.tf.to_ancestor(body, poses.tf.root(frame), t)
+        return None if T is None else T[:3, 3].copy()
+
+    def first_position(
+        self, pose_topic: str | None = None, cloud_topic: str | None = None
+    ) -> NDArray[np.float64]:
+        """(3,) float64 map-frame position of the first pose (the take-off point).
+
+        With TF poses it is the moving body frame above the cloud frame at the start of TF coverage.
+        """
+        poses = self._load_poses(pose_topic if pose_topic is not None else self._last[1])
+        if poses.track is not None:
+            return poses.track.p[0].copy()
+        cloud_topic = cloud_topic if cloud_topic is not None else self._last[0]
+        frame = self._cloud_frame(cloud_topic)
+        body = poses.tf.moving_frame(frame)
+        root = poses.tf.root(frame)
+        cov = poses.tf.coverage(body, root)
+        T = poses.tf.to_ancestor(body, root, cov[0] if cov else 0.0)
+        if T is None:  # pragma: no cover - coverage start is always covered
+            raise LogError(f"TF does not place {body!r} in {root!r}")
+        return T[:3, 3].copy()
+
+    def fixes(self, geo_topic: str | None = None) -> Iterator[Fix]:
+        topic = self.choose_geo_topic(geo_topic)
+        if topic is None:
+            return
+        for _t, log_ns, msg in self.backend.messages([topic]):
+            yield fix_from_msg(msg, log_ns)
+
+    def geo_home(
+        self,
+        pose_topic: str | None = None,
+        geo_topic: str | None = None,
+        cloud_topic: str | None = None,
+    ) -> GeoHome | None:
+        """The first valid NavSatFix (status >= 0, finite) paired with the local pose at its stamp.
+
+        None when the log has no NavSatFix topic or no valid fix inside the pose coverage
+        (the reason is kept in :attr:`geo_reason`).
+        """
+        topic = self.choose_geo_topic(geo_topic)
+        if topic is None:
+            self.geo_reason = "no sensor_msgs/NavSatFix topic"
+            return None
+        poses = self._load_poses(pose_topic if pose_topic is not None else self._last[1])
+        cloud_topic = cloud_topic if cloud_topic is not None else self._last[0]
+        n = valid = 0
+        for fix in self.fixes(topic):
+            n += 1
+            if not fix.valid:
+                continue
+            valid += 1
+            p = self._body_position(poses, fix.stamp, cloud_topic)
+            if p is None:
+                continue
+            return GeoHome(
+                fix.lat,
+                fix.lon,
+                fix.alt,
+                p_map=(float(p[0]), float(p[1]), float(p[2])),
+                source=f"{topic} at {fix.stamp:.3f} s, pose {poses.topic}",
+            )
+        self.geo_reason = (
+            f"{topic}: {n} fixes, {valid} valid, none inside the pose coverage of {poses.topic!r}"
+            if valid
+            else f"{topic}: {n} fixes, none valid (status < 0 or not finite)"
+        )
+        return None
+
+    # -- description ----------------------------------------------------------------------
+    def describe(self) -> dict[str, Any]:
+        """Everything ``gatsbi info`` shows, from indexes/summaries plus one message per topic."""
+        b = self.backend
+        dur = (b.end_ns - b.start_ns) * 1e-9
+        warnings: list[str] = []
+        topics = []
+        offsets: dict[str, float] = {}
+        for info in sorted(self.topics.values(), key=lambda t: t.name):
+            row: dict[str, Any] = {
+                "name": info.name,
+                "type": info.msgtype,
+                "count": info.count,
+                "rate_hz": round(info.count / dur, 3) if dur > 0 and info.count > 1 else None,
+                "frame_ids": [],
+                "decodable": info.known,
+            }
+            if not info.known:
+                row["note"] = (
+                    b.unknown_reason(info.msgtype)  # type: ignore[attr-defined]
+                    if hasattr(b, "unknown_reason")
+                    else "no schema for this type"
+                )
+            elif info.count > 0:
+                first = self._first(info.name)
+                if first is not None:
+                    log_ns, msg = first
+                    header = getattr(msg, "header", None)
+                    if header is not None and hasattr(header, "stamp"):
+                        row["frame_ids"] = [norm_frame(header.frame_id)]
+                        if stamp_ns(header):
+                            offsets[info.name] = stamp_ns(header) * 1e-9 - log_ns * 1e-9
+                            row["header_minus_log_s"] = round(offsets[info.name], 3)
+                    if info.msgtype == "nav_msgs/msg/Odometry":
+                        row["child_frame_id"] = norm_frame(msg.child_frame_id)
+                    if info.msgtype == POINTCLOUD2:
+                        row["cloud"] = {
+                            "height": int(msg.height),
+                            "width": int(msg.width),
+                            "point_step": int(msg.point_step),
+                            "row_step": int(msg.row_step),
+                            "is_bigendian": bool(msg.is_bigendian),
+                            "is_dense": bool(msg.is_dense),
+                            "fields": describe_fields(msg.fields),
+                        }
+            topics.append(row)
+        bad = {k: v for k, v in offsets.items() if abs(v) > STAMP_DISAGREE_S}
+        if bad:
+            worst = max(bad.values(), key=abs)
+            warnings.append(_disagree(worst) + f" (topics: {', '.join(sorted(bad))})")
+        tf = self._tf_sample()
+        warnings += tf.warnings
+        choice: dict[str, Any] = {}
+        for key, fn in (
+            ("cloud", self.choose_cloud_topic),
+            ("pose", self.choose_pose_topic),
+            ("geo", self.choose_geo_topic),
+        ):
+            try:
+                choice[key] = {"topic": fn()}  # type: ignore[operator]
+            except LogError as exc:
+                choice[key] = {"topic": None, "error": str(exc)}
+        unknown = sorted({t.msgtype for t in self.topics.values() if not t.known})
+        if unknown:
+            warnings.append(
+                f"message types without a definition (not decodable): {', '.join(unknown)}"
+            )
+        return {
+            "path": [str(p) for p in b.paths] if len(b.paths) > 1 else str(b.paths[0]),
+            "format": b.format,
+            "start": iso(b.start_ns * 1e-9) if b.end_ns else None,
+            "end": iso(b.end_ns * 1e-9) if b.end_ns else None,
+            "start_s": b.start_ns * 1e-9,
+            "end_s": b.end_ns * 1e-9,
+            "duration_s": round(dur, 6),
+            "messages": sum(t.count for t in self.topics.values()),
+            "topics": topics,
+            "choice": choice,
+            "tf": {
+                "frames": tf.frames,
+                "edges": tf.tree(),
+                "roots": sorted({tf.root(f) for f in tf.frames}),
+            },
+            "warnings": warnings,
+        }
+
+    def _tf_sample(self) -> TfBuffer:
+        """The TF tree from /tf_static and the first TF_SAMPLE_INFO /tf messages (fast on long logs)."""
+        if self._tf is not None:
+            return self._tf
+        tf = TfBuffer(self.tol)
+        for info in self._tf_topics():
+            if not info.known:
+                continue
+            static = info.name.endswith("tf_static")
+            for i, (_t, log_ns, msg) in enumerate(self.backend.messages([info.name])):
+                if i >= TF_SAMPLE_INFO and not static:
+                    break
+                for s, _ in transforms_from_tf(msg, log_ns):
+                    tf.add(s, static)
+        tf.finalize()
+        return tf
+
+
+def _mul(
+    A: NDArray[np.float64] | None, B: NDArray[np.float64] | None
+) -> NDArray[np.float64] | None:
+    if A is None or B is None:
+        return None
+    return A @ B
+
+
+def _span(lo: float, hi: float) -> str:
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "nothing"
+    return f"{lo:.3f} .. {hi:.3f} s ({iso(lo)} .. {iso(hi)})"
+
+
+def _disagree(offset: float) -> str:
+    return (
+        f"header stamps and log times disagree by {offset:+.1f} s ({abs(offset) / 86400:.1f} days); "
+        "clouds and poses are matched on header stamps"
+    )
+
+
+def open_log(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> LogSource:
+    """Open a log: ROS1 ``.bag`` (or a list / directory of split bags), ROS2 bag directory,
+    ``.db3``, ``.mcap`` (ros1 or ros2 profile). Unreadable input -> LogError."""
+    return LogSource(open_backend(path))
