@@ -1,0 +1,441 @@
+"""GTSP solver: adaptive large-neighbourhood search with simulated annealing (GLNS-class).
+
+Each trial removes 1..0.3*m sets (worst / segment / distance removal), re-inserts them (random,
+cheapest, nearest or farthest order, with or without noise, at positions near each set's nearest
+sets), then runs a local search restricted to the ~10 nearest sets and to the sets whose
+neighbours changed (vertex moves, or-opt of 1-3 sets in both orientations with vertex re-choice,
+2-opt on symmetric instances), and the layered shortest path that re-chooses every set's vertex
+for the fixed set order. Heuristic weights adapt to their success. A search is a sequence of
+cold runs (fresh tours) each followed by warm runs (restarting from the best tour at a lower
+temperature). Budgets are trial counts, so a given seed always yields the same tour; a time
+limit or Ctrl-C only cuts the search short and returns the best tour so far. ``jobs`` runs
+independent searches (seeds seed, seed+1, ...) in processes and keeps the best.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gatsbi_cli.errors import SolverError, UsageError
+from gatsbi_cli.gtsp.instance import FORBIDDEN, WEIGHT_CODES, GtspInstance
+from gatsbi_cli.gtsp.result import SolveResult
+
+#: Coordinate instances up to this many vertices get a dense int64 matrix (8 n^2 bytes).
+DENSE_MAX = 4000
+#: Neighbour sets per set for the restricted moves.
+NEIGHBOURS = 10
+
+
+@dataclass(frozen=True)
+class ModeConfig:
+    """Trial budgets of a mode: cold runs, warm runs after each cold one, trials per run."""
+
+    cold_runs: int
+    warm_runs: int
+    trials_per_set: float
+    min_trials: int
+    max_trials: int
+    t0_cold: float  # accept a worsening of this fraction of the cost with probability 1/2
+    t0_warm: float
+    t_end: float
+    max_removal: float = 0.3
+
+
+MODES: dict[str, ModeConfig] = {
+    "fast": ModeConfig(1, 1, 6.0, 300, 3000, 0.004, 0.001, 0.00002),
+    "default": ModeConfig(3, 2, 25.0, 2000, 12000, 0.006, 0.0015, 0.00001),
+    "slow": ModeConfig(6, 4, 60.0, 5000, 40000, 0.006, 0.0015, 0.000005),
+}
+
+CHUNK = 64
+
+_COMPILED: dict[str, float] = {}
+
+
+def _kernels() -> Any:
+    from gatsbi_cli.gtsp import _kernels
+
+    return _kernels
+
+
+@dataclass
+class Prepared:
+    """Arrays the kernels need for one instance."""
+
+    D: tuple[Any, ...]
+    set_ptr: np.ndarray
+    set_vert: np.ndarray
+    nbr: np.ndarray
+    sym: bool
+    m: int
+    n: int
+
+
+def _distance_tuple(inst: GtspInstance) -> tuple[Any, ...]:
+    n = inst.n
+    dummy_x = np.zeros((1, 3), dtype=np.float64)
+    no_flag = np.zeros(n, dtype=np.uint8)
+    no_keys = np.zeros(0, dtype=np.int64)
+    if inst.matrix is not None:
+        mat = np.ascontiguousarray(inst.matrix, dtype=np.int64)
+        if inst.overrides:
+            mat = mat.copy()
+            for (a, b), c in inst.overrides.items():
+                mat[a, b] = c
+        return (np.int64(0), mat, dummy_x, no_flag, no_keys, no_keys, np.int64(n))
+    coords = inst.solver_coords()
+    assert coords is not None
+    x = np.ascontiguousarray(coords, dtype=np.float64)
+    flag = no_flag.copy()
+    keys = no_keys
+    vals = no_keys
+    if inst.overrides:
+        items = sorted((a * n + b, c) for (a, b), c in inst.overrides.items())
+        keys = np.array([k for k, _ in items], dtype=np.int64)
+        vals = np.array([c for _, c in items], dtype=np.int64)
+        flag[keys // n] = 1
+    D = (
+        np.int64(WEIGHT_CODES[inst.weight_type]),
+        np.zeros((1, 1), dtype=np.int64),
+        x,
+        flag,
+        keys,
+        vals,
+        np.int64(n),
+    )
+    if n <= DENSE_MAX:
+        mat = _kernels().dense_matrix(D, n)
+        return (np.int64(0), mat, dummy_x, no_flag, no_keys, no_keys, np.int64(n))
+    return D
+
+
+def _coordinate_neighbours(inst: GtspInstance, set_of: np.ndarray, K: int) -> np.ndarray:
+    """(m, K) nearest sets of a large coordinate instance via a k-d tree over vertices."""
+    from scipy.spatial import cKDTree
+
+    coords = inst.solver_coords()
+    assert coords is not None
+    m = inst.m
+    tree = cKDTree(coords)
+    kq = min(inst.n, 48)
+    dists, idx = tree.query(coords, k=kq)
+    best: list[dict[int, float]] = [dict() for _ in range(m)]
+    so = set_of
+    for v in range(inst.n):
+        a = int(so[v])
+        row = best[a]
+        for d, u in zip(dists[v].tolist(), idx[v].tolist(), strict=True):
+            b = int(so[u])
+            if b != a and (b not in row or d < row[b]):
+                row[b] = d
+    kk = min(K, m - 1)
+    nbr = np.empty((m, kk), dtype=np.int64)
+    centroids = np.array([coords[s].mean(axis=0) for s in inst.sets])
+    ctree = cKDTree(centroids)
+    for a in range(m):
+        got = sorted(best[a], key=lambda b, r=best[a]: r[b])[:kk]  # type: ignore[misc]
+        if len(got) < kk:
+            _, cand = ctree.query(centroids[a], k=min(m, kk + len(got) + 1))
+            for b in np.atleast_1d(cand).tolist():
+                if b != a and b not in got:
+                    got.append(int(b))
+                if len(got) == kk:
+                    break
+        nbr[a] = got
+    return nbr
+
+
+def prepare(inst: GtspInstance) -> Prepared:
+    """Distances, set arrays (CSR) and neighbour lists for the kernels."""
+    set_ptr = np.zeros(inst.m + 1, dtype=np.int64)
+    set_ptr[1:] = np.cumsum([s.size for s in inst.sets])
+    set_vert = np.concatenate(inst.sets).astype(np.int64)
+    D = _distance_tuple(inst)
+    K = NEIGHBOURS
+    if inst.m <= 1:
+        nbr = np.zeros((inst.m, 0), dtype=np.int64)
+    elif int(D[0]) == 0:
+        nbr = _kernels().set_neighbours_dense(D, set_ptr, set_vert, inst.m, K)
+    else:
+        nbr = _coordinate_neighbours(inst, inst.set_of, K)
+    return Prepared(
+        D, set_ptr, set_vert, np.ascontiguousarray(nbr), bool(inst.symmetric), inst.m, inst.n
+    )
+
+
+def _work(p: Prepared) -> tuple[np.ndarray, ...]:
+    m, n = p.m, p.n
+    i64 = np.int64
+    return (
+        np.zeros(m, i64),  # seq
+        np.zeros(m, i64),  # vsel
+        np.zeros(m, i64),  # pos
+        np.zeros(m, i64),  # nxt
+        np.zeros(m, i64),  # prv
+        np.zeros(m, np.bool_),  # in_tour
+        np.zeros(m, np.bool_),  # is_rem
+        np.zeros(m, i64),  # removed
+        np.zeros(m, np.bool_),  # active
+        np.zeros(m + 8, i64),  # stack
+        np.zeros(m + 8, i64),  # tmp
+        np.zeros(n, i64),  # dp
+        np.zeros(n, i64),  # par
+        np.zeros(m, np.float64),  # gains
+    )
+
+
+def ensure_compiled() -> float:
+    """Compile (or load from the numba cache) every kernel on a tiny instance; return seconds."""
+    if "s" in _COMPILED:
+        return 0.0
+    t = time.perf_counter()
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 100, size=(12, 2))
+    sets = [np.arange(k, 12, 4) for k in range(4)]
+    for inst in (
+        GtspInstance("warmup", 12, sets, "EUC_2D", coords=xy),
+        GtspInstance("warmup", 12, sets, "EXPLICIT", matrix=rng.integers(1, 50, (12, 12))),
+    ):
+        p = prepare(inst)
+        _search(p, MODES["fast"], seed=1, time_limit=None, init=None, budget_scale=0.01)
+    _COMPILED["s"] = time.perf_counter() - t
+    return _COMPILED["s"]
+
+
+def _scale(p: Prepared, seq: np.ndarray, vsel: np.ndarray) -> float:
+    """Cost scale for the temperature: the tour's cost without forbidden edges."""
+    k = _kernels()
+    tot = 0.0
+    for a, b in zip(seq.tolist(), np.roll(seq, -1).tolist(), strict=True):
+        c = int(k.dist(p.D, int(vsel[a]), int(vsel[b])))
+        if c < FORBIDDEN:
+            tot += c
+    return max(tot, 1.0)
+
+
+def _search(
+    p: Prepared,
+    cfg: ModeConfig,
+    seed: int,
+    time_limit: float | None,
+    init: Sequence[int] | None,
+    budget_scale: float = 1.0,
+) -> tuple[int, np.ndarray, np.ndarray, dict[str, Any]]:
+    """One seeded search. Returns (cost, seq, vsel, stats); Ctrl-C/time limit end it early."""
+    k = _kernels()
+    m = p.m
+    t_start = time.perf_counter()
+    deadline = None if time_limit is None else t_start + time_limit
+    st = np.array(
+        [np.uint64(0x9E3779B97F4A7C15) ^ np.uint64(seed * 2654435761 + 1)], dtype=np.uint64
+    )
+    if st[0] == 0:
+        st[0] = np.uint64(88172645463325252)
+    work = _work(p)
+    stats: dict[str, Any] = {"trials": 0, "runs": 0, "interrupted": False, "stopped_by": "budget"}
+    if m == 1:
+        s = p.set_vert[p.set_ptr[0] : p.set_ptr[1]]
+        return 0, np.zeros(1, np.int64), np.array([int(s[0])], np.int64), stats
+    best: tuple[int, np.ndarray, np.ndarray] | None = None
+    trials = int(min(cfg.max_trials, max(cfg.min_trials, cfg.trials_per_set * m)) * budget_scale)
+    trials = max(trials, 4)
+    wrem = np.ones(k.N_REMOVAL)
+    wins = np.ones(k.N_INSERT)
+    ln2 = math.log(2.0)
+
+    def out_of_time() -> bool:
+        return deadline is not None and time.perf_counter() > deadline
+
+    try:
+        for r in range(cfg.cold_runs):
+            if r == 0 and init is not None:
+                vsel0 = np.zeros(m, np.int64)
+                seq0 = np.zeros(m, np.int64)
+                so = np.empty(p.n, np.int64)
+                for s_ in range(m):
+                    so[p.set_vert[p.set_ptr[s_] : p.set_ptr[s_ + 1]]] = s_
+                for q, v in enumerate(init):
+                    seq0[q] = so[v]
+                    vsel0[so[v]] = v
+                seq, vsel, cost = k.polish(
+                    p.D, p.set_ptr, p.set_vert, p.nbr, p.sym, seq0, vsel0, work
+                )
+                t0 = cfg.t0_warm
+            else:
+                how = int(k.randint(st, 4))
+                seq, vsel, cost = k.construct(
+                    p.D, p.set_ptr, p.set_vert, p.nbr, p.sym, how, st, work
+                )
+                t0 = cfg.t0_cold
+            if best is None or cost < best[0]:
+                best = (int(cost), seq.copy(), vsel.copy())
+            for w in range(cfg.warm_runs + 1):
+                if out_of_time():
+                    stats["stopped_by"] = "time limit"
+                    raise TimeoutError
+                if w > 0:
+                    assert best is not None
+                    seq, vsel, cost = best[1].copy(), best[2].copy(), best[0]
+                    t0 = cfg.t0_warm
+                scale = _scale(p, seq, vsel)
+                temp0 = t0 * scale / ln2
+                temp_end = cfg.t_end * scale / ln2
+                cool = (temp_end / temp0) ** (1.0 / trials)
+                fstate = np.array([temp0, cool, float(cost), float(cost), cfg.max_removal])
+                istate = np.zeros(2, np.int64)
+                best_seq = seq.copy()
+                best_vsel = vsel.copy()
+                cur_seq = seq.copy()
+                cur_vsel = vsel.copy()
+                done = 0
+                while done < trials:
+                    n_now = min(CHUNK, trials - done)
+                    k.lns_chunk(
+                        p.D, p.set_ptr, p.set_vert, p.nbr, p.sym, cur_seq, cur_vsel, best_seq,
+                        best_vsel, fstate, istate, wrem, wins, st, n_now, work,
+                    )  # fmt: skip
+                    done += n_now
+                    stats["trials"] += n_now
+                    if int(fstate[3]) < best[0]:
+                        best = (int(fstate[3]), best_seq.copy(), best_vsel.copy())
+                    if out_of_time():
+                        stats["stopped_by"] = "time limit"
+                        raise TimeoutError
+                stats["runs"] += 1
+    except TimeoutError:
+        pass
+    except KeyboardInterrupt:
+        stats["interrupted"] = True
+        stats["stopped_by"] = "interrupt"
+        if best is None:
+            raise
+    assert best is not None
+    stats["search_s"] = time.perf_counter() - t_start
+    return best[0], best[1], best[2], stats
+
+
+def _tour_from(seq: np.ndarray, vsel: np.ndarray) -> list[int]:
+    """0-based vertex tour rotated so that it starts at set 0's vertex."""
+    s = seq.tolist()
+    r = s.index(0)
+    s = s[r:] + s[:r]
+    return [int(vsel[x]) for x in s]
+
+
+def _job(args: tuple[GtspInstance, str, float | None, int, Sequence[int] | None], q: Any) -> None:
+    inst, mode, time_limit, seed, init = args
+    try:
+        res = solve(inst, mode=mode, time_limit=time_limit, seed=seed, jobs=1, init_tour=init)
+        q.put(("ok", res))
+    except KeyboardInterrupt:
+        q.put(("err", "interrupted before any tour"))
+    except Exception as exc:  # noqa: BLE001 - sent to the parent, re-raised there
+        q.put(("err", f"{type(exc).__name__}: {exc}"))
+
+
+def solve(
+    inst: GtspInstance,
+    mode: str = "default",
+    time_limit: float | None = None,
+    seed: int = 1,
+    jobs: int = 1,
+    init_tour: Sequence[int] | None = None,
+    budget_scale: float = 1.0,
+) -> SolveResult:
+    """Solve ``inst``; returns the best tour found (0-based, one vertex per set, from set 0).
+
+    mode: fast | default | slow (trial budgets); time_limit: seconds cap per search (None: none);
+    seed: RNG seed (same seed, same tour, unless the time limit or Ctrl-C cut the search);
+    jobs: independent searches in processes (seeds seed..seed+jobs-1), best kept;
+    init_tour: a previous tour (0-based vertices, one per set) to start warm from.
+    """
+    if mode not in MODES:
+        raise UsageError(f"mode {mode!r} unknown; use one of {', '.join(MODES)}")
+    if time_limit is not None and not time_limit > 0:
+        raise UsageError(f"time limit {time_limit!r} must be positive seconds")
+    if jobs < 1:
+        raise UsageError(f"jobs {jobs!r} must be at least 1")
+    init = inst.check_tour(init_tour) if init_tour is not None else None
+    compile_s = ensure_compiled()
+    if jobs > 1:
+        return _solve_parallel(inst, mode, time_limit, seed, jobs, init, compile_s)
+    t = time.perf_counter()
+    p = prepare(inst)
+    prep_s = time.perf_counter() - t
+    remaining = None if time_limit is None else max(1e-3, time_limit - prep_s)
+    cost, seq, vsel, stats = _search(p, MODES[mode], seed, remaining, init, budget_scale)
+    tour = _tour_from(seq, vsel)
+    true_cost = inst.tour_cost(tour)
+    if true_cost != cost:
+        raise SolverError(f"internal cost mismatch {cost} != {true_cost} (please report)")
+    stats.update(
+        compile_s=compile_s, prepare_s=prep_s, jobs=1, forbidden_edges=_n_forbidden(inst, tour)
+    )
+    return SolveResult(int(cost), tour, time.perf_counter() - t, seed, mode, stats)
+
+
+def _n_forbidden(inst: GtspInstance, tour: list[int]) -> int:
+    t = np.asarray(tour, dtype=np.int64)
+    if t.size < 2:
+        return 0
+    return int((inst.costs(t, np.roll(t, -1)) >= FORBIDDEN).sum())
+
+
+def _solve_parallel(
+    inst: GtspInstance,
+    mode: str,
+    time_limit: float | None,
+    seed: int,
+    jobs: int,
+    init: list[int] | None,
+    compile_s: float,
+) -> SolveResult:
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
+    q = ctx.Queue()
+    t = time.perf_counter()
+    procs = [
+        ctx.Process(target=_job, args=((inst, mode, time_limit, seed + j, init), q), daemon=True)
+        for j in range(jobs)
+    ]
+    for pr in procs:
+        pr.start()
+    results: list[SolveResult] = []
+    errors: list[str] = []
+    interrupted = False
+    pending = jobs
+    while pending:
+        try:
+            kind, val = q.get()
+        except KeyboardInterrupt:
+            interrupted = True
+            continue
+        pending -= 1
+        if kind == "ok":
+            results.append(val)
+        else:
+            errors.append(val)
+    for pr in procs:
+        pr.join()
+    if not results:
+        if interrupted:
+            raise KeyboardInterrupt
+        raise SolverError(f"every search failed: {errors[0]}")
+    best = min(results, key=lambda r: (r.cost, r.seed))
+    stats = dict(best.stats)
+    stats.update(
+        jobs=jobs,
+        compile_s=compile_s,
+        costs_by_seed={r.seed: r.cost for r in results},
+        trials=sum(int(r.stats.get("trials", 0)) for r in results),
+        interrupted=interrupted or any(r.stats.get("interrupted") for r in results),
+    )
+    return SolveResult(best.cost, best.tour, time.perf_counter() - t, best.seed, mode, stats)
