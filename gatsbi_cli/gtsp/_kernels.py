@@ -781,7 +781,7 @@ def lns_chunk(  # type: ignore[no-untyped-def]
     nrem_used = np.zeros(wrem.shape[0])
     sins = np.zeros(wins.shape[0])
     nins_used = np.zeros(wins.shape[0])
-    for trial in range(ntrials):
+    for _trial in range(ntrials):
         u = rand01(st)
         k = 1 + int(u * u * kmax)
         if k > m - 1:

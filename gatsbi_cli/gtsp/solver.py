@@ -399,7 +399,7 @@ def _solve_parallel(
 ) -> SolveResult:
     import multiprocessing as mp
 
-    ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
+    ctx: Any = mp.get_context("fork" if os.name == "posix" else "spawn")
     q = ctx.Queue()
     t = time.perf_counter()
     procs = [
