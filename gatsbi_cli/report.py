@@ -1,0 +1,340 @@
+"""The inspection report: ``report.json``, a terminal table and the pictures.
+
+:func:`build_report` gathers the figures from the stage results (any may be missing);
+:func:`render_outdir` re-reads the artifacts of a ``gatsbi run`` folder and renders everything
+again (``gatsbi report OUTDIR``). Flight time estimate: flown length / speed + the take-off climb
+and final descent at the same speed + one hold per photo.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gatsbi_cli.errors import GatsbiError
+from gatsbi_cli.fileio import read_json_artifact, write_json_artifact
+from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, SiteMap
+
+REPORT_KIND = "gatsbi-report"
+REPORT_VERSION = 1
+
+#: File names inside a ``gatsbi run`` output folder.
+ARTIFACTS = {
+    "map": "site.gmap",
+    "plan": "site.gtsp",
+    "tour": "site.tour",
+    "route": "site.route",
+    "mission": "mission.plan",
+    "report": "report.json",
+    "params": "params.json",
+}
+
+
+def polyline_length(points: Any) -> float:
+    """Length in metres of a polyline ``(N, 3)``."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def flight_time_s(
+    flown_m: float, climb_m: float, photos: int, speed: float, hold_s: float
+) -> float:
+    """Estimated flight time: (flown + 2 * climb) / speed + photos * hold."""
+    return (flown_m + 2.0 * max(climb_m, 0.0)) / speed + photos * hold_s
+
+
+def build_report(
+    *,
+    sm: SiteMap | None = None,
+    plan_meta: dict[str, Any] | None = None,
+    route: Any | None = None,
+    tour: dict[str, Any] | None = None,
+    mission: dict[str, Any] | None = None,
+    stages: dict[str, float] | None = None,
+    speed: float = 3.0,
+    hold_s: float = 1.0,
+    coverage: dict[str, Any] | None = None,
+    source: str = "",
+) -> dict[str, Any]:
+    """The report body (JSON-ready). ``route`` is a :class:`gatsbi_cli.mission.RouteData`."""
+    doc: dict[str, Any] = {"source": source}
+    if sm is not None:
+        assert sm.classes is not None
+        occ = sm.occupied
+        doc["map"] = {
+            "res_m": sm.res,
+            "known_voxels": int(len(sm.keys)),
+            "occupied_voxels": int(occ.sum()),
+            "bridge_voxels": int((occ & (sm.classes == CLASS_BRIDGE)).sum()),
+            "inspected_voxels": int((occ & (sm.classes == CLASS_INSPECTED)).sum()),
+            "source": sm.source,
+            "geo_referenced": sm.home is not None,
+        }
+        doc["source"] = doc["source"] or sm.source
+    photographed: set[int] = set()
+    if plan_meta is not None:
+        c = plan_meta.get("counts", {})
+        view = plan_meta.get("view", {})
+        kinds = plan_meta.get("vertices", {}).get("kind", [])
+        doc["plan"] = {
+            "inspect_res_m": view.get("inspect_res") or plan_meta.get("res"),
+            "view_m": [view.get("view_min"), view.get("view_max")],
+            "cone_deg": view.get("cone_deg"),
+            "clearance_m": view.get("clearance"),
+            "bridge_voxels": c.get("bridge_voxels"),
+            "inspection_voxels": c.get("clusters_to_inspect"),
+            "inspectable": c.get("inspectable"),
+            "uninspectable": c.get("uninspectable"),
+            "uninspectable_by_reason": c.get("uninspectable_by_reason", {}),
+            "inspectable_bridge_voxels": c.get("inspectable_voxels"),
+            "viewpoints": sum(1 for k in kinds if k == "view"),
+            "gtsp_vertices": c.get("vertices"),
+            "gtsp_sets": c.get("clusters"),
+        }
+    if tour is not None:
+        doc["tour"] = dict(tour)
+    if route is not None:
+        s = route.summary
+        ph = route.photo_indices
+        flown = s.get("flown_length_m")
+        flown = (
+            float(flown) if isinstance(flown, (int, float)) else polyline_length(route.positions)
+        )
+        if plan_meta is not None:
+            cl = plan_meta.get("vertices", {}).get("cluster", [])
+            for i in ph:
+                v = route.vertex[i]
+                if v is not None and 0 <= v < len(cl):
+                    photographed.add(int(cl[v]))
+        climb = float(
+            route.positions[0, 2]
+            - (route.takeoff_ground[2] if route.takeoff_ground else route.positions[0, 2])
+        )
+        doc["route"] = {
+            "waypoints": len(route.kinds),
+            "photos": len(ph),
+            "tour_length_m": s.get("tour_length_m"),
+            "flown_length_m": round(flown, 3),
+            "legs_planned": s.get("legs_planned"),
+            "legs_replanned": s.get("legs_replanned"),
+            "resolves": s.get("resolves"),
+            "dropped": len(s.get("dropped", []) or []),
+            "min_clearance_m": s.get("min_clearance_m"),
+        }
+        doc["flight"] = {
+            "speed_m_s": speed,
+            "hold_s": hold_s,
+            "photos": len(ph),
+            "climb_m": round(climb, 3),
+            "estimated_time_s": round(flight_time_s(flown, climb, len(ph), speed, hold_s), 1),
+            "rule": "(flown length + 2 x take-off climb) / speed + photos x hold",
+        }
+        if plan_meta is not None and doc["plan"].get("inspectable"):
+            n_insp = int(doc["plan"]["inspectable"])
+            doc["route"]["photographed_inspection_voxels"] = len(photographed)
+            doc["route"]["photographed_fraction"] = (
+                round(len(photographed) / n_insp, 4) if n_insp else None
+            )
+    if mission is not None:
+        doc["mission"] = dict(mission)
+    if coverage is not None:
+        doc["coverage"] = dict(coverage)
+    if stages:
+        doc["stages_s"] = {k: round(float(v), 3) for k, v in stages.items()}
+        doc["total_s"] = round(float(sum(stages.values())), 3)
+    return doc
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.2f}" if abs(v) < 1e5 else f"{v:.4g}"
+    if isinstance(v, dict):
+        return ", ".join(f"{k} {_fmt(x)}" for k, x in v.items()) or "none"
+    if isinstance(v, list):
+        return ":".join(_fmt(x) for x in v)
+    return str(v)
+
+
+def report_table(doc: dict[str, Any]) -> str:
+    """The report as an aligned two-column text table."""
+    rows: list[tuple[str, Any]] = []
+    m, p, r, f, t = (doc.get(k, {}) for k in ("map", "plan", "route", "flight", "tour"))
+    if m:
+        rows += [
+            (
+                "map voxels (known / occupied)",
+                f"{m['known_voxels']} / {m['occupied_voxels']} at {m['res_m']:g} m",
+            ),
+            ("bridge voxels (map)", m["bridge_voxels"]),
+        ]
+        if m.get("inspected_voxels"):
+            rows.append(("already inspected voxels", m["inspected_voxels"]))
+    if p:
+        rows += [
+            (
+                "inspection voxels",
+                f"{_fmt(p['inspection_voxels'])} at {_fmt(p['inspect_res_m'])} m",
+            ),
+            ("  inspectable", p["inspectable"]),
+            (
+                "  uninspectable",
+                f"{_fmt(p['uninspectable'])} ({_fmt(p['uninspectable_by_reason'])})",
+            ),
+            ("viewpoints (candidates)", p["viewpoints"]),
+            ("view distance / cone", f"{_fmt(p['view_m'])} m / {_fmt(p['cone_deg'])} deg"),
+        ]
+    if t:
+        rows.append(
+            (
+                "GTSP tour",
+                f"{_fmt(t.get('length_m'))} m ({_fmt(t.get('mode'))}, {_fmt(t.get('time_s'))} s)",
+            )
+        )
+    if r:
+        rows += [
+            ("photos", r["photos"]),
+            (
+                "photographed inspection voxels",
+                f"{_fmt(r.get('photographed_inspection_voxels'))} ({_fmt(100 * r['photographed_fraction']) if r.get('photographed_fraction') is not None else '-'} %)",
+            ),
+            ("tour / flown length", f"{_fmt(r['tour_length_m'])} / {_fmt(r['flown_length_m'])} m"),
+            (
+                "legs planned / replanned / re-solves",
+                f"{_fmt(r['legs_planned'])} / {_fmt(r['legs_replanned'])} / {_fmt(r['resolves'])}",
+            ),
+            ("dropped viewpoints", r["dropped"]),
+        ]
+    if f:
+        rows.append(
+            (
+                "estimated flight time",
+                f"{f['estimated_time_s'] / 60:.1f} min at {f['speed_m_s']:g} m/s, {f['hold_s']:g} s per photo",
+            )
+        )
+    cov = doc.get("coverage")
+    if cov:
+        rows.append(
+            (
+                "simulated coverage",
+                f"{_fmt(100 * cov['fraction'])} % of {cov['inspectable']} inspectable voxels",
+            )
+        )
+        if cov.get("min_clearance_m") is not None:
+            rows.append(("min leg clearance to truth", f"{_fmt(cov['min_clearance_m'])} m"))
+    mi = doc.get("mission")
+    if mi:
+        rows.append(("mission", f"{mi.get('file')} ({mi.get('items')} items)"))
+    st = doc.get("stages_s")
+    if st:
+        rows.append(("time per stage", ", ".join(f"{k} {v:.1f}s" for k, v in st.items())))
+        rows.append(("total time", f"{doc['total_s']:.1f} s"))
+    width = max((len(k) for k, _ in rows), default=10)
+    return "\n".join(f"{k.ljust(width)}  {_fmt(v)}" for k, v in rows)
+
+
+def write_report(doc: dict[str, Any], outdir: str | os.PathLike[str]) -> Path:
+    path = Path(outdir) / ARTIFACTS["report"]
+    write_json_artifact(path, REPORT_KIND, REPORT_VERSION, doc)
+    return path
+
+
+def render_pictures(
+    outdir: str | os.PathLike[str],
+    sm: SiteMap | None,
+    plan_meta: dict[str, Any] | None,
+    route: Any | None,
+    title: str = "",
+) -> list[Path]:
+    """Top and side views into ``outdir`` (matplotlib imported here)."""
+    from gatsbi_cli.viz.pictures import render, scene_from
+
+    return render(scene_from(sm, plan_meta, route, title=title), outdir)
+
+
+def render_outdir(
+    outdir: str | os.PathLike[str],
+    speed: float | None = None,
+    hold_s: float | None = None,
+    pictures: bool = True,
+) -> dict[str, Any]:
+    """Re-read the artifacts of a ``gatsbi run`` folder, rewrite ``report.json`` and the pictures.
+
+    Stage times, tour and coverage figures are kept from an existing ``report.json``; speed and
+    hold default to the effective parameters in ``params.json``.
+    """
+    from gatsbi_cli.mission.route_io import load_route
+
+    d = Path(outdir)
+    if not d.is_dir():
+        raise GatsbiError(f"{str(outdir)!r} is not a folder; give the -o folder of 'gatsbi run'")
+    found = {k: d / v for k, v in ARTIFACTS.items() if (d / v).is_file()}
+    if not any(k in found for k in ("map", "plan", "route")):
+        raise GatsbiError(
+            f"{str(outdir)!r} holds none of {', '.join(ARTIFACTS[k] for k in ('map', 'plan', 'route'))}; "
+            "is it the output folder of 'gatsbi run'?"
+        )
+    old: dict[str, Any] = {}
+    if "report" in found:
+        old = read_json_artifact(found["report"], REPORT_KIND, REPORT_VERSION)
+    params: dict[str, Any] = {}
+    if "params" in found:
+        try:
+            params = json.loads(found["params"].read_text())
+        except json.JSONDecodeError as exc:
+            raise GatsbiError(f"{str(found['params'])!r} is not valid JSON ({exc.msg})") from None
+    mparams = params.get("mission", {}) if isinstance(params.get("mission"), dict) else {}
+    speed = (
+        speed
+        if speed is not None
+        else float(mparams.get("speed") or old.get("flight", {}).get("speed_m_s") or 3.0)
+    )
+    hold_s = (
+        hold_s
+        if hold_s is not None
+        else float(mparams.get("hold_s", old.get("flight", {}).get("hold_s", 1.0)))
+    )
+    if not (math.isfinite(speed) and speed > 0):
+        raise GatsbiError(f"speed {speed!r} m/s must be > 0")
+    sm = SiteMap.load(found["map"]) if "map" in found else None
+    plan_meta = None
+    if "plan" in found or (d / (ARTIFACTS["plan"] + ".json")).is_file():
+        plan_meta = read_json_artifact(d / (ARTIFACTS["plan"] + ".json"), "gatsbi-plan", 1)
+    route = load_route(found["route"]) if "route" in found else None
+    mission = old.get("mission")
+    if "mission" in found:
+        from gatsbi_cli.mission.reader import read_mission
+
+        mf = read_mission(found["mission"])
+        mission = {
+            "file": ARTIFACTS["mission"],
+            "items": len(mf.items),
+            "home": list(mf.home) if mf.home else None,
+        }
+    doc = build_report(
+        sm=sm,
+        plan_meta=plan_meta,
+        route=route,
+        tour=old.get("tour"),
+        mission=mission,
+        stages=old.get("stages_s"),
+        speed=speed,
+        hold_s=hold_s,
+        coverage=old.get("coverage"),
+        source=str(old.get("source", "")),
+    )
+    if pictures:
+        doc["pictures"] = [
+            p.name
+            for p in render_pictures(
+                d, sm, plan_meta, route, title=Path(doc.get("source") or d.name).name
+            )
+        ]
+    write_report(doc, d)
+    return doc

@@ -1,0 +1,1 @@
+"""Pictures of the report (matplotlib, headless). Import :mod:`gatsbi_cli.viz.pictures` lazily."""
