@@ -14,6 +14,7 @@ the log's own index/summary, and a stream of decoded messages ``(topic, log_time
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -205,10 +206,12 @@ class RosbagsBackend(Backend):
 
 
 def _explain(exc: BaseException) -> str:
-    text = _tidy(" ".join(str(a) for a in exc.args) or str(exc))
-    low = text.lower()
-    if "not indexed" in low or "index" in low and "bag" in low:
-        text += " (truncated or unindexed bag: try `rosbag reindex`)"
+    parts: list[str] = []
+    for a in exc.args or (str(exc),):
+        parts.extend(str(x) for x in a) if isinstance(a, tuple) else parts.append(str(a))
+    text = re.sub(r"\('([^']*)',\)", r"\1", _tidy(" ".join(parts))).rstrip(".")
+    if "missing" not in text.lower():
+        text += " (the file is truncated or corrupt; `rosbag reindex` repairs a ROS1 bag cut off while recording)"
     return text
 
 

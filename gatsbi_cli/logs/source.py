@@ -141,7 +141,13 @@ class LogSource:
                 )
             return cloud_topic
         if not cands:
-            others = ", ".join(f"{t.name} ({t.msgtype})" for t in self.topics.values()) or "none"
+            others = (
+                ", ".join(
+                    f"{t.name} ({t.msgtype}{'' if t.known else ', no message definition'})"
+                    for t in self.topics.values()
+                )
+                or "none"
+            )
             raise LogError(
                 f"no sensor_msgs/PointCloud2 topic in {self._label()!r}; gatsbi needs LiDAR point "
                 f"clouds (topics: {others})"
@@ -301,9 +307,9 @@ class LogSource:
                 ext, how = (
                     (lambda t: np.eye(4)),
                     (
-                        "no TF from the pose's body to the cloud frame: identity extrinsic"
-                        if body is None
-                        else "cloud frame is the body frame"
+                        f"cloud frame {cloud_frame!r} not in TF: identity extrinsic"
+                        if pose_body is None
+                        else "identity extrinsic: the cloud frame is the pose's body"
                     ),
                 )
             else:
@@ -399,6 +405,12 @@ class LogSource:
             stats["invalid_points"] += cloud.raw_points - cloud.xyz.shape[0]
             if cloud.frame_id not in placers:
                 placers[cloud.frame_id] = self._placer(poses, cloud.frame_id, extrinsic)
+                if "not in TF" in placers[cloud.frame_id][2]:
+                    stats["warnings"].append(
+                        f"cloud frame {cloud.frame_id!r} is not in the TF tree "
+                        f"({', '.join(poses.tf.frames)}): scans placed with an identity extrinsic; "
+                        "give an extrinsic if the LiDAR is offset from the body"
+                    )
             map_frame, place, how = placers[cloud.frame_id]
             if stats["map_frame"] is None:
                 stats["map_frame"], stats["placement"] = map_frame, how
@@ -562,6 +574,7 @@ class LogSource:
         warnings: list[str] = []
         topics = []
         offsets: dict[str, float] = {}
+        firsts: dict[str, tuple[float, float]] = {}
         for info in sorted(self.topics.values(), key=lambda t: t.name):
             row: dict[str, Any] = {
                 "name": info.name,
@@ -586,6 +599,7 @@ class LogSource:
                         row["frame_ids"] = [norm_frame(header.frame_id)]
                         if stamp_ns(header):
                             offsets[info.name] = stamp_ns(header) * 1e-9 - log_ns * 1e-9
+                            firsts[info.name] = (stamp_ns(header) * 1e-9, log_ns * 1e-9)
                             row["header_minus_log_s"] = round(offsets[info.name], 3)
                     if info.msgtype == "nav_msgs/msg/Odometry":
                         row["child_frame_id"] = norm_frame(msg.child_frame_id)
@@ -602,8 +616,14 @@ class LogSource:
             topics.append(row)
         bad = {k: v for k, v in offsets.items() if abs(v) > STAMP_DISAGREE_S}
         if bad:
-            worst = max(bad.values(), key=abs)
-            warnings.append(_disagree(worst) + f" (topics: {', '.join(sorted(bad))})")
+            warnings.append(
+                "header stamps and log times disagree: "
+                + "; ".join(
+                    f"{k} header {iso(firsts[k][0])} vs log {iso(firsts[k][1])} ({v:+.1f} s)"
+                    for k, v in sorted(bad.items())
+                )
+                + "; clouds and poses are matched on header stamps"
+            )
         tf = self._tf_sample()
         warnings += tf.warnings
         choice: dict[str, Any] = {}
