@@ -1,0 +1,256 @@
+"""Sparse OctoMap-style occupancy grid: log-odds voxels in 16^3 blocks, compiled ray traversal.
+
+:class:`OccupancyGrid` follows OctoMap's sensor model and ``insertPointCloud`` semantics
+exactly (see ``../shared/formats/README.md``): per scan the origin voxel and the voxels along
+each ray are updated with the miss log-odds, the end voxels with the hit log-odds, each voxel
+at most once per scan, occupied winning over free; a point beyond ``max_range`` clears only up
+to ``max_range`` and marks nothing occupied; a point whose end voxel is the origin voxel marks
+nothing free. ``min_range`` (not an OctoMap option) drops points closer than it entirely.
+
+Voxels never observed are unknown and hold NaN inside allocated blocks; blocks never touched
+are not allocated at all, so a 500 m x 500 m x 100 m site at 0.2 m costs only what was seen.
+The numba kernels (``gatsbi_cli.grid._kernels``) are imported on first use.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import MapError
+
+BLOCK = 16
+BLOCK_VOXELS = BLOCK**3
+TREE_MAX = 32768
+
+
+def logodds(p: float) -> float:
+    """OctoMap's ``logodds(p)``: ``(float) log(p / (1 - p))``, returned as a Python float."""
+    return float(np.float32(math.log(p / (1.0 - p))))
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """OctoMap's occupancy sensor model (probabilities; log-odds derived as float32)."""
+
+    prob_hit: float = 0.7
+    prob_miss: float = 0.4
+    clamp_min: float = 0.1192
+    clamp_max: float = 0.971
+    threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        checks = [
+            (0.5 < self.prob_hit < 1.0, "prob_hit", self.prob_hit, "in (0.5, 1), e.g. 0.7"),
+            (0.0 < self.prob_miss < 0.5, "prob_miss", self.prob_miss, "in (0, 0.5), e.g. 0.4"),
+            (0.0 < self.clamp_min < 1.0, "clamp_min", self.clamp_min, "in (0, 1), e.g. 0.1192"),
+            (0.0 < self.clamp_max < 1.0, "clamp_max", self.clamp_max, "in (0, 1), e.g. 0.971"),
+            (0.0 < self.threshold < 1.0, "threshold", self.threshold, "in (0, 1), e.g. 0.5"),
+        ]
+        for ok, name, value, hint in checks:
+            if not (isinstance(value, (int, float)) and ok):
+                raise MapError(f"sensor model {name} {value!r} must be {hint}")
+        if not (self.clamp_min < self.threshold < self.clamp_max):
+            raise MapError(
+                f"clamping {self.clamp_min!r}..{self.clamp_max!r} must enclose the occupancy "
+                f"threshold {self.threshold!r} (e.g. 0.1192 < 0.5 < 0.971)"
+            )
+
+    @property
+    def hit_log(self) -> float:
+        return logodds(self.prob_hit)
+
+    @property
+    def miss_log(self) -> float:
+        return logodds(self.prob_miss)
+
+    @property
+    def clamp_min_log(self) -> float:
+        return logodds(self.clamp_min)
+
+    @property
+    def clamp_max_log(self) -> float:
+        return logodds(self.clamp_max)
+
+    @property
+    def threshold_log(self) -> float:
+        return logodds(self.threshold)
+
+    def to_json(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def _kernels() -> ModuleType:
+    from gatsbi_cli.grid import _kernels
+
+    return _kernels
+
+
+class OccupancyGrid:
+    """Sparse log-odds grid at resolution ``res`` (metres) with OctoMap's ray semantics.
+
+    ``max_range`` ``None`` means unlimited (OctoMap's ``maxrange = -1``).
+    """
+
+    def __init__(
+        self,
+        res: float,
+        sensor: SensorModel | None = None,
+        max_range: float | None = None,
+        min_range: float = 0.0,
+        initial_blocks: int = 64,
+    ) -> None:
+        if not (isinstance(res, (int, float)) and math.isfinite(res) and res > 0):
+            raise MapError(f"resolution {res!r} must be a positive number of metres, e.g. 0.5")
+        if not (math.isfinite(min_range) and min_range >= 0):
+            raise MapError(f"min range {min_range!r} must be >= 0 metres")
+        if max_range is not None and not (math.isfinite(max_range) and max_range > min_range):
+            raise MapError(
+                f"max range {max_range!r} must be greater than the min range {min_range!r}"
+            )
+        self.res = float(res)
+        self.sensor = sensor or SensorModel()
+        self.max_range = None if max_range is None else float(max_range)
+        self.min_range = float(min_range)
+        self.scans = 0
+        # endpoints marked occupied, rays traced, rays clipped at max range, points below min range
+        self.counts = np.zeros(4, dtype=np.int64)
+        cap = max(1, int(initial_blocks))
+        self._lo = np.empty((cap, BLOCK_VOXELS), dtype=np.float32)
+        self._bits = np.empty((cap, 64), dtype=np.int64)
+        self._tags = np.empty(cap, dtype=np.int64)
+        self._bkeys = np.empty(cap, dtype=np.int64)
+        self._htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
+        self._nb = np.zeros(1, dtype=np.int64)
+        s = self.sensor
+        self._hit = np.float32(s.hit_log)
+        self._miss = np.float32(s.miss_log)
+        self._cmin = np.float32(s.clamp_min_log)
+        self._cmax = np.float32(s.clamp_max_log)
+
+    # -- insertion --------------------------------------------------------------------------
+    def insert_scan(
+        self, points: NDArray[np.floating[Any]], origin: NDArray[np.floating[Any]]
+    ) -> None:
+        """Integrate one scan: world-frame ``points (N, 3)`` seen from ``origin (3,)``.
+
+        Points and origin are rounded to float32 as OctoMap does; non-finite points are ignored.
+        """
+        pts = np.asarray(points)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise MapError(f"scan points must have shape (N, 3), got {pts.shape!r}")
+        o = np.asarray(origin, dtype=np.float64).reshape(-1)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise MapError(f"scan origin {o.tolist()!r} must be 3 finite numbers")
+        pts32 = pts.astype(np.float32)
+        finite = np.isfinite(pts32).all(axis=1)
+        if not finite.all():
+            pts32 = pts32[finite]
+        pts32 = np.ascontiguousarray(pts32)
+        o32 = o.astype(np.float32)
+        k = _kernels()
+        self.scans += 1
+        resume = np.zeros(3, dtype=np.int64)
+        maxrange = -1.0 if self.max_range is None else self.max_range
+        while True:
+            status = k.integrate_scan(
+                pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
+                self._cmax, self.scans, resume, self._htab, self._bkeys, self._lo, self._bits,
+                self._tags, self._nb, self.counts,
+            )  # fmt: skip
+            if status == k.DONE:
+                return
+            self._grow(int(resume[2]))
+
+    def _grow(self, need: int) -> None:
+        """Make room for ``need`` more blocks (capacity x1.5 at least) and a larger hash table."""
+        nb = int(self._nb[0])
+        cap = len(self._lo)
+        if nb + need > cap:
+            new_cap = max(int(cap * 1.5), nb + need + 64)
+            self._lo = _grown(self._lo, new_cap, nb)
+            self._bits = _grown(self._bits, new_cap, nb)
+            self._tags = _grown(self._tags, new_cap, nb)
+            self._bkeys = _grown(self._bkeys, new_cap, nb)
+        cap = len(self._lo)
+        if 2 * cap > len(self._htab):
+            self._htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
+            _kernels().rehash(self._htab, self._bkeys, nb)
+
+    # -- queries --------------------------------------------------------------------------
+    @property
+    def n_blocks(self) -> int:
+        return int(self._nb[0])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of map memory in use (allocated blocks, their tags, the hash table)."""
+        nb = self.n_blocks
+        per_block = BLOCK_VOXELS * 4 + 64 * 8 + 8 + 8
+        return nb * per_block + self._htab.nbytes
+
+    @property
+    def reserved_bytes(self) -> int:
+        """Bytes reserved for blocks and hash (capacity, touched or not)."""
+        return (
+            self._lo.nbytes
+            + self._bits.nbytes
+            + self._tags.nbytes
+            + self._bkeys.nbytes
+            + self._htab.nbytes
+        )
+
+    def to_arrays(self) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
+        """Known voxels: signed keys ``(K, 3) int32`` (OctoMap key - 32768) sorted by (x, y, z),
+        and log-odds ``(K,) float32``."""
+        nb = self.n_blocks
+        lo = self._lo[:nb]
+        bi, li = np.nonzero(~np.isnan(lo))
+        bk = self._bkeys[:nb][bi]
+        keys = np.empty((len(bi), 3), dtype=np.int32)
+        keys[:, 0] = (bk & 0xFFF) * BLOCK + (li & 15) - TREE_MAX
+        keys[:, 1] = ((bk >> 12) & 0xFFF) * BLOCK + ((li >> 4) & 15) - TREE_MAX
+        keys[:, 2] = (bk >> 24) * BLOCK + (li >> 8) - TREE_MAX
+        vals = lo[bi, li]
+        order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))
+        return np.ascontiguousarray(keys[order]), np.ascontiguousarray(vals[order])
+
+    def logodds_at_keys(self, keys: NDArray[np.integer[Any]]) -> NDArray[np.float32]:
+        """Log-odds ``(N,) float32`` of signed keys ``(N, 3)``; NaN where unknown."""
+        k = np.ascontiguousarray(np.asarray(keys, dtype=np.int64).reshape(-1, 3) + TREE_MAX)
+        out = np.empty(len(k), dtype=np.float32)
+        _kernels().lookup(k, self._htab, self._bkeys, self._lo, out)
+        return out
+
+    def logodds_at(self, points: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+        """Log-odds ``(N,) float32`` of the voxels holding map-frame points; NaN where unknown."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        return self.logodds_at_keys(np.floor(p * (1.0 / self.res)).astype(np.int64))
+
+    def stats(self) -> dict[str, int]:
+        keys, vals = self.to_arrays()
+        occ = int((vals >= np.float32(self.sensor.threshold_log)).sum())
+        return {
+            "scans": self.scans,
+            "known": len(vals),
+            "occupied": occ,
+            "free": len(vals) - occ,
+            "blocks": self.n_blocks,
+            "map_bytes": self.nbytes,
+        }
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(4, (int(n) - 1).bit_length())
+
+
+def _grown(a: NDArray[Any], cap: int, used: int) -> NDArray[Any]:
+    """A larger uninitialised array holding the first ``used`` rows of ``a`` (only those are copied)."""
+    out = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
+    out[:used] = a[:used]
+    return out
