@@ -285,17 +285,28 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
     t_of = hit - face_start[f_of] + tab_start[face_dir[f_of]]
     vp = bidx[face_b[f_of]] + tab_off[t_of]
     cl = face_cluster[f_of]
-    lin = np.ravel_multi_index((vp[:, 0], vp[:, 1], vp[:, 2]), dv.shape)
-    ang = tab_angle[t_of]
-    dist = tab_dist[t_of]
-    # best face per (cluster, viewpoint voxel): smallest angle, then distance
-    order = np.lexsort((dist, ang, lin, cl))
-    cl_s, lin_s = cl[order], lin[order]
+    lin = np.ravel_multi_index((vp[:, 0], vp[:, 1], vp[:, 2]), dv.shape).astype(np.int64)
+    # view quality rank of every table row: smallest angle off the normal, then distance
+    qrank = np.empty(len(tab_off), dtype=np.int64)
+    qrank[np.lexsort((tab_dist, tab_angle))] = np.arange(len(tab_off))
+    q = qrank[t_of]
+    nq = max(len(tab_off), 1)
+    nvox = int(np.prod(dv.shape))
+    # best face per (cluster, viewpoint voxel): one int64 sort key, keep the first of each pair
+    pair = cl * nvox + lin
+    if float(n_clusters + 1) * nq * nvox < 2.0**62:
+        order = np.argsort(pair * nq + q, kind="stable")
+    else:  # keys would overflow int64
+        order = np.lexsort((q, pair))
+    pair_s = pair[order]
     first = np.ones(len(order), dtype=bool)
-    first[1:] = (cl_s[1:] != cl_s[:-1]) | (lin_s[1:] != lin_s[:-1])
+    first[1:] = pair_s[1:] != pair_s[:-1]
     sel = order[first]
-    # inside each cluster, best view first, so thinning starts from it
-    sel = sel[np.lexsort((lin[sel], dist[sel], ang[sel], cl[sel]))]
+    # inside each cluster, best view first (then voxel index), so thinning starts from it
+    if float(n_clusters + 1) * nq * nvox < 2.0**62:
+        sel = sel[np.argsort((cl[sel] * nq + q[sel]) * nvox + lin[sel], kind="stable")]
+    else:
+        sel = sel[np.lexsort((lin[sel], q[sel], cl[sel]))]
     found = len(sel)
     has = np.zeros(n_clusters, dtype=bool)
     has[cl[sel]] = True
