@@ -1,0 +1,637 @@
+"""Route stage: collision-free legs for a GTSP tour, with lazy evaluation of edge costs.
+
+Walk the tour; every leg is first tried as a straight line (sampled every quarter voxel, exact
+clearance), and only when that is blocked planned with RRT-Connect on the safe grid. A planned
+leg longer than ``dd`` times its straight line gets its real length (centimetres) as the edge
+cost; a leg without a path is forbidden; then the GTSP is re-solved warm from the current
+tour. This repeats until every leg of the tour is planned (cached by vertex pair) or the
+iteration cap is reached. Viewpoints that cannot be reached from the take-off are dropped
+before that (their cluster is served by another vertex, or removed when it has none).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import RouteError, UsageError
+from gatsbi_cli.fileio import read_json_artifact, write_json_artifact
+from gatsbi_cli.sitemap import SiteMap
+
+if TYPE_CHECKING:
+    from gatsbi_cli.gtsp import GtspInstance
+    from gatsbi_cli.motion.grid import SafeGrid
+    from gatsbi_cli.motion.safety import ObstacleField
+
+ROUTE_KIND = "gatsbi-route"
+ROUTE_VERSION = 1
+WAYPOINT_KINDS = ("takeoff", "photo", "path", "land")
+
+
+class PlanLike(Protocol):
+    """What the route stage needs of a plan: the instance and the sidecar body."""
+
+    instance: GtspInstance
+    meta: dict[str, Any]
+
+
+@dataclass
+class RouteConfig:
+    """Options of ``gatsbi route`` (lengths in metres, times in seconds).
+
+    dd: discrepancy ratio; a leg whose planned length exceeds ``dd`` x straight line updates
+    the GTSP edge cost and triggers a re-solve. clearance: None = the plan's clearance, else one
+    voxel. planner_time: RRT-Connect time per leg (a failed leg is retried once with 4x).
+    seed: OMPL and solver seed. unknown_is_obstacle: unknown voxels count as obstacles.
+    max_iterations: cap on re-solves of the lazy loop. min_alt/max_alt: heights above the
+    altitude reference as in the plan (None = the plan's). solve_mode/solve_time: re-solve
+    options of :func:`gatsbi_cli.gtsp.solve`. margin: how far beyond the plan's vertices legs
+    may go.
+    """
+
+    dd: float = 1.25
+    clearance: float | None = None
+    planner_time: float = 0.5
+    seed: int = 1
+    unknown_is_obstacle: bool = True
+    max_iterations: int = 20
+    min_alt: float | None = None
+    max_alt: float | None = None
+    solve_mode: str = "fast"
+    solve_time: float | None = None
+    margin: float = 10.0
+
+    def __post_init__(self) -> None:
+        self.check()
+
+    def check(self) -> None:
+        """Raise :class:`UsageError` on a bad value."""
+        if not (isinstance(self.dd, (int, float)) and math.isfinite(self.dd) and self.dd >= 1.0):
+            raise UsageError(f"--dd {self.dd!r} must be a ratio >= 1 (the paper uses 1.25)")
+        if self.clearance is not None and not (
+            math.isfinite(self.clearance) and self.clearance >= 0
+        ):
+            raise UsageError(f"--clearance {self.clearance!r} must be a distance >= 0 metres")
+        if not (math.isfinite(self.planner_time) and self.planner_time > 0):
+            raise UsageError(f"--planner-time {self.planner_time!r} must be > 0 seconds, e.g. 0.5")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise UsageError(f"--seed {self.seed!r} must be an integer >= 0")
+        if not isinstance(self.max_iterations, int) or self.max_iterations < 0:
+            raise UsageError(f"max_iterations {self.max_iterations!r} must be an integer >= 0")
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise UsageError(f"margin {self.margin!r} must be >= 0 metres")
+        for name in ("min_alt", "max_alt"):
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise UsageError(f"--{name.replace('_', '-')} {v!r} must be a finite number")
+        if self.min_alt is not None and self.max_alt is not None and self.min_alt >= self.max_alt:
+            raise UsageError(f"--min-alt {self.min_alt!r} must be below --max-alt {self.max_alt!r}")
+
+
+@dataclass
+class Route:
+    """An ordered flight: ``waypoints`` (dicts, see the module contract) and a ``summary``."""
+
+    frame: str
+    home: dict[str, Any] | None
+    params: dict[str, Any]
+    waypoints: list[dict[str, Any]]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def positions(self) -> NDArray[np.float64]:
+        """Waypoint positions ``(W, 3)``."""
+        return np.array([w["position"] for w in self.waypoints], dtype=np.float64).reshape(-1, 3)
+
+    def photos(self) -> list[dict[str, Any]]:
+        return [w for w in self.waypoints if w["kind"] == "photo"]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "frame": self.frame,
+            "home": self.home,
+            "params": self.params,
+            "waypoints": self.waypoints,
+            "summary": self.summary,
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write the route as a JSON artifact (kind ``gatsbi-route`` version 1), atomically."""
+        write_json_artifact(path, ROUTE_KIND, ROUTE_VERSION, self.to_json())
+
+    @classmethod
+    def load(cls, path: str | Path) -> Route:
+        """Read a route file, checking kind, version and every waypoint."""
+        doc = read_json_artifact(path, ROUTE_KIND, ROUTE_VERSION, error=RouteError)
+        wps = doc.get("waypoints")
+        if not isinstance(wps, list) or not wps:
+            raise RouteError(f"{str(path)!r}: route has no waypoints; make it with 'gatsbi route'")
+        out: list[dict[str, Any]] = []
+        for n, w in enumerate(wps):
+            try:
+                pos = [float(v) for v in w["position"]]
+                kind = str(w["kind"])
+            except (KeyError, TypeError, ValueError):
+                raise RouteError(
+                    f"{str(path)!r}: waypoint {n} {w!r} lacks a position or kind"
+                ) from None
+            if (
+                len(pos) != 3
+                or not all(math.isfinite(v) for v in pos)
+                or kind not in WAYPOINT_KINDS
+            ):
+                raise RouteError(
+                    f"{str(path)!r}: waypoint {n} has position {pos!r} / kind {kind!r}; need x,y,z and "
+                    f"one of {', '.join(WAYPOINT_KINDS)}"
+                )
+            out.append(
+                {
+                    "position": pos,
+                    "kind": kind,
+                    "yaw": None if w.get("yaw") is None else float(w["yaw"]),
+                    "pitch": None if w.get("pitch") is None else float(w["pitch"]),
+                    "vertex": None if w.get("vertex") is None else int(w["vertex"]),
+                    "target": None if w.get("target") is None else [float(v) for v in w["target"]],
+                }
+            )
+        home = doc.get("home")
+        return cls(
+            frame=str(doc.get("frame", "map")),
+            home=home if isinstance(home, dict) else None,
+            params=dict(doc.get("params") or {}),
+            waypoints=out,
+            summary=dict(doc.get("summary") or {}),
+        )
+
+
+@dataclass
+class _Leg:
+    points: NDArray[np.float64] | None  # (P, 3) from the smaller vertex id to the larger
+    length: float
+    straight: float
+    how: str  # "straight" | "rrt" | "none"
+    time_s: float = 0.0
+    reason: str = ""
+
+
+def _fmt(p: Any) -> str:
+    return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ")"
+
+
+def _alt_reference(sm: SiteMap, meta: dict[str, Any]) -> float:
+    """Map-frame z the plan's altitude limits are measured from (home p_map z, else take-off)."""
+    view = meta.get("view") or {}
+    if view.get("alt_reference_z") is not None:
+        return float(view["alt_reference_z"])
+    home = meta.get("home")
+    if isinstance(home, dict) and home.get("p_map") is not None:
+        return float(home["p_map"][2])
+    if sm.home is not None:
+        return float(sm.home.p_map[2])
+    ground = meta.get("takeoff_ground")
+    if ground is not None:
+        return float(ground[2])
+    if sm.takeoff is not None:
+        return float(sm.takeoff[2])
+    return 0.0
+
+
+def _column(meta: dict[str, Any], name: str, n: int) -> list[Any]:
+    cols = meta.get("vertices") or {}
+    col = cols.get(name)
+    if col is None:
+        return [None] * n
+    if len(col) != n:
+        raise RouteError(
+            f"plan sidecar column vertices.{name} has {len(col)} entries for {n} vertices"
+        )
+    return list(col)
+
+
+def _subinstance(
+    inst: GtspInstance, keep: NDArray[np.int64]
+) -> tuple[GtspInstance, NDArray[np.int64]]:
+    """The instance restricted to vertices ``keep`` (sorted); also old -> new id map (-1 = gone)."""
+    from gatsbi_cli.gtsp import GtspInstance
+
+    old2new = np.full(inst.n, -1, dtype=np.int64)
+    old2new[keep] = np.arange(len(keep))
+    sets = [old2new[s][old2new[s] >= 0] for s in inst.sets]
+    sets = [s for s in sets if len(s)]
+    matrix = inst.matrix[np.ix_(keep, keep)] if inst.matrix is not None else None
+    coords = inst.coords[keep] if inst.coords is not None else None
+    ov = {
+        (int(old2new[a]), int(old2new[b])): c
+        for (a, b), c in inst.overrides.items()
+        if old2new[a] >= 0 and old2new[b] >= 0
+    }
+    sub = GtspInstance(
+        name=inst.name,
+        n=len(keep),
+        sets=sets,
+        weight_type=inst.weight_type,
+        matrix=matrix,
+        coords=coords,
+        comment=inst.comment,
+        symmetric=inst.symmetric,
+        overrides=ov,
+    )
+    return sub, old2new
+
+
+def _rotate(tour: list[int], start: int) -> list[int]:
+    if start not in tour:
+        raise RouteError(f"the tour does not visit the start vertex {start + 1} (1-based)")
+    i = tour.index(start)
+    return tour[i:] + tour[:i]
+
+
+def _cyc_legs(tour: list[int]) -> list[tuple[int, int]]:
+    return [(tour[i], tour[(i + 1) % len(tour)]) for i in range(len(tour))]
+
+
+def route_tour(
+    sm: SiteMap,
+    plan: PlanLike,
+    tour: list[int],
+    cfg: RouteConfig | None = None,
+    progress: Any = None,
+) -> Route:
+    """Turn ``tour`` (0-based vertices of ``plan.instance``, one per set) into a checked route.
+
+    ``progress``: optional callable ``(message: str) -> None`` for stage notes.
+    Raises :class:`RouteError` when the take-off is not in free space, nothing is reachable, or
+    the finished route fails the independent safety check.
+    """
+    from gatsbi_cli.gtsp import solve
+    from gatsbi_cli.motion import planner
+    from gatsbi_cli.motion.grid import build_safe_grid
+    from gatsbi_cli.motion.safety import (
+        TOLERANCE,
+        ObstacleField,
+        check_route,
+        in_box,
+        sample_polyline,
+    )
+
+    cfg = cfg or RouteConfig()
+    t_start = time.perf_counter()
+    say = progress or (lambda _m: None)
+    inst = plan.instance
+    meta = plan.meta
+    n = inst.n
+    pos_col = _column(meta, "position", n)
+    if any(p is None for p in pos_col):
+        raise RouteError(
+            "the plan sidecar has no vertices.position; re-run 'gatsbi plan' (the route needs it)"
+        )
+    pos = np.asarray(pos_col, dtype=np.float64).reshape(n, 3)
+    yaw = _column(meta, "yaw", n)
+    pitch = _column(meta, "pitch", n)
+    target = _column(meta, "target", n)
+    start = int(meta.get("start_vertex", 0))
+    if not 0 <= start < n:
+        raise RouteError(f"plan start_vertex {start!r} is outside 0..{n - 1}")
+    view = meta.get("view") or {}
+    clearance = (
+        float(cfg.clearance)
+        if cfg.clearance is not None
+        else float(view["clearance"])
+        if view.get("clearance") is not None
+        else float(sm.res)
+    )
+    ref = _alt_reference(sm, meta)
+    min_alt = cfg.min_alt if cfg.min_alt is not None else view.get("min_alt")
+    max_alt = cfg.max_alt if cfg.max_alt is not None else view.get("max_alt")
+    z_lo = None if min_alt is None else ref + float(min_alt)
+    z_hi = None if max_alt is None else ref + float(max_alt)
+    keep_out = [(tuple(b[0]), tuple(b[1])) for b in (view.get("keep_out") or [])]
+    tour0 = _rotate(inst.check_tour(tour), start)
+    set_of = inst.set_of
+
+    # ---- fields: exact obstacle distances and the planner's safe grid -----------------------
+    t_grid = time.perf_counter()
+    kl, kh = sm.bounds_keys()
+    map_lo = (kl - 1) * sm.res
+    map_hi = (kh + 2) * sm.res
+    lo = np.maximum(pos.min(axis=0) - cfg.margin, map_lo)
+    hi = np.minimum(pos.max(axis=0) + cfg.margin, map_hi)
+    lo = np.minimum(lo, pos.min(axis=0))
+    hi = np.maximum(hi, pos.max(axis=0))
+    fld: ObstacleField = ObstacleField.from_map(
+        sm, lo, hi, clearance + sm.res, cfg.unknown_is_obstacle
+    )
+    grid: SafeGrid = build_safe_grid(
+        sm, lo, hi, clearance, cfg.unknown_is_obstacle, (z_lo, z_hi), keep_out
+    )
+    grid_s = time.perf_counter() - t_grid
+    say(
+        f"safe grid {grid.shape[0]}x{grid.shape[1]}x{grid.shape[2]} nodes at {grid.h:g} m "
+        f"(clearance {clearance:g} m) in {grid_s:.2f} s"
+    )
+
+    # ---- which vertices can be reached from the take-off -------------------------------------
+    dvert = fld.clearance(pos, need=clearance)
+    inb = grid.in_bounds(pos)
+    reasons: dict[int, str] = {}
+    reach = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        if not inb[v]:
+            reasons[v] = (
+                f"outside the flyable box (altitude limits z {z_lo}..{z_hi} m in the map frame, or "
+                f"beyond the map)"
+            )
+        elif any(in_box(pos[v : v + 1], b0, b1)[0] for b0, b1 in keep_out):
+            reasons[v] = "inside a keep-out box"
+        elif dvert[v] < clearance - TOLERANCE:
+            reasons[v] = (
+                "inside an obstacle or unknown voxel"
+                if dvert[v] <= 0
+                else f"only {dvert[v]:.2f} m from an obstacle voxel (clearance {clearance:g} m)"
+            )
+    if start in reasons:
+        raise RouteError(
+            f"the take-off (start vertex {start + 1}) at {_fmt(pos[start])} is {reasons[start]}; "
+            "choose another --start for 'gatsbi plan' or a smaller --clearance"
+        )
+    labels = [grid.labels_near(pos[v]) if v not in reasons else set() for v in range(n)]
+    start_labels = labels[start]
+    if not start_labels:
+        raise RouteError(
+            f"the take-off (start vertex {start + 1}) at {_fmt(pos[start])} has no free space with "
+            f"{clearance:g} m clearance around it; choose another --start or a smaller --clearance"
+        )
+    for v in range(n):
+        if v in reasons:
+            continue
+        if labels[v] & start_labels:
+            reach[v] = True
+        else:
+            reasons[v] = (
+                "sealed off: no collision-free connection to the take-off (enclosed by obstacles"
+                + (" or unknown space)" if cfg.unknown_is_obstacle else ")")
+            )
+
+    # ---- lazy evaluation ---------------------------------------------------------------------
+    legs: dict[tuple[int, int], _Leg] = {}
+    overrides: dict[tuple[int, int], int | None] = {}
+    stats = {"straight": 0, "rrt": 0, "none": 0, "over_dd": 0, "validity_calls": 0}
+    plan_s = 0.0
+    solve_s = 0.0
+    resolves = 0
+    capped = False
+    step = sm.res / 4.0
+
+    def evaluate(u: int, v: int) -> _Leg:
+        nonlocal plan_s
+        t0 = time.perf_counter()
+        i, j = (u, v) if u < v else (v, u)
+        a, b = pos[i], pos[j]
+        straight = float(np.linalg.norm(b - a))
+        samples, _ = sample_polyline(np.stack([a, b]), step)
+        inner = samples[1:-1]
+        ok_line = (
+            bool(np.all(grid.in_bounds(inner)))
+            and not any(np.any(in_box(inner, b0, b1, sm.res / 8.0)) for b0, b1 in keep_out)
+            and bool(
+                np.all(fld.clearance(inner, need=grid.threshold) >= grid.threshold - TOLERANCE)
+            )
+        )
+        if ok_line:
+            stats["straight"] += 1
+            leg = _Leg(np.stack([a, b]), straight, straight, "straight")
+        elif not (labels[i] & labels[j]):
+            stats["none"] += 1
+            leg = _Leg(None, math.inf, straight, "none", reason="different free-space components")
+        else:
+            leg = _Leg(None, math.inf, straight, "none", reason="RRT-Connect found no path")
+            for factor in (1.0, 4.0):
+                res = planner.plan_leg(
+                    grid, a, b, cfg.planner_time * factor, planner.leg_seed(cfg.seed, i, j)
+                )
+                stats["validity_calls"] += res.validity_calls
+                if res.points is None:
+                    continue
+                chk, _ = sample_polyline(res.points, step)
+                if np.all(fld.clearance(chk, need=clearance) >= clearance - TOLERANCE):
+                    leg = _Leg(res.points, res.length, straight, "rrt")
+                    break
+                leg.reason = "RRT-Connect path failed the exact clearance check"
+            stats["rrt" if leg.points is not None else "none"] += 1
+        leg.time_s = time.perf_counter() - t0
+        plan_s += leg.time_s
+        return leg
+
+    def resolve(
+        cur_tour: list[int],
+        sub: GtspInstance,
+        old2new: NDArray[np.int64],
+        new2old: NDArray[np.int64],
+    ) -> list[int]:
+        nonlocal solve_s, resolves
+        ov = {
+            (int(old2new[a]), int(old2new[b])): c
+            for (a, b), c in overrides.items()
+            if old2new[a] >= 0 and old2new[b] >= 0
+        }
+        t0 = time.perf_counter()
+        res = solve(
+            sub.with_overrides(ov) if ov else sub,
+            mode=cfg.solve_mode,
+            time_limit=cfg.solve_time,
+            seed=cfg.seed if cfg.seed > 0 else 1,
+            init_tour=[int(old2new[v]) for v in cur_tour],
+        )
+        solve_s += time.perf_counter() - t0
+        resolves += 1
+        return _rotate([int(new2old[v]) for v in res.tour], start)
+
+    dropped: list[dict[str, Any]] = []
+    tour = list(tour0)
+    while True:
+        keep = np.flatnonzero(reach)
+        sub, old2new = _subinstance(inst, keep)
+        new2old = keep
+        # repair the tour: unreachable vertices are replaced within their cluster, or dropped
+        repaired: list[int] = []
+        changed = False
+        for v in tour:
+            if reach[v]:
+                repaired.append(v)
+                continue
+            changed = True
+            members = inst.sets[int(set_of[v])]
+            alive = members[reach[members]]
+            if len(alive):
+                w = int(alive[np.argmin(np.linalg.norm(pos[alive] - pos[v], axis=1))])
+                repaired.append(w)
+                what = f"cluster {int(set_of[v]) + 1} is served by vertex {w + 1} instead"
+            else:
+                what = f"cluster {int(set_of[v]) + 1} removed: none of its {len(members)} viewpoints is reachable"
+            dropped.append(
+                {
+                    "vertex": int(v),
+                    "position": [float(x) for x in pos[v]],
+                    "reason": f"{reasons.get(v, 'unreachable')}; {what}",
+                }
+            )
+            say(f"dropped viewpoint {v + 1} at {_fmt(pos[v])}: {dropped[-1]['reason']}")
+        tour = repaired
+        if sub.m < 2:
+            raise RouteError(
+                "no viewpoint can be reached from the take-off with "
+                f"{clearance:g} m clearance ({len(dropped)} dropped: {dropped[0]['reason'] if dropped else ''})"
+            )
+
+        if changed:
+            tour = resolve(tour, sub, old2new, new2old)
+        while True:
+            updated = False
+            for u, v in _cyc_legs(tour):
+                key = (min(u, v), max(u, v))
+                if key in legs:
+                    continue
+                leg = legs[key] = evaluate(u, v)
+                if leg.points is None:
+                    overrides[key] = None
+                    updated = True
+                elif leg.length > cfg.dd * leg.straight + 1e-9:
+                    overrides[key] = int(round(leg.length * 100.0))
+                    stats["over_dd"] += 1
+                    updated = True
+            if not updated:
+                break
+            if resolves >= cfg.max_iterations:
+                capped = True
+                break
+            tour = resolve(tour, sub, old2new, new2old)
+        failed = [(u, v) for u, v in _cyc_legs(tour) if legs[(min(u, v), max(u, v))].points is None]
+        if not failed:
+            break
+        # a leg the planner could not fly stays in the tour: give up on one of its viewpoints
+        fails: dict[int, int] = {}
+        for key, leg in legs.items():
+            if leg.points is None:
+                for w in key:
+                    fails[w] = fails.get(w, 0) + 1
+        u, v = failed[0]
+        cands = [w for w in (u, v) if w != start]
+        w = max(cands, key=lambda x: (fails.get(x, 0), x))
+        reach[w] = False
+        reasons[w] = (
+            f"no collision-free leg found to it ({legs[(min(u, v), max(u, v))].reason}, "
+            f"{cfg.planner_time:g} s and {4 * cfg.planner_time:g} s tries); raise --planner-time"
+        )
+
+    # ---- waypoints -----------------------------------------------------------------------------
+    def photo(v: int) -> dict[str, Any]:
+        return {
+            "position": [float(x) for x in pos[v]],
+            "kind": "photo",
+            "yaw": None if yaw[v] is None else float(yaw[v]),
+            "pitch": None if pitch[v] is None else float(pitch[v]),
+            "vertex": int(v),
+            "target": None if target[v] is None else [float(x) for x in target[v]],
+        }
+
+    def plain(p: NDArray[np.float64], kind: str, vertex: int | None = None) -> dict[str, Any]:
+        return {
+            "position": [float(x) for x in p],
+            "kind": kind,
+            "yaw": None,
+            "pitch": None,
+            "vertex": vertex,
+            "target": None,
+        }
+
+    used = {(min(u, v), max(u, v)) for u, v in _cyc_legs(tour)}
+    wps = [plain(pos[start], "takeoff", start)]
+    detours = 0
+    for u, v in _cyc_legs(tour):
+        leg = legs[(min(u, v), max(u, v))]
+        assert leg.points is not None
+        pts = leg.points if u < v else leg.points[::-1]
+        detours += leg.how == "rrt"
+        for p in pts[1:-1]:
+            wps.append(plain(p, "path"))
+        wps.append(plain(pos[start], "land", start) if v == start else photo(v))
+    straight_len = float(sum(np.linalg.norm(pos[v] - pos[u]) for u, v in _cyc_legs(tour)))
+    input_len = float(sum(np.linalg.norm(pos[v] - pos[u]) for u, v in _cyc_legs(tour0)))
+    wpos = np.array([w["position"] for w in wps])
+    flown = float(np.linalg.norm(np.diff(wpos, axis=0), axis=1).sum())
+    home = meta.get("home")
+    if home is None and sm.home is not None:
+        home = sm.home.to_json()
+    route = Route(
+        frame=str(meta.get("frame", sm.frame)),
+        home=home,
+        params={
+            "dd": cfg.dd,
+            "clearance": clearance,
+            "planner": "RRTConnect",
+            "ompl": planner.ompl_version(),
+            "planner_time": cfg.planner_time,
+            "seed": cfg.seed,
+            "unknown_is_obstacle": cfg.unknown_is_obstacle,
+            "max_iterations": cfg.max_iterations,
+            "min_alt": min_alt,
+            "max_alt": max_alt,
+            "alt_reference_z": ref,
+            "check_step": step,
+            "instance": inst.name,
+            "map_source": sm.source,
+            "res": sm.res,
+        },
+        waypoints=wps,
+    )
+    t_chk = time.perf_counter()
+    report = check_route(route, sm, clearance, cfg.unknown_is_obstacle, keep_out)
+    check_s = time.perf_counter() - t_chk
+    planner.release()
+    route.summary = {
+        "tour_length_m": round(straight_len, 3),
+        "input_tour_length_m": round(input_len, 3),
+        "flown_length_m": round(flown, 3),
+        "photos": sum(1 for w in wps if w["kind"] == "photo"),
+        "waypoints": len(wps),
+        "legs_planned": len(legs),
+        "legs_straight": stats["straight"],
+        "legs_replanned": stats["rrt"],
+        "legs_over_dd": stats["over_dd"],
+        "legs_forbidden": stats["none"],
+        "legs_detour_in_route": int(detours),
+        "resolves": resolves,
+        "iteration_cap_hit": capped,
+        "unreachable_vertices": int(n - reach.sum()),
+        "dropped": dropped,
+        "legs": [
+            {
+                "from": int(i),
+                "to": int(j),
+                "how": leg.how,
+                "straight_m": round(leg.straight, 3),
+                "planned_m": None if leg.points is None else round(leg.length, 3),
+                "in_route": (i, j) in used,
+            }
+            for (i, j), leg in legs.items()
+        ],
+        "min_clearance_m": round(report.min_clearance_m, 4),
+        "safety_samples": report.samples,
+        "time_s": round(time.perf_counter() - t_start, 3),
+        "time_grid_s": round(grid_s, 3),
+        "time_planning_s": round(plan_s, 3),
+        "time_solve_s": round(solve_s, 3),
+        "time_check_s": round(check_s, 3),
+    }
+    if not report.ok:
+        raise RouteError(f"the route fails the independent safety check: {report.message()}")
+    return route
+
+
+def config_json(cfg: RouteConfig) -> dict[str, Any]:
+    return asdict(cfg)

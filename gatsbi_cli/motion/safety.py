@@ -1,0 +1,286 @@
+"""Independent safety check of a route: exact clearance of densely sampled legs.
+
+This module does not use the planner's eroded grid. It works on the sparse voxels of the
+:class:`~gatsbi_cli.sitemap.SiteMap` directly:
+
+- the obstacle set is every occupied voxel and, when ``unknown_is_obstacle``, every voxel that is
+  not known free (unknown space, including everything outside the map);
+- the clearance of a point is its exact Euclidean distance to the union of the obstacle voxel
+  *boxes* (a point inside an obstacle voxel has clearance 0);
+- only obstacle voxels with a face on free space can hold the nearest obstacle point of a point
+  in free space, so a k-d tree over those "surface" voxel centres (``scipy.spatial.cKDTree``)
+  answers exactly: a box within distance ``d`` has its centre within ``d + sqrt(3)/2 res``.
+
+Every leg (segment between consecutive waypoints) is sampled with spacing at most a quarter
+voxel, both end points included; a sample closer than the clearance is a violation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.sitemap import SiteMap, keys_of
+
+if TYPE_CHECKING:
+    from gatsbi_cli.motion.route import Route
+
+#: Face-neighbour offsets.
+_FACES = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
+)
+_BIAS = 1 << 20  # keys are shifted by this before packing (|key| < 2**20)
+#: Clearance comparisons allow this much rounding (metres).
+TOLERANCE = 1e-9
+
+
+def pack_keys(keys: NDArray[np.integer[Any]]) -> NDArray[np.int64]:
+    """Voxel keys ``(N, 3)`` -> one sortable int64 code each ``(N,)``."""
+    k = np.asarray(keys, dtype=np.int64).reshape(-1, 3) + _BIAS
+    return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
+
+
+def _member(codes: NDArray[np.int64], sorted_codes: NDArray[np.int64]) -> NDArray[np.bool_]:
+    if len(sorted_codes) == 0:
+        return np.zeros(len(codes), dtype=np.bool_)
+    pos = np.searchsorted(sorted_codes, codes)
+    pos = np.minimum(pos, len(sorted_codes) - 1)
+    return np.asarray(sorted_codes[pos] == codes)
+
+
+def sample_polyline(
+    points: NDArray[np.floating[Any]], step: float
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Samples ``(S, 3)`` along the polyline ``points (P, 3)`` at most ``step`` apart, ends
+    included, and the leg index ``(S,)`` (leg ``i`` joins point ``i`` and ``i + 1``)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 1:
+        return p.copy(), np.zeros(1, dtype=np.int64)
+    out: list[NDArray[np.float64]] = []
+    legs: list[NDArray[np.int64]] = []
+    for i in range(len(p) - 1):
+        a, b = p[i], p[i + 1]
+        n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / step)))
+        t = np.linspace(0.0, 1.0, n + 1)[:, None]
+        out.append(a + t * (b - a))
+        legs.append(np.full(n + 1, i, dtype=np.int64))
+    return np.concatenate(out), np.concatenate(legs)
+
+
+@dataclass
+class ObstacleField:
+    """Exact clearance queries against a map's obstacle voxels inside a key box.
+
+    Build with :meth:`from_map`; query with :meth:`clearance`. Points farther than one query
+    radius outside the box (``lo_key``..``hi_key``) are answered as unknown (clearance 0 when
+    unknown is an obstacle).
+    """
+
+    res: float
+    unknown_is_obstacle: bool
+    lo_key: NDArray[np.int64]
+    hi_key: NDArray[np.int64]
+    free_codes: NDArray[np.int64]  # sorted codes of known free voxels in the box
+    occ_codes: NDArray[np.int64]  # sorted codes of occupied voxels in the box
+    surface: NDArray[np.float64]  # (S, 3) centres of obstacle voxels with a face on free space
+    _tree: Any = field(default=None, repr=False)
+
+    @classmethod
+    def from_map(
+        cls,
+        sm: SiteMap,
+        lo: NDArray[np.floating[Any]],
+        hi: NDArray[np.floating[Any]],
+        reach: float,
+        unknown_is_obstacle: bool = True,
+    ) -> ObstacleField:
+        """Field valid for points in the box ``lo``..``hi`` (map frame, ``(3,)``) and distances
+        up to ``reach`` metres (farther obstacles are not needed to decide clearances below it)."""
+        from scipy.spatial import cKDTree
+
+        res = float(sm.res)
+        pad = int(math.ceil(reach / res)) + 2
+        lo_key = keys_of(np.asarray(lo, dtype=np.float64).reshape(1, 3), res)[0] - pad
+        hi_key = keys_of(np.asarray(hi, dtype=np.float64).reshape(1, 3), res)[0] + pad
+        keys = sm.keys.astype(np.int64)
+        inside = np.all((keys >= lo_key - 1) & (keys <= hi_key + 1), axis=1)
+        occ_mask = sm.occupied[inside]
+        k_in = keys[inside]
+        free_keys = k_in[~occ_mask]
+        occ_keys = k_in[occ_mask]
+        free_codes = np.unique(pack_keys(free_keys))
+        occ_codes = np.unique(pack_keys(occ_keys))
+        if unknown_is_obstacle:
+            # obstacle = not known free: surface = face neighbours of free voxels that are not free
+            cand = (free_keys[:, None, :] + _FACES[None, :, :]).reshape(-1, 3)
+            codes = np.unique(pack_keys(cand))
+            surf_codes = codes[~_member(codes, free_codes)]
+        else:
+            cand = (occ_keys[:, None, :] + _FACES[None, :, :]).reshape(-1, 3)
+            exposed = ~_member(pack_keys(cand), occ_codes)
+            surf_codes = np.unique(pack_keys(occ_keys[exposed.reshape(-1, 6).any(axis=1)]))
+        surf_keys = _unpack(surf_codes)
+        centres = (surf_keys.astype(np.float64) + 0.5) * res
+        tree = cKDTree(centres) if len(centres) else None
+        return cls(res, unknown_is_obstacle, lo_key, hi_key, free_codes, occ_codes, centres, tree)
+
+    def clearance(
+        self, points: NDArray[np.floating[Any]], need: float | None = None
+    ) -> NDArray[np.float64]:
+        """Exact distance ``(N,)`` from each point ``(N, 3)`` to the obstacle boxes.
+
+        Values that are neither below ``need`` nor the smallest of the batch may be returned
+        as a lower bound (>= both), which is faster; the others are exact.
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.full(len(p), np.inf)
+        if len(p) == 0:
+            return out
+        keys = keys_of(p, self.res)
+        codes = pack_keys(keys)
+        outside = np.any((keys < self.lo_key) | (keys > self.hi_key), axis=1)
+        if self.unknown_is_obstacle:
+            blocked = ~_member(codes, self.free_codes) | outside
+        else:
+            blocked = _member(codes, self.occ_codes)
+        out[blocked] = 0.0
+        todo = np.flatnonzero(~blocked)
+        if self._tree is None or len(todo) == 0:
+            return out
+        q = p[todo]
+        half = 0.5 * self.res
+        d0, i0 = self._tree.query(q, k=1)
+        ub = _box_dist(q, self.surface[i0], half)  # an upper bound (one real box)
+        lb = np.maximum(d0 - math.sqrt(3.0) * half, 0.0)
+        # exact where the value may be below ``need`` or may be the smallest of all; elsewhere
+        # the lower bound lb (>= both) is returned
+        limit = max(float(np.min(ub)), 0.0 if need is None else float(need))
+        exact = lb < limit + TOLERANCE
+        res_d = lb.copy()
+        idx = np.flatnonzero(exact)
+        if len(idx):
+            radius = ub[idx] + math.sqrt(3.0) * half + TOLERANCE
+            lists = self._tree.query_ball_point(q[idx], radius, return_sorted=False)
+            counts = np.fromiter((len(v) for v in lists), dtype=np.int64, count=len(lists))
+            flat = np.fromiter(
+                (j for v in lists for j in v), dtype=np.int64, count=int(counts.sum())
+            )
+            owner = np.repeat(np.arange(len(idx)), counts)
+            dist = _box_dist(q[idx][owner], self.surface[flat], half)
+            best = ub[idx].copy()
+            np.minimum.at(best, owner, dist)
+            res_d[idx] = best
+        out[todo] = res_d
+        return out
+
+
+def _unpack(codes: NDArray[np.int64]) -> NDArray[np.int64]:
+    mask = (1 << 21) - 1
+    k = np.stack([(codes >> 42) & mask, (codes >> 21) & mask, codes & mask], axis=1)
+    return k - _BIAS
+
+
+def _box_dist(
+    p: NDArray[np.float64], centres: NDArray[np.float64], half: float
+) -> NDArray[np.float64]:
+    """Distance ``(N,)`` from points ``(N, 3)`` to axis-aligned cubes of half-size ``half``."""
+    g = np.maximum(np.abs(p - centres) - half, 0.0)
+    return np.asarray(np.sqrt((g * g).sum(axis=1)))
+
+
+@dataclass
+class SafetyReport:
+    """Result of :func:`check_route`.
+
+    ok: no sample closer than the clearance; violations: one entry per offending leg
+    ``{leg, from, to, position, clearance_m}`` (``position`` = the worst sample);
+    min_clearance_m: smallest clearance over all samples; samples: how many were checked.
+    """
+
+    ok: bool
+    violations: list[dict[str, Any]]
+    min_clearance_m: float
+    samples: int = 0
+    clearance_m: float = 0.0
+    step_m: float = 0.0
+
+    def message(self, limit: int = 3) -> str:
+        """One line describing the violations (empty when ``ok``)."""
+        if self.ok:
+            return ""
+        parts = [
+            f"leg {v['leg']} (waypoint {v['from']} -> {v['to']}) comes within {v['clearance_m']:.3f} m "
+            f"of an obstacle at {_fmt(v['position'])}"
+            for v in self.violations[:limit]
+        ]
+        more = len(self.violations) - limit
+        tail = f" and {more} more legs" if more > 0 else ""
+        return f"{'; '.join(parts)}{tail} (required clearance {self.clearance_m:g} m)"
+
+
+def _fmt(p: Any) -> str:
+    return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ")"
+
+
+def check_points(
+    points: NDArray[np.floating[Any]],
+    sm: SiteMap,
+    clearance: float,
+    unknown_is_obstacle: bool = True,
+    step: float | None = None,
+    keep_out: list[tuple[Any, Any]] | None = None,
+) -> SafetyReport:
+    """Check the polyline ``points (P, 3)``: samples at most ``step`` (default a quarter voxel)
+    apart must all be at least ``clearance`` metres from every obstacle voxel, and outside the
+    ``keep_out`` boxes ``[(lo (3,), hi (3,)), ...]`` (a sample inside one has clearance 0)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    step = sm.res / 4.0 if step is None else float(step)
+    if len(pts) == 0:
+        return SafetyReport(True, [], math.inf, 0, clearance, step)
+    samples, legs = sample_polyline(pts, step)
+    reach = clearance + sm.res
+    fld = ObstacleField.from_map(
+        sm, samples.min(axis=0), samples.max(axis=0), reach, unknown_is_obstacle
+    )
+    d = fld.clearance(samples, need=clearance)
+    for box_lo, box_hi in keep_out or []:
+        d[in_box(samples, box_lo, box_hi)] = 0.0
+    bad = d < clearance - TOLERANCE
+    violations: list[dict[str, Any]] = []
+    for leg in np.unique(legs[bad]).tolist():
+        sel = np.flatnonzero((legs == leg) & bad)
+        w = int(sel[np.argmin(d[sel])])
+        violations.append(
+            {
+                "leg": int(leg),
+                "from": int(leg),
+                "to": int(leg) + 1,
+                "position": [float(v) for v in samples[w]],
+                "clearance_m": float(d[w]),
+            }
+        )
+    return SafetyReport(not violations, violations, float(np.min(d)), len(samples), clearance, step)
+
+
+def in_box(points: NDArray[np.float64], lo: Any, hi: Any, grow: float = 0.0) -> NDArray[np.bool_]:
+    """Mask ``(N,)`` of points inside the closed box ``lo``..``hi`` grown by ``grow``."""
+    lo_a = np.asarray(lo, dtype=np.float64) - grow
+    hi_a = np.asarray(hi, dtype=np.float64) + grow
+    return np.asarray(np.all((points >= lo_a) & (points <= hi_a), axis=1))
+
+
+def check_route(
+    route: Route,
+    sm: SiteMap,
+    clearance: float,
+    unknown_is_obstacle: bool = True,
+    keep_out: list[tuple[Any, Any]] | None = None,
+) -> SafetyReport:
+    """Check every leg of ``route`` (waypoint to waypoint) against ``sm`` with ``clearance`` metres
+    (and outside ``keep_out`` boxes); the vertical take-off climb and landing descent are the
+    autopilot's and not checked."""
+    return check_points(route.positions(), sm, clearance, unknown_is_obstacle, keep_out=keep_out)
