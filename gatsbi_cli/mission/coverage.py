@@ -93,6 +93,13 @@ class CoverageResult:
         }
 
 
+def _tensor(a: Any) -> Any:
+    """An open3d tensor of a NumPy array (contiguous copy)."""
+    import open3d as o3d
+
+    return o3d.core.Tensor.from_numpy(np.ascontiguousarray(a))
+
+
 def _pack(keys: NDArray[np.int64]) -> NDArray[np.int64]:
     k = np.asarray(keys, dtype=np.int64).reshape(-1, 3) + (1 << 20)
     return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
@@ -144,7 +151,6 @@ def visible_mask(
     model: CameraModel,
 ) -> NDArray[np.bool_]:
     """Which surface points ``(S, 3)`` (normals ``(S, 3)``) one photo sees ``(S,) bool``."""
-    import open3d as o3d
 
     f, r, u = camera_axes(yaw, pitch_deg)
     v = pts - cam
@@ -161,7 +167,7 @@ def visible_mask(
         return out
     dirs = v[idx] / d[idx, None]
     rays = np.hstack([np.broadcast_to(cam, (len(idx), 3)), dirs]).astype(np.float32)
-    hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    hit = scene.cast_rays(_tensor(rays))["t_hit"].numpy()
     out[idx] = hit >= d[idx] - model.tol
     return out
 
@@ -170,7 +176,6 @@ def min_leg_clearance(
     scene: Any, route_positions: NDArray[np.float64], step: float = 0.1
 ) -> tuple[float | None, list[float]]:
     """Smallest distance from the route legs to the mesh, overall and per leg."""
-    import open3d as o3d
 
     p = np.asarray(route_positions, dtype=np.float64).reshape(-1, 3)
     if len(p) < 2:
@@ -180,7 +185,7 @@ def min_leg_clearance(
         n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / step)))
         t = np.linspace(0.0, 1.0, n + 1)[:, None]
         q = (a + t * (b - a)).astype(np.float32)
-        per_leg.append(float(scene.compute_distance(o3d.core.Tensor(q)).numpy().min()))
+        per_leg.append(float(scene.compute_distance(_tensor(q)).numpy().min()))
     return min(per_leg), per_leg
 
 
@@ -211,9 +216,7 @@ def evaluate(
     tri = np.asarray(triangles, dtype=np.int64)
     lab = np.asarray(labels).reshape(-1)
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(tri.astype(np.uint32))
-    )
+    scene.add_triangles(_tensor(v.astype(np.float32)), _tensor(tri.astype(np.uint32)))
     pts, nrm = sample_surface(v, tri[lab == 1], spacing or res / 4.0, seed)
     # the same surface point may sit on a voxel/cell boundary: give it to both sides
     eps = 0.02
@@ -245,7 +248,8 @@ def evaluate(
     c_none, c_cov, c_mask = score(ckeys, cell_size)
     vkeys = np.asarray(voxel_keys, dtype=np.int64).reshape(-1, 3)
     v_none, v_cov, _ = score(vkeys, res)
-    min_cl, per_leg = (None, [])
+    min_cl: float | None = None
+    per_leg: list[float] = []
     if route_positions is not None:
         min_cl, per_leg = min_leg_clearance(scene, route_positions)
     unc = (
