@@ -128,7 +128,7 @@ class RosbagsBackend(Backend):
         self._stores: dict[str, Any] = {}
         self.topics = {}
         for c in self.reader.connections:
-            mt = c.msgtype
+            mt = normalize_type(c.msgtype)
             known = self._store_for(mt) is not None
             if c.topic in self.topics:
                 self.topics[c.topic].count += int(c.msgcount)
@@ -172,8 +172,10 @@ class RosbagsBackend(Backend):
         if not conns:
             return
         for c in conns:
-            if self._store_for(c.msgtype) is None:
-                raise LogError(f"cannot decode topic {c.topic!r}: {self.unknown_reason(c.msgtype)}")
+            if self._store_for(normalize_type(c.msgtype)) is None:
+                raise LogError(
+                    f"cannot decode topic {c.topic!r}: {self.unknown_reason(normalize_type(c.msgtype))}"
+                )
         gen = self.reader.messages(connections=conns, start=start_ns, stop=stop_ns)
         while True:
             try:
@@ -186,12 +188,11 @@ class RosbagsBackend(Backend):
                     "(corrupt or truncated log?)"
                 ) from None
             conn, t, raw = item
-            store = self._store_for(conn.msgtype)
+            mt = normalize_type(conn.msgtype)
+            store = self._store_for(mt)
             try:
                 msg = (
-                    store.deserialize_ros1(raw, conn.msgtype)
-                    if self.ros1
-                    else store.deserialize_cdr(raw, conn.msgtype)
+                    store.deserialize_ros1(raw, mt) if self.ros1 else store.deserialize_cdr(raw, mt)
                 )
             except Exception as exc:
                 raise LogError(

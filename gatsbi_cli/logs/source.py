@@ -120,7 +120,8 @@ class LogSource:
         return self.backend.topics
 
     def _of_type(self, *types: str) -> list[TopicInfo]:
-        return [t for t in self.topics.values() if t.msgtype in types and t.count > 0]
+        found = [t for t in self.topics.values() if t.msgtype in types and t.count > 0]
+        return sorted(found, key=lambda t: t.name)
 
     def _first(self, topic: str) -> tuple[int, Any] | None:
         for _t, log_ns, msg in self.backend.messages([topic]):

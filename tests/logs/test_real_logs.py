@@ -111,8 +111,8 @@ def test_sick_several_clouds_listed(real_logs: Path) -> None:
         list(src.iter_scans())
     assert str(exc.value) == (
         "several PointCloud2 topics; choose one: --cloud-topic /cloud (sensor_msgs/msg/PointCloud2, 89 msgs); "
-        "--cloud-topic /cloud_radar_track (sensor_msgs/msg/PointCloud2, 108 msgs); "
-        "--cloud-topic /cloud_radar_rawtarget (sensor_msgs/msg/PointCloud2, 139 msgs)"
+        "--cloud-topic /cloud_radar_rawtarget (sensor_msgs/msg/PointCloud2, 139 msgs); "
+        "--cloud-topic /cloud_radar_track (sensor_msgs/msg/PointCloud2, 108 msgs)"
     )
 
 
