@@ -166,12 +166,14 @@ def test_no_poses_and_invalid_fixes(tmp_path: Path) -> None:
         lambda ts: fix_msg(ts, T0, float("nan"), 2.0, 3.0),
     )
     path = write_log(spec, "ros1", tmp_path)
-    with open_log(path) as src:
-        with pytest.raises(
+    with (
+        open_log(path) as src,
+        pytest.raises(
             LogError,
             match=r"^no poses in .*: no PoseStamped, PoseWithCovarianceStamped, Odometry or TF",
-        ):
-            next(src.iter_scans())
+        ),
+    ):
+        next(src.iter_scans())
     spec.add(
         "/pose",
         "geometry_msgs/msg/PoseStamped",
@@ -198,9 +200,10 @@ def test_track_slerp_and_tolerance() -> None:
 
 def test_tf_buffer_chains_loops_and_two_parents() -> None:
     tf = TfBuffer()
-    one = lambda parent, child, x: PoseSample(
-        0.0, parent, child, np.array([x, 0, 0.0]), np.array([0, 0, 0, 1.0])
-    )  # noqa: E731
+
+    def one(parent: str, child: str, x: float) -> PoseSample:
+        return PoseSample(0.0, parent, child, np.array([x, 0, 0.0]), np.array([0, 0, 0, 1.0]))
+
     tf.add(one("map", "odom", 1.0), static=True)
     tf.add(one("odom", "base", 2.0), static=False)
     tf.add(one("base", "lidar", 3.0), static=True)
