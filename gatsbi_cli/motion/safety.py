@@ -133,8 +133,8 @@ class ObstacleField:
     ) -> NDArray[np.float64]:
         """Exact distance ``(N,)`` from each point ``(N, 3)`` to the obstacle boxes.
 
-        Values that are neither below ``need`` nor the smallest of the batch may be returned
-        as a lower bound (>= both), which is faster; the others are exact.
+        With ``need``, values that are neither below ``need`` nor the smallest of the batch may
+        be returned as a lower bound (>= both), which is faster; the others are exact.
         """
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         out = np.full(len(p), np.inf)
@@ -157,9 +157,12 @@ class ObstacleField:
         ub = _box_dist(q, self.surface[i0], half)  # an upper bound (one real box)
         lb = np.maximum(d0 - math.sqrt(3.0) * half, 0.0)
         # exact where the value may be below ``need`` or may be the smallest of all; elsewhere
-        # the lower bound lb (>= both) is returned
-        limit = max(float(np.min(ub)), 0.0 if need is None else float(need))
-        exact = lb < limit + TOLERANCE
+        # the lower bound lb (>= both) is returned. Without ``need`` everything is exact.
+        if need is None:
+            exact = np.ones(len(q), dtype=np.bool_)
+        else:
+            limit = max(float(np.min(ub)), float(need))
+            exact = lb < limit + TOLERANCE
         res_d = lb.copy()
         idx = np.flatnonzero(exact)
         if len(idx):
