@@ -113,20 +113,14 @@ def _scan_count(src: Any, topic: str | None) -> int | None:
     """Best-effort number of messages of the cloud topic, for the progress bar."""
     try:
         desc = src.describe()
+        if topic is None:
+            topic = desc["choice"]["cloud"]["topic"]
+        for t in desc["topics"]:
+            if t["name"] == topic:
+                return int(t["count"])
     except Exception:  # noqa: BLE001 - a progress bar length is never worth failing for
         return None
-    topics = desc.get("topics") if isinstance(desc, dict) else None
-    if not topics:
-        return None
-    rows = topics.values() if isinstance(topics, dict) else topics
-    clouds = []
-    for t in rows:
-        if not isinstance(t, dict):
-            continue
-        name = t.get("name") or t.get("topic")
-        if "PointCloud2" in str(t.get("type", "")) and (topic is None or name == topic):
-            clouds.append(int(t.get("count", t.get("messages", 0)) or 0))
-    return clouds[0] if len(clouds) == 1 else None
+    return None
 
 
 def _label_mask(
@@ -144,7 +138,7 @@ def _label_mask(
 
 
 def build_map(
-    log_path: str | os.PathLike[str],
+    log_path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     cfg: MapConfig,
     progress: ProgressFn | None = None,
     stats: MapStats | None = None,
@@ -165,7 +159,9 @@ def build_map(
     bridge = OccupancyGrid(cfg.res, sensor, cfg.max_range, cfg.min_range)
     traj: list[tuple[float, float, float, float]] = []
     frame = "map"
-    with open_log(log_path) as src:
+    paths = [log_path] if isinstance(log_path, (str, os.PathLike)) else list(log_path)
+    source = ", ".join(Path(p).name for p in paths)
+    with open_log(paths[0] if len(paths) == 1 else paths) as src:
         scans: Iterator[Any] = iter(
             src.iter_scans(
                 cloud_topic=cfg.cloud_topic,
@@ -194,7 +190,7 @@ def build_map(
         st.skipped = int(last.get("skipped_no_pose", st.scans - st.placed))
         if not traj:
             raise LogError(
-                f"no scan of {Path(log_path).name!r} could be placed in the map frame "
+                f"no scan of {source!r} could be placed in the map frame "
                 f"({st.scans} scans, {st.skipped} outside pose coverage); check --pose-topic, "
                 "--start/--end and that the poses cover the clouds' stamps"
             )
@@ -258,7 +254,7 @@ def build_map(
             None if takeoff is None else (float(takeoff[0]), float(takeoff[1]), float(takeoff[2]))
         ),
         params=params,
-        source=Path(log_path).name,
+        source=source,
         threshold=sensor.threshold_log,
     )
 
