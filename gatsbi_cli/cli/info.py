@@ -66,7 +66,8 @@ def render(doc: dict[str, Any]) -> str:
 
         def walk(frame: str, depth: int) -> None:
             for e in children.get(frame, []):
-                kind = "static" if e["static"] else f"{e['count']} transforms"
+                n = e["count"] if tf.get("complete", True) else f">= {e['count']}"
+                kind = "static" if e["static"] else f"{n} transforms"
                 lines.append(f"  {'  ' * depth}{e['child']}  ({kind})")
                 walk(e["child"], depth + 1)
 

@@ -657,6 +657,8 @@ class LogSource:
                 "frames": tf.frames,
                 "edges": tf.tree(),
                 "roots": sorted({tf.root(f) for f in tf.frames}),
+                "complete": self._tf is not None
+                or all(t.count <= TF_SAMPLE_INFO for t in self._tf_topics()),
             },
             "warnings": warnings,
         }
@@ -672,6 +674,10 @@ class LogSource:
             static = info.name.endswith("tf_static")
             for i, (_t, log_ns, msg) in enumerate(self.backend.messages([info.name])):
                 if i >= TF_SAMPLE_INFO and not static:
+                    tf.warnings.append(
+                        f"TF tree read from the first {TF_SAMPLE_INFO} of {info.count} messages on "
+                        f"{info.name}"
+                    )
                     break
                 for s, _ in transforms_from_tf(msg, log_ns):
                     tf.add(s, static)
