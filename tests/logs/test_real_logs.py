@@ -140,7 +140,9 @@ def test_husky_navsatfix_home(real_logs: Path) -> None:
         (NEBULA, "error: no sensor_msgs/PointCloud2 topic in "),
     ],
 )
-def test_logs_without_clouds_refuse_clearly(real_logs: Path, name: str, expect: str) -> None:
+def test_logs_without_clouds_refuse_clearly(
+    real_logs: Path, name: str, expect: str, tmp_path: Path
+) -> None:
     with (
         open_log(real_logs / name) as src,
         pytest.raises(LogError, match="gatsbi needs LiDAR point clouds"),
@@ -148,7 +150,9 @@ def test_logs_without_clouds_refuse_clearly(real_logs: Path, name: str, expect: 
         next(src.iter_scans())
     if not (ROOT / "gatsbi_cli" / "cli" / "map.py").exists():
         pytest.skip("gatsbi map not in this checkout yet")
-    proc = run_gatsbi(["map", str(real_logs / name), "-o", "/dev/null/never.gmap"])
+    out = tmp_path / "never.gmap"
+    proc = run_gatsbi(["map", str(real_logs / name), "-o", str(out)])
+    assert not out.exists() and list(tmp_path.iterdir()) == []
     assert proc.returncode == 1
     assert proc.stderr.startswith(expect) and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
