@@ -1,0 +1,327 @@
+"""``gatsbi sim``: simulate a LiDAR survey flight around a synthetic bridge and write a log."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from gatsbi_cli.cli.common import echo_json, note, parse_floats, progress
+from gatsbi_cli.errors import GatsbiError, UsageError
+
+KIND_NAMES = ("arch", "box_girder", "covered", "iron_truss", "steel")
+
+
+def _heights(text: str | None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    parts = [p for p in text.split(",") if p.strip()]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if not vals:
+        raise UsageError(
+            f"--height {text!r} must be one or more comma-separated heights in metres, e.g. 7,14"
+        )
+    return vals
+
+
+@click.command(
+    "sim",
+    context_settings={"show_default": True},
+    epilog="Example: gatsbi sim --bridge arch --out arch.mcap --truth arch_truth.npz --seed 1 --decimate 5",
+)
+@click.option(
+    "--bridge", "kind", type=click.Choice(KIND_NAMES), required=True, help="Bridge kind to build."
+)
+@click.option(
+    "-o",
+    "--out",
+    required=True,
+    help="Log to write: NAME.bag (ROS1), NAME.mcap (bare MCAP) or a new directory NAME (ROS2 bag, mcap storage).",
+)
+@click.option(
+    "--truth",
+    default=None,
+    help="Also write the world (mesh, per-triangle labels, parameters) to this .npz truth file.",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    help="Seed of the world (tree placement, terrain) and of the sensor noise.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["auto", "ros1", "ros2", "mcap"]),
+    default="auto",
+    help="Log format; auto decides by the --out suffix.",
+)
+@click.option(
+    "--compression",
+    type=click.Choice(["auto", "none", "lz4", "bz2", "zstd"]),
+    default="auto",
+    help="Chunk compression: auto = lz4 (ROS1) / zstd (ROS2, MCAP); lz4 and bz2 are ROS1 only, zstd ROS2/MCAP only.",
+)
+@click.option(
+    "--span",
+    type=float,
+    default=None,
+    help="Bridge span in metres [default: per kind: arch 40, box_girder 50, covered 30, iron_truss 45, steel 55].",
+)
+@click.option(
+    "--width",
+    type=float,
+    default=None,
+    help="Deck width in metres [default: per kind: 9, 10, 6, 7, 11].",
+)
+@click.option(
+    "--deck-height",
+    type=float,
+    default=None,
+    help="Deck top above the ground in metres [default: per kind: 10, 9, 6, 8, 10].",
+)
+@click.option(
+    "--offset",
+    default=None,
+    help="Bridge centre x,y,z in the map frame (the take-off point is the origin) [default: the origin is 25 m off the deck edge, a quarter span from mid-span].",
+)
+@click.option(
+    "--heading",
+    type=float,
+    default=0.0,
+    help="Span direction in degrees counter-clockwise from east.",
+)
+@click.option(
+    "--obstacles/--no-obstacles",
+    default=True,
+    help="Add approach embankments, trees and utility poles (label 0).",
+)
+@click.option(
+    "--terrain",
+    type=float,
+    default=0.4,
+    help="Ground relief amplitude in metres (0 = flat apart from the creek under the bridge).",
+)
+@click.option(
+    "--standoff",
+    type=float,
+    default=10.0,
+    help="Horizontal distance of the survey laps from the deck edge, metres.",
+)
+@click.option(
+    "--height",
+    "heights",
+    default=None,
+    help="Survey height(s) above the take-off ground, comma-separated, e.g. 7,14 [default: deck top - 3 (at least 4) and bridge top + 6].",
+)
+@click.option(
+    "--laps",
+    type=int,
+    default=1,
+    help="Laps around the bridge at each survey height (directions alternate between heights).",
+)
+@click.option("--speed", type=float, default=3.0, help="Horizontal flight speed, m/s.")
+@click.option(
+    "--climb-speed",
+    type=float,
+    default=1.5,
+    help="Vertical speed for take-off, climbs and landing, m/s.",
+)
+@click.option(
+    "--duration",
+    type=float,
+    default=None,
+    help="Cut the flight after this many seconds [default: the whole flight].",
+)
+@click.option(
+    "--return-home/--no-return-home",
+    default=True,
+    help="End the flight by returning above home and landing.",
+)
+@click.option(
+    "--azimuth-step",
+    type=float,
+    default=0.4,
+    help="LiDAR azimuth step between firings, degrees (VLP-16 at 10 Hz: 0.2).",
+)
+@click.option("--rate", type=float, default=10.0, help="LiDAR sweep rate, Hz.")
+@click.option("--max-range", type=float, default=100.0, help="LiDAR maximum range, metres.")
+@click.option(
+    "--noise", type=float, default=0.02, help="Gaussian range noise (standard deviation), metres."
+)
+@click.option(
+    "--dropout",
+    type=float,
+    default=0.01,
+    help="Fraction of returns dropped at random (written as NaN points).",
+)
+@click.option(
+    "--keep-misses",
+    is_flag=True,
+    help="Also write rays without a return as NaN points (organized-driver style) instead of omitting them.",
+)
+@click.option(
+    "--extrinsic",
+    default="0.1,0,-0.12,90,0,0",
+    help="base_link -> lidar mounting x,y,z (m),roll,pitch,yaw (deg); roll 90 makes the spin plane vertical.",
+)
+@click.option(
+    "--motion-distortion/--no-motion-distortion",
+    default=True,
+    help="Cast each firing from the pose at its own instant (per-point 'time' field) or the whole sweep from the sweep start.",
+)
+@click.option(
+    "--decimate",
+    type=int,
+    default=1,
+    help="Keep one LiDAR sweep in N (10 Hz with 5 logs 2 clouds/s).",
+)
+@click.option("--pose-rate", type=float, default=20.0, help="Rate of /pose and /tf, Hz.")
+@click.option("--fix-rate", type=float, default=5.0, help="Rate of /fix (NavSatFix), Hz.")
+@click.option(
+    "--home",
+    default="38.9897,-76.9378,40",
+    help="WGS84 lat,lon,alt of the take-off point (map origin) for /fix.",
+)
+@click.option(
+    "--start-time",
+    type=float,
+    default=1_700_000_000.0,
+    help="Log start time, seconds since the Unix epoch.",
+)
+@click.option(
+    "--bridge-topic",
+    type=click.Choice(["on", "off"]),
+    default="on",
+    help="Also publish /lidar/bridge_points (bridge returns only).",
+)
+@click.option(
+    "--min-clearance",
+    type=float,
+    default=2.0,
+    help="Refuse flights passing closer than this to any geometry, metres.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+def cmd(
+    kind: str,
+    out: str,
+    truth: str | None,
+    seed: int,
+    fmt: str,
+    compression: str,
+    span: float | None,
+    width: float | None,
+    deck_height: float | None,
+    offset: str | None,
+    heading: float,
+    obstacles: bool,
+    terrain: float,
+    standoff: float,
+    heights: str | None,
+    laps: int,
+    speed: float,
+    climb_speed: float,
+    duration: float | None,
+    return_home: bool,
+    azimuth_step: float,
+    rate: float,
+    max_range: float,
+    noise: float,
+    dropout: float,
+    keep_misses: bool,
+    extrinsic: str,
+    motion_distortion: bool,
+    decimate: int,
+    pose_rate: float,
+    fix_rate: float,
+    home: str,
+    start_time: float,
+    bridge_topic: str,
+    min_clearance: float,
+    as_json: bool,
+) -> None:
+    """Simulate a LiDAR survey flight around a synthetic bridge and write a ROS log.
+
+    The world is a labelled triangle mesh (1 bridge, 0 other obstacles, 2 ground) in the map frame
+    (ENU, origin at the take-off point). The drone takes off, flies LAPS stadium laps at STANDOFF
+    from the deck edge at each survey height facing the bridge, returns and lands. A 16-beam
+    LiDAR (+-15 deg) is cast with open3d's RaycastingScene. Topics: /lidar/points (PointCloud2:
+    x,y,z,intensity,time,ring,label), /lidar/bridge_points, /tf, /tf_static, /pose, /fix.
+    """
+    from gatsbi_cli.geo import parse_home
+    from gatsbi_cli.sim.flight import FlightConfig
+    from gatsbi_cli.sim.lidar import LidarConfig
+    from gatsbi_cli.sim.run import simulate_to_log
+
+    off = parse_floats(offset, 3, "--offset", "30,20,0") if offset is not None else None
+    ext = parse_floats(extrinsic, 6, "--extrinsic", "0.1,0,-0.12,90,0,0")
+    try:
+        h = parse_home(home)
+    except GatsbiError as exc:
+        raise UsageError(str(exc)) from None
+    lidar = LidarConfig(
+        azimuth_step_deg=azimuth_step,
+        rate_hz=rate,
+        max_range=max_range,
+        noise=noise,
+        dropout=dropout,
+        extrinsic=(ext[0], ext[1], ext[2], ext[3], ext[4], ext[5]),
+    )
+    flight = FlightConfig(
+        speed=speed,
+        climb_speed=climb_speed,
+        standoff=standoff,
+        heights=_heights(heights),
+        laps=laps,
+        duration=duration,
+        return_home=return_home,
+        decimate=decimate,
+        pose_rate=pose_rate,
+        fix_rate=fix_rate,
+        motion_distortion=motion_distortion,
+        keep_misses=keep_misses,
+        min_clearance=min_clearance,
+        seed=seed,
+        start_time=start_time,
+        home=(h.lat, h.lon, h.alt),
+        lidar=lidar,
+    )
+    world_args: dict[str, Any] = {
+        "span": span,
+        "width": width,
+        "height": deck_height,
+        "seed": seed,
+        "offset": off,
+        "heading_deg": heading,
+        "obstacles": obstacles,
+        "terrain": terrain,
+    }
+
+    def bar(items: Any, length: int) -> Any:
+        return progress(items, "simulating sweeps", length)
+
+    summary = simulate_to_log(
+        kind,
+        out,
+        world_args,
+        flight,
+        truth=truth,
+        fmt=None if fmt == "auto" else fmt,
+        bridge_topic=bridge_topic == "on",
+        compression=compression,
+        progress=bar,
+    )
+    note(
+        f"wrote {summary['path']} ({summary['format']}, {summary['bytes'] / 1e6:.1f} MB): "
+        f"{summary['scans']} clouds, {summary['points']} points ({summary['bridge_points']} bridge), "
+        f"{summary['poses']} poses, {summary['fixes']} fixes, {summary['duration_s']:.0f} s flight, "
+        f"heights {', '.join(f'{v:g}' for v in summary['heights'])} m, "
+        f"closest approach {summary['min_clearance_m']} m"
+    )
+    if truth is not None:
+        note(f"wrote {truth} (truth world: {summary['world']['triangles']} triangles)")
+    if as_json:
+        echo_json(summary)
