@@ -124,12 +124,39 @@ class Track:
         return matrix(p, self._rotation_at(tc))
 
     def _rotation_at(self, t: float) -> NDArray[np.float64]:
+        R: NDArray[np.float64] = self._rotations(np.array([t]))[0]
+        return R
+
+    def _rotations(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(K, 3, 3) slerp rotations at times ``t`` inside [start, end]."""
+        if self.t.size == 1:
+            return np.broadcast_to(quat_to_matrix(self.q[0]), (t.size, 3, 3)).copy()
         if self._slerp is None:
             from scipy.spatial.transform import Rotation, Slerp
 
             self._slerp = Slerp(self.t, Rotation.from_quat(self.q))
-        R: NDArray[np.float64] = self._slerp([t]).as_matrix()[0]
+        R: NDArray[np.float64] = self._slerp(t).as_matrix().reshape(-1, 3, 3)
         return R
+
+    def at_many(
+        self, t: NDArray[np.float64], tol: float = DEFAULT_TOL
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """Vectorized :meth:`at`: ``t`` (K,) -> (ok (K,) bool, T (K, 4, 4)); identity where not ok."""
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        ok = (t >= self.start - tol) & (t <= self.end + tol)
+        T = np.broadcast_to(np.eye(4), (t.size, 4, 4)).copy()
+        if not ok.any():
+            return ok, T
+        tc = np.clip(t[ok], self.start, self.end)
+        if self.t.size == 1:
+            p = np.broadcast_to(self.p[0], (tc.size, 3))
+        else:
+            i = np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, self.t.size - 2)
+            a = ((tc - self.t[i]) / (self.t[i + 1] - self.t[i]))[:, None]
+            p = self.p[i] + a * (self.p[i + 1] - self.p[i])
+        T[ok, :3, :3] = self._rotations(tc)
+        T[ok, :3, 3] = p
+        return ok, T
 
 
 class TfBuffer:
@@ -218,6 +245,25 @@ class TfBuffer:
                 E = E_or_none
             T = E @ T
         return T
+
+    def to_ancestor_many(
+        self, frame: str, ancestor: str, t: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """Vectorized :meth:`to_ancestor`: (ok (K,), T_ancestor_frame (K, 4, 4))."""
+        chain = self.chain(frame)
+        if ancestor not in chain:
+            self.to_ancestor(frame, ancestor, 0.0)  # raises the explanatory LogError
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        ok = np.ones(t.size, dtype=bool)
+        T = np.broadcast_to(np.eye(4), (t.size, 4, 4)).copy()
+        for child in chain[: chain.index(ancestor)]:
+            if child in self.static:
+                T = self.static[child] @ T
+            else:
+                ok_e, E = self.tracks[child].at_many(t, self.tol)
+                ok &= ok_e
+                T = E @ T
+        return ok, T
 
     def coverage(self, frame: str, ancestor: str) -> tuple[float, float] | None:
         """Time span where every dynamic edge from ``frame`` up to ``ancestor`` has data (None: all static)."""

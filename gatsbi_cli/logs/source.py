@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
@@ -45,7 +45,48 @@ from gatsbi_cli.logs.poses import DEFAULT_TOL, TfBuffer, Track, extrinsic_matrix
 
 TF = "/tf"
 STAMP_DISAGREE_S = 10.0  # header stamps this far from log times are reported
-TF_SAMPLE_INFO = 2000  # `gatsbi info` reads at most this many /tf messages for the tree
+TF_SAMPLE_INFO = 300  # `gatsbi info` reads at most this many /tf messages for the tree
+TIME_BIN_S = 1e-3  # per-point poses are evaluated on this grid of times
+POINT_TIME_FIELDS = ("time", "t", "timestamp", "time_stamp", "offset_time", "time_offset")
+POINT_TIME_SPAN_S = 1.0  # per-point times farther than this from the scan stamp are not trusted
+
+Placer = Callable[[NDArray[np.float64]], tuple[NDArray[np.bool_], NDArray[np.float64]]]
+
+
+def point_times(cloud: Cloud, stamp: float) -> tuple[NDArray[np.float64] | None, str | None, str]:
+    """Absolute per-point times (N,) seconds from a time field, with the field name, or a problem.
+
+    Recognised: ``time_sec`` + ``time_nsec`` (absolute); ``time``/``t``/``timestamp``/
+    ``time_stamp``/``offset_time``/``time_offset``: floats are seconds, integers nanoseconds,
+    taken as absolute when above 1e6 s (1e15 ns), else relative to the scan stamp. Times that
+    land farther than 1 s from the stamp are not used (the problem text says so).
+    """
+    f = cloud.fields
+    name: str | None = None
+    if "time_sec" in f and "time_nsec" in f:
+        name = "time_sec+time_nsec"
+        t = f["time_sec"].astype(np.float64) + f["time_nsec"].astype(np.float64) * 1e-9
+    else:
+        name = next((n for n in POINT_TIME_FIELDS if n in f and f[n].ndim == 1), None)
+        if name is None:
+            return None, None, ""
+        col = f[name]
+        if col.dtype.kind == "f":
+            t = col.astype(np.float64)
+            absolute = bool(np.nanmax(np.abs(t)) > 1e6) if t.size else False
+        else:
+            t = col.astype(np.float64) * 1e-9
+            absolute = bool(np.abs(col.astype(np.float64)).max() > 1e15) if t.size else False
+        if not absolute:
+            t = stamp + t
+    if not np.isfinite(t).all() or np.abs(t - stamp).max() > POINT_TIME_SPAN_S:
+        return (
+            None,
+            None,
+            f"per-point time field {name!r} ignored: its times are not within "
+            f"{POINT_TIME_SPAN_S} s of the scan stamps (unknown unit?); scans placed per scan",
+        )
+    return t, name, ""
 
 
 @dataclass
@@ -272,58 +313,64 @@ class LogSource:
 
     def _placer(
         self, poses: _Poses, cloud_frame: str, extrinsic: Sequence[float] | None
-    ) -> tuple[str, Any, str]:
-        """(map frame, f(t) -> T_map_cloud (4, 4) | None, description) for clouds in ``cloud_frame``."""
+    ) -> tuple[str, Placer, str]:
+        """(map frame, f(times (K,)) -> (ok (K,), T_map_cloud (K, 4, 4)), description)."""
         tf = poses.tf
         E = extrinsic_matrix(extrinsic) if extrinsic is not None else None
         if poses.topic == TF:
             if cloud_frame not in tf.parent and cloud_frame not in tf.parent.values():
                 raise LogError(
-                    f"cloud frame {cloud_frame!r} is not in the TF tree (frames: {', '.join(tf.frames)}); "
-                    "give --pose-topic or an extrinsic"
+                    f"cloud frame {cloud_frame!r} is not in the TF tree (frames: "
+                    f"{', '.join(tf.frames)}); give --pose-topic or an extrinsic"
                 )
             root = tf.root(cloud_frame)
             if E is None:
-                return (
-                    root,
-                    (lambda t: tf.to_ancestor(cloud_frame, root, t)),
-                    f"TF {cloud_frame} -> {root}",
-                )
+
+                def place_tf(
+                    t: NDArray[np.float64],
+                ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+                    return tf.to_ancestor_many(cloud_frame, root, t)
+
+                return root, place_tf, f"TF {cloud_frame} -> {root}"
             body = tf.parent.get(cloud_frame, cloud_frame)
-            E_ = E
+            E_tf = E
+
+            def place_tf_ext(
+                t: NDArray[np.float64],
+            ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+                ok, T = tf.to_ancestor_many(body, root, t)
+                return ok, T @ E_tf
+
             return (
                 root,
-                (lambda t: _mul(tf.to_ancestor(body, root, t), E_)),
+                place_tf_ext,
                 f"TF {body} -> {root}, extrinsic {body} -> {cloud_frame} given",
             )
         track = poses.track
         if track is None:  # pragma: no cover - only TF mode has no track
             raise LogError("internal: pose topic without a track")
+        link: str | None = None
         if E is not None:
-            ext: Any = lambda t: E  # noqa: E731
             how = "extrinsic given"
         else:
             pose_body = self._body_frame(poses, cloud_frame)
-            if pose_body is None or pose_body == cloud_frame:
-                ext, how = (
-                    (lambda t: np.eye(4)),
-                    (
-                        f"cloud frame {cloud_frame!r} not in TF: identity extrinsic"
-                        if pose_body is None
-                        else "identity extrinsic: the cloud frame is the pose's body"
-                    ),
-                )
+            if pose_body is None:
+                how = f"cloud frame {cloud_frame!r} not in TF: identity extrinsic"
+            elif pose_body == cloud_frame:
+                how = "identity extrinsic: the cloud frame is the pose's body"
             else:
-                b = pose_body
-                ext, how = (
-                    (lambda t: tf.to_ancestor(cloud_frame, b, t)),
-                    f"extrinsic from TF {b} -> {cloud_frame}",
-                )
-        return (
-            poses.frame,
-            (lambda t: _mul(track.at(t, self.tol), ext(t))),
-            f"{poses.topic} ({how})",
-        )
+                link = pose_body
+                how = f"extrinsic from TF {pose_body} -> {cloud_frame}"
+        E_fixed = np.eye(4) if E is None else E
+
+        def place_pose(t: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+            ok, T = track.at_many(t, self.tol)
+            if link is None:
+                return ok, T @ E_fixed
+            ok_x, X = tf.to_ancestor_many(cloud_frame, link, t)
+            return ok & ok_x, T @ X
+
+        return poses.frame, place_pose, f"{poses.topic} ({how})"
 
     def _body_frame(self, poses: _Poses, cloud_frame: str) -> str | None:
         """The frame a pose topic's poses belong to, found on the cloud frame's TF chain."""
@@ -364,18 +411,23 @@ class LogSource:
         extrinsic: Sequence[float] | None = None,
         start: float | None = None,
         end: float | None = None,
+        *,
+        per_point_time: bool = True,
     ) -> Iterator[Scan]:
         """Scans in the map frame, streamed one message at a time.
 
         ``start``/``end``: seconds from the first message of the log (log time). Poses and TF
-        are read first (one pass over those topics only). After the loop :attr:`last_stats`
-        holds ``scans, placed, skipped_no_pose, points, ...``. No placeable scan -> LogError.
+        are read first (one pass over those topics only). With ``per_point_time`` and a
+        per-point time field (see :func:`point_times`) each point is placed with the pose at
+        its own time (1 ms bins); ``origin`` is the sensor at the scan stamp. After the loop
+        :attr:`last_stats` holds ``scans, placed, skipped_no_pose, points, ...``. No placeable
+        scan -> LogError.
         """
         topic = self.choose_cloud_topic(cloud_topic)
         poses = self._load_poses(pose_topic)
         self._last = (topic, poses.topic)
         lo, hi = self._window(start, end)
-        placers: dict[str, tuple[str, Any, str]] = {}
+        placers: dict[str, tuple[str, Placer, str]] = {}
         stats: dict[str, Any] = {
             "cloud_topic": topic,
             "pose_topic": poses.topic,
@@ -388,6 +440,8 @@ class LogSource:
             "map_frame": None,
             "placement": None,
             "stamp_source": None,
+            "per_point_time": None,
+            "deskewed_scans": 0,
             "warnings": [],
         }
         self.last_stats = stats
@@ -420,15 +474,32 @@ class LogSource:
                     f"clouds of {topic!r} resolve to two map frames {stats['map_frame']!r} and "
                     f"{map_frame!r}; give --pose-topic"
                 )
-            T = place(stamp)
-            if T is None:
+            ok, T = place(np.array([stamp]))
+            if not ok[0]:
                 stats["skipped_no_pose"] += 1
                 continue
-            R, p = T[:3, :3], T[:3, 3]
-            pts = cloud.xyz @ R.T + p
+            origin = T[0, :3, 3].copy()
+            times = None
+            if per_point_time and cloud.xyz.shape[0]:
+                times, name, problem = point_times(cloud, stamp)
+                if problem and problem not in stats["warnings"]:
+                    stats["warnings"].append(problem)
+                stats["per_point_time"] = stats["per_point_time"] or name
+            if times is None:
+                pts = cloud.xyz @ T[0, :3, :3].T + origin
+            else:
+                bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
+                uniq, inv = np.unique(bins, return_inverse=True)
+                ok_b, Tb = place(times.min() + uniq * TIME_BIN_S)
+                if not ok_b.all():
+                    stats["skipped_no_pose"] += 1
+                    continue
+                Tp = Tb[inv.reshape(-1)]
+                pts = np.einsum("nij,nj->ni", Tp[:, :3, :3], cloud.xyz) + Tp[:, :3, 3]
+                stats["deskewed_scans"] += 1
             stats["placed"] += 1
             stats["points"] += int(pts.shape[0])
-            yield Scan(stamp, pts, p.copy(), cloud.fields, cloud.frame_id)
+            yield Scan(stamp, pts, origin, cloud.fields, cloud.frame_id)
         stats["stamp_source"] = (
             "header"
             if header_count == stats["scans"]
@@ -450,7 +521,7 @@ class LogSource:
         topic: str,
         poses: _Poses,
         stamps: list[float],
-        placers: dict[str, tuple[str, Any, str]],
+        placers: dict[str, tuple[str, Placer, str]],
         stats: dict[str, Any],
     ) -> str:
         if not stamps:
@@ -683,14 +754,6 @@ class LogSource:
                     tf.add(s, static)
         tf.finalize()
         return tf
-
-
-def _mul(
-    A: NDArray[np.float64] | None, B: NDArray[np.float64] | None
-) -> NDArray[np.float64] | None:
-    if A is None or B is None:
-        return None
-    return A @ B
 
 
 def _span(lo: float, hi: float) -> str:
