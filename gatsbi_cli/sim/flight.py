@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import SimError
 from gatsbi_cli.geo import GeoHome
-from gatsbi_cli.sim.lidar import LidarConfig, cast_rays, intensity_of
+from gatsbi_cli.sim.lidar import LidarConfig, sweep
 from gatsbi_cli.sim.world import World
 
 GRAVITY = 9.81
@@ -358,47 +358,29 @@ def simulate_flight(world: World, cfg: FlightConfig, progress: Any = None) -> Fl
     period = 1.0 / lid.rate_hz
     n_sweeps = int(math.floor(traj.duration / period + 1e-9))
     kept = list(range(0, n_sweeps, cfg.decimate))
-    T_bl = lid.T_base_lidar()
-    dirs_lidar = lid.directions()  # (C, B, 3)
-    C, Bm = dirs_lidar.shape[:2]
+    C = lid.columns
     col_dt = period / C
-    ring = np.tile(np.arange(Bm, dtype=np.uint16), C)
-    col_time = np.repeat(np.arange(C) * col_dt, Bm)
     scans: list[SimScan] = []
     iterable: Any = kept if progress is None else progress(kept, len(kept))
     for k in iterable:
         t0 = k * period
         times = t0 + np.arange(C) * col_dt if cfg.motion_distortion else np.full(C, t0)
         p_b, R_mb = traj.at(times)
-        R_ml = R_mb @ T_bl[:3, :3]
-        origins = p_b + np.einsum("cij,j->ci", R_mb, T_bl[:3, 3])
-        dirs_map = np.einsum("cij,cbj->cbi", R_ml, dirs_lidar)
-        o = np.repeat(origins, Bm, axis=0)
-        d = dirs_map.reshape(-1, 3)
-        hits = cast_rays(world, o, d, lid.min_range, lid.max_range)
-        noisy = (
-            hits.range + rng.normal(0.0, lid.noise, size=len(hits.range))
-            if lid.noise > 0
-            else hits.range
-        )
-        drop = rng.random(len(noisy)) < lid.dropout
-        inten = intensity_of(hits, rng)
-        pts = dirs_lidar.reshape(-1, 3) * noisy[:, None]
-        label = hits.label.copy()
-        pts[drop] = np.nan
-        inten[drop] = 0.0
-        label[drop] = 0
-        keep = np.ones(len(pts), dtype=bool) if cfg.keep_misses else hits.hit
+        sw = sweep(world, lid, p_b, R_mb, rng)
+        keep = np.ones(len(sw.hit), dtype=bool) if cfg.keep_misses else sw.hit
         scans.append(
             SimScan(
                 stamp=cfg.start_time + t0,
-                points_lidar=pts[keep].astype(np.float32),
-                intensity=inten[keep],
-                ring=ring[keep],
-                label=label[keep],
-                time=col_time[keep].astype(np.float32),
+                points_lidar=sw.points_lidar[keep].astype(np.float32),
+                intensity=sw.intensity[keep],
+                ring=sw.ring[keep],
+                label=sw.label[keep],
+                time=sw.time[keep]
+                if cfg.motion_distortion
+                else np.zeros(int(keep.sum()), np.float32),
             )
         )
+    T_bl = lid.T_base_lidar()
     pose_t = np.arange(0.0, traj.duration + 1e-9, 1.0 / cfg.pose_rate)
     pose_p, pose_R = traj.at(pose_t)
     fix_t = np.arange(0.0, traj.duration + 1e-9, 1.0 / cfg.fix_rate)

@@ -162,3 +162,72 @@ def intensity_of(hits: RayHits, rng: np.random.Generator) -> NDArray[np.float32]
     )
     val = val + rng.normal(0.0, 2.0, size=len(val))
     return np.where(hits.hit, np.clip(val, 0.0, 255.0), 0.0).astype(np.float32)
+
+
+@dataclass
+class Sweep:
+    """One sweep, ``R = columns * beams`` rays in firing order (column-major, ring fastest).
+
+    ``points_lidar (R, 3) float64``: each return in the lidar frame of its own firing, NaN for no
+    return or a drop-out; ``range (R,)`` noisy range (NaN likewise); ``intensity (R,) float32``;
+    ``ring (R,) uint16``; ``label (R,) uint8`` (0 without return); ``time (R,) float32`` s after
+    the sweep start; ``hit (R,) bool`` (a return, dropped or not); ``dropped (R,) bool``.
+    """
+
+    points_lidar: NDArray[np.float64]
+    range: NDArray[np.float64]
+    intensity: NDArray[np.float32]
+    ring: NDArray[np.uint16]
+    label: NDArray[np.uint8]
+    time: NDArray[np.float32]
+    hit: NDArray[np.bool_]
+    dropped: NDArray[np.bool_]
+
+
+def sweep(
+    world: object,
+    cfg: LidarConfig,
+    p_map_base: NDArray[np.float64],
+    R_map_base: NDArray[np.float64],
+    rng: np.random.Generator,
+) -> Sweep:
+    """Cast one sweep; column ``c`` fires from body pose ``p_map_base[c] (3,)``, ``R_map_base[c] (3, 3)``.
+
+    Pass the same pose for every column to simulate a sensor without motion distortion.
+    """
+    dirs_lidar = cfg.directions()  # (C, B, 3)
+    C, Bm = dirs_lidar.shape[:2]
+    p = np.asarray(p_map_base, dtype=np.float64).reshape(-1, 3)
+    R = np.asarray(R_map_base, dtype=np.float64).reshape(-1, 3, 3)
+    if len(p) != C or len(R) != C:
+        raise SimError(
+            f"sweep needs {C} column poses (one per firing), got {len(p)} positions and {len(R)} rotations"
+        )
+    T_bl = cfg.T_base_lidar()
+    R_ml = R @ T_bl[:3, :3]
+    origins = p + np.einsum("cij,j->ci", R, T_bl[:3, 3])
+    dirs_map = np.einsum("cij,cbj->cbi", R_ml, dirs_lidar).reshape(-1, 3)
+    hits = cast_rays(world, np.repeat(origins, Bm, axis=0), dirs_map, cfg.min_range, cfg.max_range)
+    noisy = (
+        hits.range + rng.normal(0.0, cfg.noise, size=len(hits.range))
+        if cfg.noise > 0
+        else hits.range.copy()
+    )
+    dropped = hits.hit & (rng.random(len(noisy)) < cfg.dropout)
+    inten = intensity_of(hits, rng)
+    noisy[dropped] = np.nan
+    pts = dirs_lidar.reshape(-1, 3) * noisy[:, None]
+    label = hits.label.copy()
+    inten[dropped] = 0.0
+    label[dropped] = 0
+    period = 1.0 / cfg.rate_hz
+    return Sweep(
+        points_lidar=pts,
+        range=noisy,
+        intensity=inten,
+        ring=np.tile(np.arange(Bm, dtype=np.uint16), C),
+        label=label,
+        time=np.repeat(np.arange(C) * (period / C), Bm).astype(np.float32),
+        hit=hits.hit,
+        dropped=dropped,
+    )
