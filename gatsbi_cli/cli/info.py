@@ -60,6 +60,8 @@ def render(doc: dict[str, Any]) -> str:
     tf = doc["tf"]
     if tf["edges"]:
         lines.append(f"tf tree ({len(tf['frames'])} frames):")
+        if tf.get("note"):
+            lines.append(f"  ({tf['note']})")
         children: dict[str, list[dict[str, Any]]] = {}
         for e in tf["edges"]:
             children.setdefault(e["parent"], []).append(e)
@@ -80,9 +82,10 @@ def render(doc: dict[str, Any]) -> str:
         cloud = t.get("cloud")
         if not cloud:
             continue
+        ptime = f", per-point time {cloud['point_time']!r}" if cloud.get("point_time") else ""
         lines.append(
             f"fields of {t['name']} ({cloud['height']}x{cloud['width']} points, point_step "
-            f"{cloud['point_step']}, {'big' if cloud['is_bigendian'] else 'little'}-endian):"
+            f"{cloud['point_step']}, {'big' if cloud['is_bigendian'] else 'little'}-endian{ptime}):"
         )
         lines.append(
             "  "

@@ -685,6 +685,17 @@ class LogSource:
                             "is_dense": bool(msg.is_dense),
                             "fields": describe_fields(msg.fields),
                         }
+                        try:
+                            stamp, _ = msg_time(msg.header, log_ns)
+                            cloud = cloud_from_msg(msg, stamp)
+                            _, ptime, problem = point_times(cloud, stamp)
+                            row["cloud"]["valid_points_first"] = int(cloud.xyz.shape[0])
+                            row["cloud"]["point_time"] = ptime
+                            if problem:
+                                warnings.append(f"{info.name}: {problem}")
+                        except LogError as exc:
+                            row["cloud"]["error"] = str(exc)
+                            warnings.append(f"{info.name}: {exc}")
             topics.append(row)
         bad = {k: v for k, v in offsets.items() if abs(v) > STAMP_DISAGREE_S}
         if bad:
@@ -698,6 +709,9 @@ class LogSource:
             )
         tf = self._tf_sample()
         warnings += tf.warnings
+        complete = self._tf is not None or all(
+            t.count <= TF_SAMPLE_INFO or t.name.endswith("tf_static") for t in self._tf_topics()
+        )
         choice: dict[str, Any] = {}
         for key, fn in (
             ("cloud", self.choose_cloud_topic),
@@ -708,6 +722,13 @@ class LogSource:
                 choice[key] = {"topic": fn()}  # type: ignore[operator]
             except LogError as exc:
                 choice[key] = {"topic": None, "error": str(exc)}
+        ct, pt = choice["cloud"]["topic"], choice["pose"]["topic"]
+        if ct in firsts and pt in firsts and abs(firsts[ct][0] - firsts[pt][0]) > STAMP_DISAGREE_S:
+            warnings.append(
+                f"first header stamps of {ct} ({iso(firsts[ct][0])}) and {pt} "
+                f"({iso(firsts[pt][0])}) are {firsts[ct][0] - firsts[pt][0]:+.1f} s apart: "
+                "clouds and poses may not share a clock"
+            )
         unknown = sorted({t.msgtype for t in self.topics.values() if not t.known})
         if unknown:
             warnings.append(
@@ -728,8 +749,10 @@ class LogSource:
                 "frames": tf.frames,
                 "edges": tf.tree(),
                 "roots": sorted({tf.root(f) for f in tf.frames}),
-                "complete": self._tf is not None
-                or all(t.count <= TF_SAMPLE_INFO for t in self._tf_topics()),
+                "complete": complete,
+                "note": None
+                if complete
+                else f"TF tree from /tf_static and the first {TF_SAMPLE_INFO} messages of each /tf topic",
             },
             "warnings": warnings,
         }
@@ -745,10 +768,6 @@ class LogSource:
             static = info.name.endswith("tf_static")
             for i, (_t, log_ns, msg) in enumerate(self.backend.messages([info.name])):
                 if i >= TF_SAMPLE_INFO and not static:
-                    tf.warnings.append(
-                        f"TF tree read from the first {TF_SAMPLE_INFO} of {info.count} messages on "
-                        f"{info.name}"
-                    )
                     break
                 for s, _ in transforms_from_tf(msg, log_ns):
                     tf.add(s, static)

@@ -77,6 +77,12 @@ def test_embag_info_reports_the_clock_disagreement(real_logs: Path) -> None:
     assert doc["choice"]["pose"]["topic"] == "/base_pose_ground_truth"
     (warning,) = [w for w in doc["warnings"] if "disagree" in w]
     assert "/luminar_pointcloud header 2020-03-12" in warning and "vs log 2020-11-04" in warning
+    (clock,) = [w for w in doc["warnings"] if "share a clock" in w]
+    assert clock.startswith(
+        "first header stamps of /luminar_pointcloud (2020-03-12T00:06:10.015Z) and "
+    )
+    cloud = topics["/luminar_pointcloud"]["cloud"]
+    assert cloud["point_time"] == "time_sec+time_nsec" and cloud["valid_points_first"] == 35707
 
 
 def test_sick_tf_frames_with_leading_slash_resolve(real_logs: Path) -> None:
