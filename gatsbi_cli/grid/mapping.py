@@ -123,6 +123,19 @@ def _scan_count(src: Any, topic: str | None) -> int | None:
     return None
 
 
+def _other_cloud(src: Any, bridge_topic: str | None) -> str | None:
+    """With ``--bridge-topic`` and no ``--cloud-topic``: the one other PointCloud2 topic, if the
+    log has exactly two (the bridge cloud and the full cloud); else None (the reader decides)."""
+    if not bridge_topic:
+        return None
+    try:
+        clouds = [t["name"] for t in src.describe()["topics"] if "PointCloud2" in str(t["type"])]
+    except Exception:  # noqa: BLE001 - fall back to the reader's own topic choice and message
+        return None
+    others = [t for t in clouds if t != bridge_topic]
+    return others[0] if bridge_topic in clouds and len(others) == 1 else None
+
+
 def _label_mask(
     fields: dict[str, NDArray[Any]], name: str, labels: Sequence[int], n: int
 ) -> NDArray[np.bool_]:
@@ -162,16 +175,17 @@ def build_map(
     paths = [log_path] if isinstance(log_path, (str, os.PathLike)) else list(log_path)
     source = ", ".join(Path(p).name for p in paths)
     with open_log(paths[0] if len(paths) == 1 else paths) as src:
+        cloud_topic = cfg.cloud_topic or _other_cloud(src, cfg.bridge_topic)
         scans: Iterator[Any] = iter(
             src.iter_scans(
-                cloud_topic=cfg.cloud_topic,
+                cloud_topic=cloud_topic,
                 pose_topic=cfg.pose_topic,
                 extrinsic=cfg.extrinsic,
                 start=cfg.start,
                 end=cfg.end,
             )
         )
-        for scan in wrap(scans, "mapping scans", _scan_count(src, cfg.cloud_topic)):
+        for scan in wrap(scans, "mapping scans", _scan_count(src, cloud_topic)):
             pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3)
             origin = np.asarray(scan.origin, dtype=np.float64).reshape(3)
             env.insert_scan(pts, origin)
@@ -221,6 +235,7 @@ def build_map(
     st.time_s = time.perf_counter() - t0
     params = {
         **cfg.to_json(),
+        "cloud_topic": cloud_topic,
         "sensor_logodds": {
             "hit": sensor.hit_log,
             "miss": sensor.miss_log,
