@@ -118,7 +118,7 @@ class RosbagsBackend(Backend):
             self.reader = AnyReader(self.paths, default_typestore=self.fallbacks[0])
             self.reader.open()
         except (AnyReaderError, FileNotFoundError) as exc:
-            raise LogError(f"cannot open {fmt} {self._label()!r}: {_explain(exc)}") from None
+            raise LogError(f"cannot open {fmt} {self._label()!r}: {_explain(exc, ros1)}") from None
         except Exception as exc:  # rosbags raises assorted errors on corrupt files
             raise LogError(
                 f"cannot open {fmt} {self._label()!r}: {type(exc).__name__}: {_tidy(str(exc))} "
@@ -206,13 +206,20 @@ class RosbagsBackend(Backend):
             self.reader.close()
 
 
-def _explain(exc: BaseException) -> str:
+def _explain(exc: BaseException, ros1: bool) -> str:
     parts: list[str] = []
     for a in exc.args or (str(exc),):
         parts.extend(str(x) for x in a) if isinstance(a, tuple) else parts.append(str(a))
     text = re.sub(r"\('([^']*)',\)", r"\1", _tidy(" ".join(parts))).rstrip(".")
-    if "missing" not in text.lower():
+    low = text.lower()
+    if "missing" in low:
+        pass
+    elif ros1:
         text += " (the file is truncated or corrupt; `rosbag reindex` repairs a ROS1 bag cut off while recording)"
+    elif "metadata" in low or "yaml" in low:
+        text += " (metadata.yaml is damaged; `ros2 bag reindex` rebuilds it)"
+    else:
+        text += " (the file is truncated or corrupt)"
     return text
 
 
@@ -338,8 +345,9 @@ def _open_mcap(path: Path) -> Backend:
 def _open_dir(path: Path) -> Backend:
     if (path / "metadata.yaml").is_file():
         storage = sorted({p.suffix for p in path.iterdir() if p.suffix in (".db3", ".mcap")})
-        kind = "+".join(s.lstrip(".") for s in storage) or "?"
-        return RosbagsBackend([path], f"ros2 bag directory ({kind})", ros1=False)
+        kind = "+".join(s.lstrip(".") for s in storage)
+        fmt = f"ros2 bag directory ({kind})" if kind else "ros2 bag directory"
+        return RosbagsBackend([path], fmt, ros1=False)
     bags = sorted(p for p in path.iterdir() if p.suffix == ".bag" and p.is_file())
     if bags:
         return open_split_bags(bags)

@@ -663,7 +663,12 @@ class LogSource:
                     else "no schema for this type"
                 )
             elif info.count > 0:
-                first = self._first(info.name)
+                try:
+                    first = self._first(info.name)
+                except LogError as exc:
+                    first = None
+                    row["error"] = str(exc)
+                    warnings.append(str(exc))
                 if first is not None:
                     log_ns, msg = first
                     header = getattr(msg, "header", None)
