@@ -44,6 +44,24 @@ def make_bad(kind: str, tmp: Path, good_bag: Path, good_mcap: Path) -> Path:
         (tmp / kind).write_text("hello")
     elif kind == "emptydir":
         (tmp / kind).mkdir()
+    elif kind in ("badmeta", "nodb"):
+        bag = write_log(flight_spec(), "ros2-sqlite3", tmp / "w")
+        shutil.move(bag, tmp / kind)
+        if kind == "badmeta":
+            (tmp / kind / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n")
+        else:
+            for db in (tmp / kind).glob("*.db3"):
+                db.unlink()
+    elif kind == "json.mcap":
+        from mcap.writer import Writer
+
+        with open(tmp / kind, "wb") as f:
+            w = Writer(f)
+            w.start(profile="", library="test")
+            sid = w.register_schema("Point", "jsonschema", b"{}")
+            cid = w.register_channel("/points", "json", sid)
+            w.add_message(cid, log_time=1, publish_time=1, data=b"{}")
+            w.finish()
     return tmp / kind
 
 
@@ -60,6 +78,11 @@ CASES = {
     "emptydir": r"^error: directory '.*emptydir' is neither a ROS2 bag \(no metadata\.yaml\) nor a folder of "
     r"ROS1 \.bag files$",
     "missing.bag": r"^error: log '.*missing\.bag' does not exist$",
+    "badmeta": r"^error: cannot open ros2 bag directory \(db3\) '.*badmeta': Could not load YAML .*"
+    r"\(metadata\.yaml is damaged; `ros2 bag reindex` rebuilds it\)$",
+    "nodb": r"^error: cannot open ros2 bag directory '.*nodb': Some database files are missing",
+    "json.mcap": r"^error: mcap '.*json\.mcap' has profile '' with message encodings \['json'\]; gatsbi "
+    r"reads the 'ros1' and 'ros2' profiles$",
 }
 
 
