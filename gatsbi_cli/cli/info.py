@@ -35,7 +35,11 @@ def render(doc: dict[str, Any]) -> str:
     lines = [
         f"log:      {path}",
         f"format:   {doc['format']}",
-        f"span:     {doc['start']} .. {doc['end']} ({doc['duration_s']:.3f} s, {doc['messages']} messages)",
+        (
+            f"span:     {doc['start']} .. {doc['end']} ({doc['duration_s']:.3f} s, {doc['messages']} messages)"
+            if doc["messages"]
+            else "span:     no messages"
+        ),
         "topics:",
     ]
     w = max([len(t["name"]) for t in doc["topics"]] + [5])

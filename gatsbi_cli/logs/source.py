@@ -313,8 +313,12 @@ class LogSource:
 
     def _placer(
         self, poses: _Poses, cloud_frame: str, extrinsic: Sequence[float] | None
-    ) -> tuple[str, Placer, str]:
-        """(map frame, f(times (K,)) -> (ok (K,), T_map_cloud (K, 4, 4)), description)."""
+    ) -> tuple[str, Placer, str, bool]:
+        """(map frame, f(times (K,)) -> (ok (K,), T_map_cloud (K, 4, 4)), description, registered).
+
+        ``registered``: the clouds are already in the map frame (the pose topic's frame); their
+        points are kept as recorded and ``T`` is the body pose, used only for the origin.
+        """
         tf = poses.tf
         E = extrinsic_matrix(extrinsic) if extrinsic is not None else None
         if poses.topic == TF:
@@ -331,7 +335,7 @@ class LogSource:
                 ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
                     return tf.to_ancestor_many(cloud_frame, root, t)
 
-                return root, place_tf, f"TF {cloud_frame} -> {root}"
+                return root, place_tf, f"TF {cloud_frame} -> {root}", False
             body = tf.parent.get(cloud_frame, cloud_frame)
             E_tf = E
 
@@ -345,11 +349,19 @@ class LogSource:
                 root,
                 place_tf_ext,
                 f"TF {body} -> {root}, extrinsic {body} -> {cloud_frame} given",
+                False,
             )
         track = poses.track
         if track is None:  # pragma: no cover - only TF mode has no track
             raise LogError("internal: pose topic without a track")
         link: str | None = None
+        if cloud_frame == poses.frame and E is None:
+
+            def place_body(t: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+                return track.at_many(t, self.tol)
+
+            how = f"clouds already in {cloud_frame!r}: points as recorded, origin from the pose"
+            return poses.frame, place_body, f"{poses.topic} ({how})", True
         if E is not None:
             how = "extrinsic given"
         else:
@@ -370,7 +382,7 @@ class LogSource:
             ok_x, X = tf.to_ancestor_many(cloud_frame, link, t)
             return ok & ok_x, T @ X
 
-        return poses.frame, place_pose, f"{poses.topic} ({how})"
+        return poses.frame, place_pose, f"{poses.topic} ({how})", False
 
     def _body_frame(self, poses: _Poses, cloud_frame: str) -> str | None:
         """The frame a pose topic's poses belong to, found on the cloud frame's TF chain."""
@@ -427,7 +439,7 @@ class LogSource:
         poses = self._load_poses(pose_topic)
         self._last = (topic, poses.topic)
         lo, hi = self._window(start, end)
-        placers: dict[str, tuple[str, Placer, str]] = {}
+        placers: dict[str, tuple[str, Placer, str, bool]] = {}
         stats: dict[str, Any] = {
             "cloud_topic": topic,
             "pose_topic": poses.topic,
@@ -466,7 +478,7 @@ class LogSource:
                         f"({', '.join(poses.tf.frames)}): scans placed with an identity extrinsic; "
                         "give an extrinsic if the LiDAR is offset from the body"
                     )
-            map_frame, place, how = placers[cloud.frame_id]
+            map_frame, place, how, registered = placers[cloud.frame_id]
             if stats["map_frame"] is None:
                 stats["map_frame"], stats["placement"] = map_frame, how
             elif map_frame != stats["map_frame"]:
@@ -480,12 +492,16 @@ class LogSource:
                 continue
             origin = T[0, :3, 3].copy()
             times = None
-            if per_point_time and cloud.xyz.shape[0]:
+            if registered:
+                pts = cloud.xyz.copy()
+            elif per_point_time and cloud.xyz.shape[0]:
                 times, name, problem = point_times(cloud, stamp)
                 if problem and problem not in stats["warnings"]:
                     stats["warnings"].append(problem)
                 stats["per_point_time"] = stats["per_point_time"] or name
-            if times is None:
+            if registered:
+                pass
+            elif times is None:
                 pts = cloud.xyz @ T[0, :3, :3].T + origin
             else:
                 bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
@@ -521,7 +537,7 @@ class LogSource:
         topic: str,
         poses: _Poses,
         stamps: list[float],
-        placers: dict[str, tuple[str, Placer, str]],
+        placers: dict[str, tuple[str, Placer, str, bool]],
         stats: dict[str, Any],
     ) -> str:
         if not stamps:

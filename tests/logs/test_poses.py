@@ -226,3 +226,27 @@ def test_tf_buffer_chains_loops_and_two_parents() -> None:
         LogError, match=r"TF frames form a loop: lidar -> base -> odom -> map -> lidar"
     ):
         tf.chain("lidar")
+
+
+def test_clouds_already_in_the_map_frame(tmp_path: Path) -> None:
+    # e.g. a SLAM's registered cloud published in the odometry frame: points kept, origin = pose
+    spec = LogSpec()
+    for i in range(11):
+        t = i / 10
+        p, yaw = base_pose(t)
+        q = quat_yaw(yaw)
+        spec.add("/odom", "nav_msgs/msg/Odometry", NS(t),
+                 lambda ts, t=t, p=p, q=q: odom_msg(ts, T0 + t, "camera_init", "body", p, q))  # fmt: skip
+    arr = np.zeros(len(P_MAP), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("time", "<f4")])
+    arr["x"], arr["y"], arr["z"] = P_MAP.T
+    arr["time"] = [0.0, 0.01, 0.02, 0.03]
+    spec.add("/cloud_registered", "sensor_msgs/msg/PointCloud2", NS(0.45),
+             lambda ts: cloud_msg(ts, T0 + 0.45, "camera_init", arr))  # fmt: skip
+    path = write_log(spec, "ros2-mcap", tmp_path)
+    with open_log(path) as src:
+        (scan,) = list(src.iter_scans())
+        assert src.map_frame == "camera_init"
+        assert src.last_stats["placement"].startswith("/odom (clouds already in 'camera_init'")
+        assert src.last_stats["deskewed_scans"] == 0
+    np.testing.assert_allclose(scan.points, P_MAP, atol=1e-5)
+    np.testing.assert_allclose(scan.origin, base_pose(0.45)[0], atol=1e-9)
