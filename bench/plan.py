@@ -140,11 +140,12 @@ def sample_maps(tmp: Path) -> list[tuple[str, SiteMap, float]]:
     for log in logs:
         t0 = time.perf_counter()
         try:
-            sm = build_map(log, MapConfig(res=0.5, bridge_topic="/lidar/bridge_points"))
-            if not sm.segmented:
-                from gatsbi_cli.segment import SegmentConfig, segment_map
+            from gatsbi_cli.segment import SegmentConfig, segment_map
 
-                sm = segment_map(sm, SegmentConfig())
+            cfg = MapConfig(
+                res=0.5, cloud_topic="/lidar/points", bridge_label_field="label", bridge_labels=(1,)
+            )
+            sm = segment_map(build_map(log, cfg), SegmentConfig())
         except Exception as exc:  # a bench reports and goes on
             print(f"sample {log.name}: could not map/segment ({type(exc).__name__}: {exc})")
             continue
@@ -155,21 +156,21 @@ def sample_maps(tmp: Path) -> list[tuple[str, SiteMap, float]]:
 def run(name: str, sm: SiteMap, cfg: ViewConfig, repeat: int, tmp: Path) -> None:
     best = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan = plan_viewpoints(sm, cfg)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         write_plan(plan, tmp / "bench.gtsp")
         t2 = time.perf_counter()
         if best is None or t1 - t0 < best[0]:
-            best = (t1 - t0, t2 - t1, plan)
+            best = (t1 - t0, t2 - t1, plan, c1 - c0)
     assert best is not None
-    total, wtime, plan = best
+    total, wtime, plan, cpu = best
     c = plan.counts
     stages = " ".join(f"{k[:-2]}={v:.3f}" for k, v in c["time_s"].items() if k != "total_s")
     print(
-        f"{name:<34} plan {total:6.3f} s (write {wtime:5.2f} s) | bridge voxels {c['bridge_voxels']}, "
+        f"{name:<34} plan {total:6.3f} s wall, {cpu:6.3f} s cpu (write {wtime:5.2f} s) | bridge voxels {c['bridge_voxels']}, "
         f"clusters {c['clusters_to_inspect']}, inspectable {c['inspectable']}, uninspectable "
-        f"{c['uninspectable']} {c['uninspectable_by_reason']}, candidates {c['candidates_found']}, "
+        f"{c['uninspectable']} {c['uninspectable_by_reason']}, candidates found {c['candidates_found']}, sight lines {c['sight_lines']}, "
         f"vertices {c['vertices']} ({c['weight_type']})\n{'':<34} stages: {stages}"
     )
 

@@ -152,7 +152,7 @@ def cmd(
         *[(f"  {reason}", str(k)) for reason, k in c["uninspectable_by_reason"].items()],
         (
             "vertices",
-            f"{c['vertices']} (candidates found {c['candidates_found']}, kept <= {c['max_candidates'] or 'all'} per cluster)",
+            f"{c['vertices']} (candidates found {c['candidates_found']}, sight lines {c['sight_lines']}, kept <= {c['max_candidates'] or 'all'} per cluster)",
         ),
         ("clusters", f"{c['clusters']} (incl. the start)"),
         ("time", f"{c['time_s']['total_s']:.2f} s"),

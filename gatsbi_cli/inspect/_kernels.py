@@ -42,170 +42,230 @@ def dilate(occ: np.ndarray, struct: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _passable(state: np.ndarray, a: int, b: int, c: int, unknown_ok: bool) -> bool:
-    nx, ny, nz = state.shape
-    if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-        return unknown_ok
-    s = state[a, b, c]
-    if s == 0:
-        return True
-    return s == -1 and unknown_ok
+def _axis(d: float) -> tuple[int, float, float]:
+    """Step, first crossing and crossing interval along one axis from a voxel centre."""
+    if d > 0:
+        return 1, 0.5 / d, 1.0 / d
+    if d < 0:
+        return -1, 0.5 / -d, 1.0 / -d
+    return 0, np.inf, np.inf
 
 
 @njit(cache=True)
 def line_of_sight(
-    state: np.ndarray, vp: np.ndarray, tgt: np.ndarray, face: int, unknown_ok: bool
+    passable: np.ndarray, ny: int, nz: int, vp: np.ndarray, tgt: np.ndarray, face: int
 ) -> bool:
     """Whether the segment from the centre of voxel ``vp`` to the centre of face ``face`` of voxel
     ``tgt`` crosses only passable voxels until it enters the exposed neighbour ``tgt + normal``.
 
-    Exact voxel traversal (Amanatides-Woo); where the segment passes exactly through a voxel edge
-    or corner, every voxel touching that edge or corner must be passable (no grazing views).
+    ``passable`` is the flat (C-order) passability of the box; both ends must lie inside it, so
+    the segment does too. Exact voxel traversal (Amanatides-Woo); where the segment passes
+    exactly through a voxel edge or corner, every voxel touching that edge or corner must be
+    passable too (no grazing views).
     """
     n0 = _NORMALS[face, 0]
     n1 = _NORMALS[face, 1]
     n2 = _NORMALS[face, 2]
-    ex = tgt[0] + n0
-    ey = tgt[1] + n1
-    ez = tgt[2] + n2
-    p = np.empty(3)
-    d = np.empty(3)
-    for a in range(3):
-        p[a] = vp[a] + 0.5
-    d[0] = tgt[0] + 0.5 + 0.5 * n0 - p[0]
-    d[1] = tgt[1] + 0.5 + 0.5 * n1 - p[1]
-    d[2] = tgt[2] + 0.5 + 0.5 * n2 - p[2]
-    cur = np.empty(3, dtype=np.int64)
-    step = np.zeros(3, dtype=np.int64)
-    tmax = np.empty(3)
-    tdelta = np.empty(3)
-    for a in range(3):
-        cur[a] = vp[a]
-        if d[a] > 0:
-            step[a] = 1
-            tmax[a] = 0.5 / d[a]
-            tdelta[a] = 1.0 / d[a]
-        elif d[a] < 0:
-            step[a] = -1
-            tmax[a] = 0.5 / -d[a]
-            tdelta[a] = 1.0 / -d[a]
-        else:
-            tmax[a] = np.inf
-            tdelta[a] = np.inf
-    tied = np.zeros(3, dtype=np.bool_)
-    for _ in range(100000):
-        if cur[0] == ex and cur[1] == ey and cur[2] == ez:
+    sx, tx, dx = _axis((tgt[0] - vp[0]) + 0.5 * n0)
+    sy, ty, dy = _axis((tgt[1] - vp[1]) + 0.5 * n1)
+    sz, tz, dz = _axis((tgt[2] - vp[2]) + 0.5 * n2)
+    ox = sx * ny * nz
+    oy = sy * nz
+    oz = sz
+    cur = (vp[0] * ny + vp[1]) * nz + vp[2]
+    end = ((tgt[0] + n0) * ny + (tgt[1] + n1)) * nz + (tgt[2] + n2)
+    eps = 1e-9
+    for _ in range(1 << 20):
+        if cur == end:
             return True
-        t = min(tmax[0], min(tmax[1], tmax[2]))
-        if t > 1.0 + 1e-9:
+        t = min(tx, min(ty, tz))
+        if t > 1.0 + eps:
             return False
-        nt = 0
-        for a in range(3):
-            tied[a] = tmax[a] <= t + 1e-9
-            if tied[a]:
-                nt += 1
+        bx = tx <= t + eps
+        by = ty <= t + eps
+        bz = tz <= t + eps
+        nt = int(bx) + int(by) + int(bz)
+        step = 0
+        if bx:
+            step += ox
+            tx += dx
+        if by:
+            step += oy
+            ty += dy
+        if bz:
+            step += oz
+            tz += dz
         if nt > 1:
-            # voxels touching the crossed edge/corner: every proper non-empty subset of the steps
-            for mask in range(1, 7):
-                ok_subset = True
-                cnt = 0
-                for a in range(3):
-                    if (mask >> a) & 1:
-                        if not tied[a]:
-                            ok_subset = False
-                        cnt += 1
-                if not ok_subset or cnt == nt:
-                    continue
-                a0 = cur[0] + (step[0] if (mask & 1) else 0)
-                a1 = cur[1] + (step[1] if (mask & 2) else 0)
-                a2 = cur[2] + (step[2] if (mask & 4) else 0)
-                if not _passable(state, a0, a1, a2, unknown_ok):
-                    return False
-        for a in range(3):
-            if tied[a]:
-                cur[a] += step[a]
-                tmax[a] += tdelta[a]
-        if not _passable(state, cur[0], cur[1], cur[2], unknown_ok):
+            # the segment crosses an edge or a corner: the voxels touching it must be passable
+            if bx and not passable[cur + ox]:
+                return False
+            if by and not passable[cur + oy]:
+                return False
+            if bz and not passable[cur + oz]:
+                return False
+            if nt == 3 and not (
+                passable[cur + ox + oy] and passable[cur + ox + oz] and passable[cur + oy + oz]
+            ):
+                return False
+        cur += step
+        if not passable[cur]:
             return False
     return False
 
 
 @njit(cache=True)
-def evaluate_faces(
-    state: np.ndarray,
-    vp_stage: np.ndarray,
-    face_vox: np.ndarray,
-    face_dir: np.ndarray,
-    face_start: np.ndarray,
-    tab_off: np.ndarray,
-    tab_start: np.ndarray,
-    unknown_ok: bool,
-    out: np.ndarray,
-) -> None:
-    """Stage reached by every (face, table offset) pair, written to ``out[face_start[f] + t]``.
-
-    Stages: ``vp_stage`` of the candidate voxel (0..4, 0 also outside the box) and
-    :data:`VP_VISIBLE` when it passes every viewpoint test and has line of sight.
-    """
-    nx, ny, nz = state.shape
-    vp = np.empty(3, dtype=np.int64)
-    tgt = np.empty(3, dtype=np.int64)
-    for f in range(face_vox.shape[0]):
-        d = face_dir[f]
-        base = face_start[f]
-        for a in range(3):
-            tgt[a] = face_vox[f, a]
-        for t in range(tab_start[d], tab_start[d + 1]):
-            vp[0] = tgt[0] + tab_off[t, 0]
-            vp[1] = tgt[1] + tab_off[t, 1]
-            vp[2] = tgt[2] + tab_off[t, 2]
-            o = base + t - tab_start[d]
-            if vp[0] < 0 or vp[1] < 0 or vp[2] < 0 or vp[0] >= nx or vp[1] >= ny or vp[2] >= nz:
-                out[o] = VP_NOT_FREE
-                continue
-            s = vp_stage[vp[0], vp[1], vp[2]]
-            if s < VP_OK:
-                out[o] = s
-            elif line_of_sight(state, vp, tgt, d, unknown_ok):
-                out[o] = VP_VISIBLE
-            else:
-                out[o] = VP_OK
+def _grow(a: np.ndarray, n: int) -> np.ndarray:
+    b = np.empty(max(2 * a.shape[0], n + 1), dtype=a.dtype)
+    b[: a.shape[0]] = a
+    return b
 
 
 @njit(cache=True)
-def farthest_points(pos: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
-    """Per group ``starts[g]:starts[g+1]`` of ``pos (M, 3)``, pick up to ``k`` rows by farthest-point
-    sampling from the group's first row (ties: lowest index). Returns (M,) int64 pick rank, -1 if not kept.
+def _farthest(
+    touched: np.ndarray, n: int, k: int, ny: int, nz: int, dmin: np.ndarray, picked: np.ndarray
+) -> np.ndarray:
+    """``k`` indices into ``touched[:n]`` by farthest-point sampling from index 0 (ties: earliest)."""
+    out = np.empty(k, dtype=np.int64)
+    for i in range(n):
+        dmin[i] = np.inf
+        picked[i] = False
+    cur = 0
+    for r in range(k):
+        picked[cur] = True
+        out[r] = cur
+        lc = touched[cur]
+        cx = lc // (ny * nz)
+        cy = (lc // nz) % ny
+        cz = lc % nz
+        bestd = -1.0
+        nxt = -1
+        for i in range(n):
+            lu = touched[i]
+            dx = lu // (ny * nz) - cx
+            dy = (lu // nz) % ny - cy
+            dz = lu % nz - cz
+            dd = float(dx * dx + dy * dy + dz * dz)
+            if dd < dmin[i]:
+                dmin[i] = dd
+            if not picked[i] and dmin[i] > bestd:
+                bestd = dmin[i]
+                nxt = i
+        if nxt < 0:
+            return out[: r + 1]
+        cur = nxt
+    return out
+
+
+@njit(cache=True)
+def search_clusters(
+    state: np.ndarray,
+    passable: np.ndarray,
+    vp_stage: np.ndarray,
+    face_vox: np.ndarray,
+    face_ptr: np.ndarray,
+    tab_off: np.ndarray,
+    tab_dir: np.ndarray,
+    row_order: np.ndarray,
+    cap: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Viewpoints of every cluster: visible candidate voxels with their best face, thinned.
+
+    Faces are sorted by (cluster, direction); those of cluster ``c`` and direction ``d`` are rows
+    ``face_ptr[6c + d] : face_ptr[6c + d + 1]`` of ``face_vox (F, 3)``. Table rows are visited in
+    ``row_order`` (best view first: smallest angle off the normal, then distance), so the first
+    face that sees a voxel is its best one and a visible voxel is never traced again. ``cap <= 0``
+    keeps every visible voxel (best view first); otherwise ``cap`` of them by farthest-point
+    sampling from the best view (ties: the better view).
+
+    Returns ``cluster (V,)``, ``lin (V,)`` flat voxel index, ``face (V,)`` face row, ``row (V,)``
+    table row, ``reach (C,) int8`` (furthest stage any candidate reached; -1 no table row),
+    ``n_vis (C,)`` visible voxels per cluster before thinning and ``n_los (C,)`` lines traced.
     """
-    m = pos.shape[0]
-    rank = np.full(m, -1, dtype=np.int64)
-    for g in range(starts.shape[0] - 1):
-        a = starts[g]
-        b = starts[g + 1]
-        cnt = b - a
-        if cnt <= 0:
+    nx, ny, nz = state.shape
+    nvox = nx * ny * nz
+    n_clusters = (face_ptr.shape[0] - 1) // 6
+    seen = np.zeros(nvox, dtype=np.bool_)
+    touched = np.zeros(1024, dtype=np.int64)
+    t_face = np.zeros(1024, dtype=np.int64)
+    t_row = np.zeros(1024, dtype=np.int64)
+    dmin = np.zeros(1024, dtype=np.float64)
+    picked = np.zeros(1024, dtype=np.bool_)
+    reach = np.full(n_clusters, -1, dtype=np.int8)
+    n_vis = np.zeros(n_clusters, dtype=np.int64)
+    n_los = np.zeros(n_clusters, dtype=np.int64)
+    osize = 1 << 14
+    o_cl = np.empty(osize, dtype=np.int64)
+    o_lin = np.empty(osize, dtype=np.int64)
+    o_f = np.empty(osize, dtype=np.int64)
+    o_t = np.empty(osize, dtype=np.int64)
+    n_out = 0
+    vp = np.empty(3, dtype=np.int64)
+    for c in range(n_clusters):
+        if face_ptr[6 * c + 6] == face_ptr[6 * c]:
             continue
-        if cnt <= k:
-            for i in range(cnt):
-                rank[a + i] = i
-            continue
-        dmin = np.full(cnt, np.inf)
-        cur = 0
-        for r in range(k):
-            rank[a + cur] = r
-            best = -1.0
-            nxt = -1
-            for i in range(cnt):
-                dx = pos[a + i, 0] - pos[a + cur, 0]
-                dy = pos[a + i, 1] - pos[a + cur, 1]
-                dz = pos[a + i, 2] - pos[a + cur, 2]
-                dd = dx * dx + dy * dy + dz * dz
-                if dd < dmin[i]:
-                    dmin[i] = dd
-                if rank[a + i] < 0 and dmin[i] > best:
-                    best = dmin[i]
-                    nxt = i
-            if nxt < 0:
-                break
-            cur = nxt
-    return rank
+        r = np.int8(VP_NOT_FREE)
+        n_touch = 0
+        checks = 0
+        for oi in range(row_order.shape[0]):
+            t = row_order[oi]
+            d = tab_dir[t]
+            for g in range(face_ptr[6 * c + d], face_ptr[6 * c + d + 1]):
+                tgt = face_vox[g]
+                for a in range(3):
+                    vp[a] = tgt[a] + tab_off[t, a]
+                if vp[0] < 0 or vp[1] < 0 or vp[2] < 0 or vp[0] >= nx or vp[1] >= ny or vp[2] >= nz:
+                    continue
+                s = vp_stage[vp[0], vp[1], vp[2]]
+                if s < VP_OK:
+                    if r < s:
+                        r = np.int8(s)
+                    continue
+                if r < VP_OK:
+                    r = np.int8(VP_OK)
+                lin = (vp[0] * ny + vp[1]) * nz + vp[2]
+                if seen[lin]:
+                    continue
+                checks += 1
+                if line_of_sight(passable, ny, nz, vp, tgt, d):
+                    seen[lin] = True
+                    if n_touch >= touched.shape[0]:
+                        touched = _grow(touched, n_touch)
+                        t_face = _grow(t_face, n_touch)
+                        t_row = _grow(t_row, n_touch)
+                        dmin = _grow(dmin, n_touch)
+                        picked = _grow(picked, n_touch)
+                    touched[n_touch] = lin
+                    t_face[n_touch] = g
+                    t_row[n_touch] = t
+                    n_touch += 1
+        if n_touch > 0:
+            r = np.int8(VP_VISIBLE)
+        reach[c] = r
+        n_vis[c] = n_touch
+        n_los[c] = checks
+        k = n_touch if cap <= 0 or cap > n_touch else cap
+        if n_out + k > o_cl.shape[0]:
+            o_cl = _grow(o_cl, n_out + k)
+            o_lin = _grow(o_lin, n_out + k)
+            o_f = _grow(o_f, n_out + k)
+            o_t = _grow(o_t, n_out + k)
+        pick = (
+            np.arange(k) if k == n_touch else _farthest(touched, n_touch, k, ny, nz, dmin, picked)
+        )
+        for i in pick:
+            o_cl[n_out] = c
+            o_lin[n_out] = touched[i]
+            o_f[n_out] = t_face[i]
+            o_t[n_out] = t_row[i]
+            n_out += 1
+        for i in range(n_touch):
+            seen[touched[i]] = False
+    return (
+        o_cl[:n_out].copy(),
+        o_lin[:n_out].copy(),
+        o_f[:n_out].copy(),
+        o_t[:n_out].copy(),
+        reach,
+        n_vis,
+        n_los,
+    )

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import PlanError, UsageError
 from gatsbi_cli.inspect.view import (
+    AUTO_MAX_CANDIDATES,
     FACE_NAMES,
     FACE_NORMALS,
     OffsetTable,
@@ -44,6 +45,7 @@ from gatsbi_cli.sitemap import (
     CLASS_INSPECTED,
     STATE_FREE,
     STATE_OCCUPIED,
+    STATE_UNKNOWN,
     DenseVoxels,
     SiteMap,
     centers_of,
@@ -95,10 +97,12 @@ class Candidates:
     cluster_center: NDArray[np.float64]
     cluster_voxels: NDArray[np.int64]
     reason: list[str]
-    found: int = 0  # distinct (cluster, viewpoint) pairs before thinning
+    candidates_found: int = 0  # distinct visible (cluster, voxel) pairs before thinning
+    sight_lines: int = 0  # lines of sight traced
     max_candidates: int = 0  # effective cap (0: none)
     clearance: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    grid: DenseVoxels | None = None  # the dense box the search ran on
 
 
 def clearance_struct(clearance: float, res: float) -> NDArray[np.int64]:
@@ -246,80 +250,53 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
             fd.append(np.full(exposed.size, d, dtype=np.int64))
     face_b = np.concatenate(fv) if fv else np.zeros(0, np.int64)
     face_dir = np.concatenate(fd) if fd else np.zeros(0, np.int64)
-    face_len = tab_len[face_dir]
-    face_start = np.concatenate([[0], np.cumsum(face_len)[:-1]]).astype(np.int64)
-    total = int(face_len.sum())
+    # the kernel wants faces sorted by (cluster, direction) with a pointer per pair
+    grouped = np.lexsort((face_dir, bcluster[face_b]))
+    face_b, face_dir = face_b[grouped], face_dir[grouped]
+    slot = bcluster[face_b] * 6 + face_dir
+    face_ptr = np.searchsorted(slot, np.arange(6 * n_clusters + 1)).astype(np.int64)
+    total = int(tab_len[face_dir].sum())
     if total > MAX_PAIRS:
         raise PlanError(
             f"{total} face/viewpoint pairs to test exceed {MAX_PAIRS}; use a coarser map, a "
             "narrower --view band or --cone"
         )
-    tab_start = np.concatenate([[0], np.cumsum(tab_len)]).astype(np.int64)
     tab_off = np.concatenate([t.offsets for t in tables]).astype(np.int64).reshape(-1, 3)
+    tab_dir = np.repeat(np.arange(6, dtype=np.int64), tab_len)
     tab_dist = np.concatenate([t.distance for t in tables])
     tab_angle = np.concatenate([t.angle for t in tables])
     tab_yaw = np.concatenate([t.yaw for t in tables])
     tab_pitch = np.concatenate([t.pitch for t in tables])
-    out = np.zeros(total, dtype=np.uint8)
-    if total:
-        K.evaluate_faces(
-            dv.state,
-            stage,
-            np.ascontiguousarray(bidx[face_b]),
-            face_dir,
-            face_start,
-            np.ascontiguousarray(tab_off),
-            tab_start,
-            bool(cfg.unknown_is_free),
-            out,
-        )
+    # best view first: smallest angle off the normal, then distance, then direction/row
+    row_order = np.lexsort((np.arange(len(tab_off)), tab_dist, tab_angle)).astype(np.int64)
+    auto = cfg.max_candidates is None
+    kcap = AUTO_MAX_CANDIDATES if auto else int(cfg.max_candidates or 0)
+    passable = dv.state == STATE_FREE
+    if cfg.unknown_is_free:
+        passable |= dv.state == STATE_UNKNOWN
+    cl, lin, f_of, t_of, reach, n_vis, n_los = K.search_clusters(
+        dv.state,
+        np.ascontiguousarray(passable).reshape(-1),
+        stage,
+        np.ascontiguousarray(bidx[face_b]),
+        face_ptr,
+        np.ascontiguousarray(tab_off),
+        tab_dir,
+        row_order,
+        kcap,
+    )
     timings["line_of_sight_s"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
-    face_cluster = bcluster[face_b]
-    reach = np.full(n_clusters, -1, dtype=np.int64)
-    if total:
-        np.maximum.at(reach, face_cluster, np.maximum.reduceat(out, face_start).astype(np.int64))
-    hit = np.flatnonzero(out == K.VP_VISIBLE)
-    f_of = np.searchsorted(face_start, hit, side="right") - 1
-    t_of = hit - face_start[f_of] + tab_start[face_dir[f_of]]
-    vp = bidx[face_b[f_of]] + tab_off[t_of]
-    cl = face_cluster[f_of]
-    lin = np.ravel_multi_index((vp[:, 0], vp[:, 1], vp[:, 2]), dv.shape).astype(np.int64)
-    # view quality rank of every table row: smallest angle off the normal, then distance
-    qrank = np.empty(len(tab_off), dtype=np.int64)
-    qrank[np.lexsort((tab_dist, tab_angle))] = np.arange(len(tab_off))
-    q = qrank[t_of]
-    nq = max(len(tab_off), 1)
-    nvox = int(np.prod(dv.shape))
-    # best face per (cluster, viewpoint voxel): one int64 sort key, keep the first of each pair
-    pair = cl * nvox + lin
-    if float(n_clusters + 1) * nq * nvox < 2.0**62:
-        order = np.argsort(pair * nq + q, kind="stable")
-    else:  # keys would overflow int64
-        order = np.lexsort((q, pair))
-    pair_s = pair[order]
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = pair_s[1:] != pair_s[:-1]
-    sel = order[first]
-    # inside each cluster, best view first (then voxel index), so thinning starts from it
-    if float(n_clusters + 1) * nq * nvox < 2.0**62:
-        sel = sel[np.argsort((cl[sel] * nq + q[sel]) * nvox + lin[sel], kind="stable")]
-    else:
-        sel = sel[np.lexsort((lin[sel], q[sel], cl[sel]))]
-    found = len(sel)
     has = np.zeros(n_clusters, dtype=bool)
-    has[cl[sel]] = True
-    cap = auto_max_candidates(int(has.sum())) if cfg.max_candidates is None else cfg.max_candidates
-    pos_all = dv.centers(vp[sel])
-    if cap > 0 and found:
-        starts = np.searchsorted(cl[sel], np.arange(n_clusters + 1)).astype(np.int64)
-        rank = K.farthest_points(np.ascontiguousarray(pos_all), starts, int(cap))
-        keep = np.flatnonzero(rank >= 0)
-        keep = keep[np.lexsort((rank[keep], cl[sel][keep]))]
-    else:
-        keep = np.arange(found)
-    sel = sel[keep]
+    has[cl] = True
+    cap = auto_max_candidates(int(has.sum())) if auto else kcap
+    sel = np.arange(len(cl))
+    if auto:
+        # farthest-point picks are greedy: the first ``cap`` of the 30 are the 30-cap picks
+        first = np.searchsorted(cl, cl, side="left")
+        sel = sel[(sel - first) < cap]
+    vp = np.column_stack(np.unravel_index(lin, dv.shape)).astype(np.int64).reshape(-1, 3)
     timings["select_s"] = time.perf_counter() - t3
 
     reason: list[str] = []
@@ -348,21 +325,28 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
         cluster_center=ccenter,
         cluster_voxels=np.bincount(bcluster, minlength=n_clusters).astype(np.int64),
         reason=reason,
-        found=found,
+        candidates_found=int(n_vis.sum()),
+        sight_lines=int(n_los.sum()),
         max_candidates=int(cap),
         clearance=clearance,
         timings=timings,
+        grid=dv,
     )
 
 
 def start_position(
-    sm: SiteMap, cfg: ViewConfig, clearance: float, alt_ref: float
+    sm: SiteMap,
+    cfg: ViewConfig,
+    clearance: float,
+    alt_ref: float,
+    grid: DenseVoxels | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The start vertex straight above the take-off, and the take-off point, both ``(3,)``.
 
     The start is the lowest height (the take-off height or ``min_alt``, else a voxel centre
     above it) where the point lies in a known free voxel, keeps ``clearance`` from every occupied
-    voxel cube, is within the altitude limits and outside the keep-out boxes.
+    voxel cube, is within the altitude limits and outside the keep-out boxes. ``grid``: a dense
+    box of ``sm`` to cut the column from when it contains it (saves a pass over the map).
     """
     takeoff = cfg.start if cfg.start is not None else sm.takeoff
     if takeoff is None:
@@ -380,7 +364,17 @@ def start_position(
         top = min(top, int(math.floor((alt_ref + cfg.max_alt) / res)))
     lo_key = np.array([k0[0] - m, k0[1] - m, k0[2] - m], dtype=np.int64)
     hi_key = np.array([k0[0] + m, k0[1] + m, max(top, int(k0[2])) + m], dtype=np.int64)
-    col = sm.dense(lo_key=lo_key, hi_key=hi_key)
+    if (
+        grid is not None
+        and np.all(lo_key >= grid.origin_key)
+        and np.all(hi_key < grid.origin_key + np.asarray(grid.shape))
+    ):
+        a = lo_key - grid.origin_key
+        b = hi_key - grid.origin_key + 1
+        sl = (slice(a[0], b[0]), slice(a[1], b[1]), slice(a[2], b[2]))
+        col = DenseVoxels(grid.res, lo_key, grid.state[sl], grid.cls[sl])
+    else:
+        col = sm.dense(lo_key=lo_key, hi_key=hi_key)
     zs = np.concatenate([[z0], (np.arange(k0[2], top + 1) + 0.5) * res])
     zs = zs[zs >= z0]
     if cfg.max_alt is not None:

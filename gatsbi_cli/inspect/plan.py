@@ -75,7 +75,7 @@ def plan_viewpoints(sm: SiteMap, cfg: ViewConfig, name: str | None = None) -> Pl
     t0 = time.perf_counter()
     cand = find_candidates(sm, cfg)
     alt_ref, alt_src = altitude_reference(sm, cfg)
-    start, takeoff = start_position(sm, cfg, cand.clearance, alt_ref)
+    start, takeoff = start_position(sm, cfg, cand.clearance, alt_ref, cand.grid)
     t1 = time.perf_counter()
 
     inspectable = np.array([r == "" for r in cand.reason], dtype=bool)
@@ -122,7 +122,8 @@ def plan_viewpoints(sm: SiteMap, cfg: ViewConfig, name: str | None = None) -> Pl
         "uninspectable": int((~inspectable).sum()),
         "uninspectable_by_reason": by_reason,
         "inspectable_voxels": int(cand.cluster_voxels[inspectable].sum()),
-        "candidates_found": int(cand.found),
+        "candidates_found": int(cand.candidates_found),
+        "sight_lines": int(cand.sight_lines),
         "max_candidates": int(cand.max_candidates),
         "vertices": n,
         "clusters": m,
