@@ -142,7 +142,7 @@ def test_errors() -> None:
 
 
 def test_decoding_is_vectorized_on_a_large_cloud() -> None:
-    # 1.3 M points decode in well under a second: no Python loop per point
+    # 1.3 M points decode in under 0.5 s of CPU (about 0.1 s here): no Python loop per point
     import time
 
     n = 1_300_000
@@ -156,7 +156,8 @@ def test_decoding_is_vectorized_on_a_large_cloud() -> None:
         PointField("z", 8, 7),
         PointField("t", 16, 8),
     ]
-    t0 = time.perf_counter()
-    cloud = decode_pointcloud2(1, n, fields, False, 24, 24 * n, arr.tobytes())
-    assert time.perf_counter() - t0 < 1.0
+    data = arr.tobytes()
+    t0 = time.process_time()  # CPU time: insensitive to other processes on a busy machine
+    cloud = decode_pointcloud2(1, n, fields, False, 24, 24 * n, data)
+    assert time.process_time() - t0 < 0.5
     assert cloud.xyz.shape == (n, 3)
