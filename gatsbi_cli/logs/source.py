@@ -322,12 +322,20 @@ class LogSource:
         tf = poses.tf
         E = extrinsic_matrix(extrinsic) if extrinsic is not None else None
         if poses.topic == TF:
-            if cloud_frame not in tf.parent and cloud_frame not in tf.parent.values():
+            in_tf = cloud_frame in tf.parent or cloud_frame in tf.parent.values()
+            leaves = sorted(set(tf.parent) - set(tf.parent.values()))
+            if not in_tf and (E is None or len(leaves) != 1):
                 raise LogError(
                     f"cloud frame {cloud_frame!r} is not in the TF tree (frames: "
-                    f"{', '.join(tf.frames)}); give --pose-topic or an extrinsic"
+                    f"{', '.join(tf.frames)}); give --pose-topic, or --extrinsic relative to the "
+                    + (
+                        "only leaf frame"
+                        if len(leaves) == 1
+                        else "body when the tree has one leaf frame"
+                    )
+                    + f" (leaves: {', '.join(leaves) or 'none'})"
                 )
-            root = tf.root(cloud_frame)
+            root = tf.root(cloud_frame if in_tf else leaves[0])
             if E is None:
 
                 def place_tf(
@@ -336,7 +344,7 @@ class LogSource:
                     return tf.to_ancestor_many(cloud_frame, root, t)
 
                 return root, place_tf, f"TF {cloud_frame} -> {root}", False
-            body = tf.parent.get(cloud_frame, cloud_frame)
+            body = tf.parent.get(cloud_frame, cloud_frame) if in_tf else leaves[0]
             E_tf = E
 
             def place_tf_ext(

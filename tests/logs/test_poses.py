@@ -250,3 +250,28 @@ def test_clouds_already_in_the_map_frame(tmp_path: Path) -> None:
         assert src.last_stats["deskewed_scans"] == 0
     np.testing.assert_allclose(scan.points, P_MAP, atol=1e-5)
     np.testing.assert_allclose(scan.origin, base_pose(0.45)[0], atol=1e-9)
+
+
+def test_tf_only_with_extrinsic_for_a_frame_outside_the_tree(tmp_path: Path) -> None:
+    from tests.logs.test_formats import flight_spec
+
+    spec = flight_spec(with_pose=False)
+    spec.entries = [
+        e for e in spec.entries if e.topic != "/tf_static"
+    ]  # 'lidar' is in no transform
+    path = write_log(spec, "ros1", tmp_path)
+    with open_log(path) as src:
+        with pytest.raises(LogError) as exc:
+            next(src.iter_scans())
+        assert str(exc.value) == (
+            "cloud frame 'lidar' is not in the TF tree (frames: base_link, map); give --pose-topic, or "
+            "--extrinsic relative to the only leaf frame (leaves: base_link)"
+        )
+        scans = list(src.iter_scans(extrinsic=(0.5, 0.0, -0.2, math.pi, 0.0, 0.0)))
+        assert (
+            src.last_stats["placement"] == "TF base_link -> map, extrinsic base_link -> lidar given"
+        )
+        assert src.map_frame == "map"
+    assert len(scans) == 5
+    for s in scans:
+        np.testing.assert_allclose(s.points, P_MAP, atol=2e-4)
