@@ -168,15 +168,18 @@ class OccupancyGrid:
             self._grow(int(resume[2]))
 
     def _grow(self, need: int) -> None:
-        """Make room for ``need`` more blocks (capacity x1.5 at least) and a larger hash table."""
+        """Make room for ``need`` more blocks (capacity x1.25 at least) and a larger hash table.
+
+        Block arrays grow in place (``ndarray.resize``: realloc, which moves large arrays by
+        remapping pages instead of copying), so the peak memory stays near the map's size.
+        """
         nb = int(self._nb[0])
         cap = len(self._lo)
         if nb + need > cap:
-            new_cap = max(int(cap * 1.5), nb + need + 64)
-            self._lo = _grown(self._lo, new_cap, nb)
-            self._bits = _grown(self._bits, new_cap, nb)
-            self._tags = _grown(self._tags, new_cap, nb)
-            self._bkeys = _grown(self._bkeys, new_cap, nb)
+            new_cap = max(int(cap * 1.25) + 16, nb + need + 16)
+            for name in ("_lo", "_bits", "_tags", "_bkeys"):
+                a = getattr(self, name)
+                a.resize((new_cap, *a.shape[1:]), refcheck=False)
         cap = len(self._lo)
         if 2 * cap > len(self._htab):
             self._htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
@@ -249,8 +252,3 @@ def _pow2(n: int) -> int:
     return 1 << max(4, (int(n) - 1).bit_length())
 
 
-def _grown(a: NDArray[Any], cap: int, used: int) -> NDArray[Any]:
-    """A larger uninitialised array holding the first ``used`` rows of ``a`` (only those are copied)."""
-    out = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
-    out[:used] = a[:used]
-    return out

@@ -1,0 +1,278 @@
+"""Benchmark: gatsbi's occupancy grid against the real OctoMap library on the same scans.
+
+    python bench/map_vs_octomap.py [--log sample_data/box_girder.mcap] [--quick]
+
+The log's scans are placed in the map frame once (gatsbi.logs) and saved; then each mapper runs
+in its own child process (clean peak RSS) and inserts every scan: ours through
+``OccupancyGrid.insert_scan``, OctoMap through octomap-python's ``insertPointCloud(points,
+origin, maxrange)`` (single-threaded C++; its Python loop copying points into a Pointcloud is
+part of its cost, as it is for any Python caller). Reported per configuration: points/s of
+both and the ratio; peak RSS growth while mapping (the high-water mark is reset after set-up,
+so imports, the scans and numba's compiled code are not counted) and the map structure's own
+size (our blocks + hash, OctoMap's ``memoryUsage()``); and the agreement: the same known
+voxels, the same free/occupied state and bit-identical log-odds. Compile time is measured in
+fresh processes with an empty numba cache (cold) and again with the cache filled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = [(0.2, 30.0), (0.5, 40.0)]
+
+
+# -- child processes ---------------------------------------------------------------------------
+def _status() -> dict[str, int]:
+    out = {}
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            k, _, v = line.partition(":")
+            if k in ("VmRSS", "VmHWM"):
+                out[k] = int(v.split()[0]) * 1024
+    return out
+
+
+def _reset_peak() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _load_scans(path: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    z = np.load(path)
+    pts, off, origins = z["points"], z["offsets"], z["origins"]
+    return [(pts[off[i] : off[i + 1]], origins[i]) for i in range(len(origins))]
+
+
+def worker(kind: str, scans_path: str, res: float, max_range: float, dump: str) -> None:
+    scans = _load_scans(scans_path)
+    n_points = sum(len(p) for p, _ in scans)
+    if kind == "ours":
+        from gatsbi_cli.grid.occupancy import OccupancyGrid
+
+        OccupancyGrid(res, max_range=max_range).insert_scan(
+            scans[0][0][:10], scans[0][1]
+        )  # load kernels
+        base = _status()["VmRSS"]
+        reset = _reset_peak()
+        g = OccupancyGrid(res, max_range=max_range)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for p, o in scans:
+            g.insert_scan(p, o)
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+        peak = _status()["VmHWM"]
+        keys, vals = g.to_arrays()
+        structure = g.nbytes
+    else:
+        import octomap
+
+        base = _status()["VmRSS"]
+        reset = _reset_peak()
+        t = octomap.OcTree(res)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for p, o in scans:
+            t.insertPointCloud(p, o, maxrange=max_range)
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+        peak = _status()["VmHWM"]
+        structure = int(t.memoryUsage())
+        keys, vals = _octomap_voxels(t, res)
+    np.savez(dump, keys=keys, vals=vals)
+    print(
+        json.dumps(
+            {
+                "kind": kind,
+                "points": n_points,
+                "scans": len(scans),
+                "time_s": dt,
+                "cpu_s": cpu,
+                "pts_per_s": n_points / dt,
+                "pts_per_cpu_s": n_points / cpu,
+                "rss_growth": peak - base if reset else None,
+                "rss_peak": peak,
+                "structure_bytes": structure,
+                "known": len(keys),
+            }
+        )
+    )
+
+
+def _octomap_voxels(tree: Any, res: float) -> tuple[np.ndarray, np.ndarray]:
+    rows = [
+        (*leaf.getCoordinate(), leaf.getDepth(), leaf.getValue()) for leaf in tree.begin_leafs()
+    ]
+    a = np.asarray(rows, dtype=np.float64).reshape(-1, 5)
+    ks, vs = [], []
+    for depth in np.unique(a[:, 3]):
+        sel = a[:, 3] == depth
+        n = 1 << (16 - int(depth))
+        base = np.floor((a[sel, :3] - n * res / 2) / res + 0.5).astype(np.int64)
+        g = np.arange(n)
+        off = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+        ks.append((base[:, None, :] + off[None]).reshape(-1, 3))
+        vs.append(np.repeat(a[sel, 4].astype(np.float32), len(off)))
+    keys = np.concatenate(ks)
+    vals = np.concatenate(vs)
+    order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))
+    return keys[order].astype(np.int32), vals[order]
+
+
+def compile_worker() -> None:
+    t0 = time.perf_counter()
+    from gatsbi_cli.grid.occupancy import OccupancyGrid
+
+    g = OccupancyGrid(0.5, max_range=10.0)
+    g.insert_scan(np.array([[1.0, 2.0, 3.0]]), np.zeros(3))
+    g.logodds_at(np.zeros((1, 3)))
+    print(json.dumps({"first_call_s": time.perf_counter() - t0}))
+
+
+# -- parent ----------------------------------------------------------------------------------
+def _child(args: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
+    r = subprocess.run(
+        [sys.executable, __file__, *args], capture_output=True, text=True, cwd=ROOT, env=env
+    )
+    if r.returncode != 0:
+        sys.exit(f"child {args[:2]} failed:\n{r.stderr}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def extract_scans(log: Path, cloud_topic: str | None, every: int, out: Path) -> dict[str, Any]:
+    from gatsbi_cli.logs import open_log
+
+    pts, origins = [], []
+    with open_log(log) as src:
+        if cloud_topic is None:
+            clouds = [t["name"] for t in src.describe()["topics"] if "PointCloud2" in t["type"]]
+            cloud_topic = next((t for t in clouds if "bridge" not in t), None)
+        for i, s in enumerate(src.iter_scans(cloud_topic=cloud_topic)):
+            if i % every == 0:
+                p = np.asarray(s.points, dtype=np.float64)
+                pts.append(p[np.isfinite(p).all(axis=1)])
+                origins.append(np.asarray(s.origin, dtype=np.float64))
+    off = np.concatenate([[0], np.cumsum([len(p) for p in pts])])
+    np.savez(out, points=np.concatenate(pts), offsets=off, origins=np.asarray(origins))
+    return {
+        "log": str(log),
+        "cloud_topic": cloud_topic,
+        "scans": len(origins),
+        "points": int(off[-1]),
+    }
+
+
+def agreement(a: Path, b: Path) -> dict[str, Any]:
+    za, zb = np.load(a), np.load(b)
+    ka, va, kb, vb = za["keys"], za["vals"], zb["keys"], zb["vals"]
+    pack = lambda k: (
+        (k[:, 0].astype(np.int64) + 32768)
+        | ((k[:, 1].astype(np.int64) + 32768) << 16)
+        | ((k[:, 2].astype(np.int64) + 32768) << 32)
+    )  # noqa: E731
+    pa, pb = pack(ka), pack(kb)
+    common, ia, ib = np.intersect1d(pa, pb, assume_unique=True, return_indices=True)
+    same_state = int(((va[ia] >= 0) == (vb[ib] >= 0)).sum())
+    same_lo = int((va[ia] == vb[ib]).sum())
+    union = len(pa) + len(pb) - len(common)
+    return {
+        "ours_known": len(pa),
+        "octomap_known": len(pb),
+        "only_ours": len(pa) - len(common),
+        "only_octomap": len(pb) - len(common),
+        "state_agreement": same_state / union if union else 1.0,
+        "logodds_identical": same_lo / union if union else 1.0,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "--log",
+        type=Path,
+        default=None,
+        help="Log to take the scans from [default: the first sample log].",
+    )
+    ap.add_argument("--cloud-topic", default=None)
+    ap.add_argument("--quick", action="store_true", help="Every 4th scan only.")
+    ap.add_argument("--repeat", type=int, default=1, help="Runs per mapper and configuration; the fastest counts.")
+    ap.add_argument("--json", action="store_true", help="Also print all figures as JSON.")
+    ns = ap.parse_args()
+    log = ns.log or next(
+        iter(
+            sorted((ROOT / "sample_data").glob("*.mcap"))
+            + sorted((ROOT / "sample_data").glob("*.bag"))
+        ),
+        None,
+    )
+    if log is None or not Path(log).exists():
+        sys.exit("no log: pass --log PATH (sample_data/ has none)")
+    with tempfile.TemporaryDirectory(prefix="gatsbi-bench-") as tmp:
+        t = Path(tmp)
+        scans = t / "scans.npz"
+        info = extract_scans(Path(log), ns.cloud_topic, 4 if ns.quick else 1, scans)
+        print(
+            f"log {info['log']} ({info['cloud_topic']}): {info['scans']} scans, {info['points']} points; load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
+            flush=True,
+        )
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(t / "numba-cache"))
+        cold = _child(["--compile-worker"], env)["first_call_s"]
+        cached = _child(["--compile-worker"], env)["first_call_s"]
+        rows = []
+        for res, mr in CONFIGS:
+            r = {"res": res, "max_range": mr}
+            for kind in ("ours", "octomap"):
+                r[kind] = _child(
+                    ["--worker", kind, str(scans), str(res), str(mr), str(t / f"{kind}-{res}.npz")]
+                )
+            r["agreement"] = agreement(t / f"ours-{res}.npz", t / f"octomap-{res}.npz")
+            rows.append(r)
+    print(
+        f"numba compile: cold {cold:.2f} s, cached {cached:.2f} s (import + first insert, fresh process)"
+    )
+    hdr = f"{'res':>5} {'range':>5} | {'ours pts/s':>11} {'octomap pts/s':>13} {'ratio':>6} {'wall':>5} | {'ours RSS+':>9} {'oct RSS+':>9} {'mem':>5} | {'ours map':>9} {'oct tree':>9} | {'known':>9} {'state':>7} {'logodds':>7}"
+    print(hdr)
+    print("-" * len(hdr))
+    mb = lambda b: f"{b / 1e6:7.1f}MB" if b is not None else "      n/a"  # noqa: E731
+    for r in rows:
+        o, c, a = r["ours"], r["octomap"], r["agreement"]
+        mem = (
+            o["rss_growth"] / c["rss_growth"]
+            if o["rss_growth"] and c["rss_growth"]
+            else float("nan")
+        )
+        print(
+            f"{r['res']:>5} {r['max_range']:>5.0f} | {o['pts_per_cpu_s']:>11,.0f} {c['pts_per_cpu_s']:>13,.0f} {o['pts_per_cpu_s'] / c['pts_per_cpu_s']:>5.1f}x {o['pts_per_s'] / c['pts_per_s']:>4.1f}x | "
+            f"{mb(o['rss_growth'])} {mb(c['rss_growth'])} {mem:>5.2f} | {mb(o['structure_bytes'])} {mb(c['structure_bytes'])} | "
+            f"{a['ours_known']:>9,} {100 * a['state_agreement']:>6.2f}% {100 * a['logodds_identical']:>6.2f}%"
+        )
+    print(
+        "ratio = our points/s over OctoMap's; mem = our peak RSS growth over OctoMap's; state/logodds = share of all known voxels (union) that agree"
+    )
+    if ns.json:
+        print(
+            json.dumps(
+                {"log": info, "compile": {"cold_s": cold, "cached_s": cached}, "rows": rows},
+                indent=1,
+            )
+        )
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--worker":
+        worker(sys.argv[2], sys.argv[3], float(sys.argv[4]), float(sys.argv[5]), sys.argv[6])
+    elif len(sys.argv) > 1 and sys.argv[1] == "--compile-worker":
+        compile_worker()
+    else:
+        main()
