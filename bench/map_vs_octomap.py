@@ -173,15 +173,15 @@ def extract_scans(log: Path, cloud_topic: str | None, every: int, out: Path) -> 
     }
 
 
+def _pack(k: np.ndarray) -> np.ndarray:
+    u = k.astype(np.int64) + 32768
+    return u[:, 0] | (u[:, 1] << 16) | (u[:, 2] << 32)
+
+
 def agreement(a: Path, b: Path) -> dict[str, Any]:
     za, zb = np.load(a), np.load(b)
     ka, va, kb, vb = za["keys"], za["vals"], zb["keys"], zb["vals"]
-    pack = lambda k: (
-        (k[:, 0].astype(np.int64) + 32768)
-        | ((k[:, 1].astype(np.int64) + 32768) << 16)
-        | ((k[:, 2].astype(np.int64) + 32768) << 32)
-    )  # noqa: E731
-    pa, pb = pack(ka), pack(kb)
+    pa, pb = _pack(ka), _pack(kb)
     common, ia, ib = np.intersect1d(pa, pb, assume_unique=True, return_indices=True)
     same_state = int(((va[ia] >= 0) == (vb[ib] >= 0)).sum())
     same_lo = int((va[ia] == vb[ib]).sum())
@@ -196,6 +196,10 @@ def agreement(a: Path, b: Path) -> dict[str, Any]:
     }
 
 
+def _mb(b: float | None) -> str:
+    return f"{b / 1e6:7.1f}MB" if b is not None else "      n/a"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -206,7 +210,12 @@ def main() -> None:
     )
     ap.add_argument("--cloud-topic", default=None)
     ap.add_argument("--quick", action="store_true", help="Every 4th scan only.")
-    ap.add_argument("--repeat", type=int, default=1, help="Runs per mapper and configuration; the fastest counts.")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="Runs per mapper and configuration; the fastest counts.",
+    )
     ap.add_argument("--json", action="store_true", help="Also print all figures as JSON.")
     ns = ap.parse_args()
     log = ns.log or next(
@@ -244,7 +253,6 @@ def main() -> None:
     hdr = f"{'res':>5} {'range':>5} | {'ours pts/s':>11} {'octomap pts/s':>13} {'ratio':>6} {'wall':>5} | {'ours RSS+':>9} {'oct RSS+':>9} {'mem':>5} | {'ours map':>9} {'oct tree':>9} | {'known':>9} {'state':>7} {'logodds':>7}"
     print(hdr)
     print("-" * len(hdr))
-    mb = lambda b: f"{b / 1e6:7.1f}MB" if b is not None else "      n/a"  # noqa: E731
     for r in rows:
         o, c, a = r["ours"], r["octomap"], r["agreement"]
         mem = (
@@ -254,7 +262,7 @@ def main() -> None:
         )
         print(
             f"{r['res']:>5} {r['max_range']:>5.0f} | {o['pts_per_cpu_s']:>11,.0f} {c['pts_per_cpu_s']:>13,.0f} {o['pts_per_cpu_s'] / c['pts_per_cpu_s']:>5.1f}x {o['pts_per_s'] / c['pts_per_s']:>4.1f}x | "
-            f"{mb(o['rss_growth'])} {mb(c['rss_growth'])} {mem:>5.2f} | {mb(o['structure_bytes'])} {mb(c['structure_bytes'])} | "
+            f"{_mb(o['rss_growth'])} {_mb(c['rss_growth'])} {mem:>5.2f} | {_mb(o['structure_bytes'])} {_mb(c['structure_bytes'])} | "
             f"{a['ours_known']:>9,} {100 * a['state_agreement']:>6.2f}% {100 * a['logodds_identical']:>6.2f}%"
         )
     print(

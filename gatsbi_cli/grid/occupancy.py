@@ -250,5 +250,3 @@ class OccupancyGrid:
 
 def _pow2(n: int) -> int:
     return 1 << max(4, (int(n) - 1).bit_length())
-
-
