@@ -42,12 +42,12 @@ def dilate(occ: np.ndarray, struct: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _axis(d: float) -> tuple[int, float, float]:
-    """Step, first crossing and crossing interval along one axis from a voxel centre."""
+def _axis(d: float, first: float) -> tuple[int, float, float]:
+    """Step, first crossing (``first`` voxels away) and crossing interval along one axis."""
     if d > 0:
-        return 1, 0.5 / d, 1.0 / d
+        return 1, first / d, 1.0 / d
     if d < 0:
-        return -1, 0.5 / -d, 1.0 / -d
+        return -1, first / -d, 1.0 / -d
     return 0, np.inf, np.inf
 
 
@@ -55,25 +55,30 @@ def _axis(d: float) -> tuple[int, float, float]:
 def line_of_sight(
     passable: np.ndarray, ny: int, nz: int, vp: np.ndarray, tgt: np.ndarray, face: int
 ) -> bool:
-    """Whether the segment from the centre of voxel ``vp`` to the centre of face ``face`` of voxel
-    ``tgt`` crosses only passable voxels until it enters the exposed neighbour ``tgt + normal``.
+    """Whether the segment from the centre of face ``face`` of voxel ``tgt`` to the centre of voxel
+    ``vp`` crosses only passable voxels, starting in the exposed neighbour ``tgt + normal``.
 
-    ``passable`` is the flat (C-order) passability of the box; both ends must lie inside it, so
-    the segment does too. Exact voxel traversal (Amanatides-Woo); where the segment passes
-    exactly through a voxel edge or corner, every voxel touching that edge or corner must be
-    passable too (no grazing views).
+    ``passable`` is the flat (C-order) passability of the box; both ends lie inside it, so the
+    segment does too. Exact voxel traversal (Amanatides-Woo), walked from the face outwards
+    (blockers usually sit near the structure, so occluded lines end early); where the segment
+    passes exactly through a voxel edge or corner, every voxel touching that edge or corner must
+    be passable too (no grazing views).
     """
     n0 = _NORMALS[face, 0]
     n1 = _NORMALS[face, 1]
     n2 = _NORMALS[face, 2]
-    sx, tx, dx = _axis((tgt[0] - vp[0]) + 0.5 * n0)
-    sy, ty, dy = _axis((tgt[1] - vp[1]) + 0.5 * n1)
-    sz, tz, dz = _axis((tgt[2] - vp[2]) + 0.5 * n2)
+    # from the face centre (on the neighbour's inner face) to the viewpoint centre, voxel units;
+    # along the normal the neighbour's far side is one voxel away, sideways half a voxel
+    sx, tx, dx = _axis((vp[0] - tgt[0]) - 0.5 * n0, 1.0 if n0 != 0 else 0.5)
+    sy, ty, dy = _axis((vp[1] - tgt[1]) - 0.5 * n1, 1.0 if n1 != 0 else 0.5)
+    sz, tz, dz = _axis((vp[2] - tgt[2]) - 0.5 * n2, 1.0 if n2 != 0 else 0.5)
     ox = sx * ny * nz
     oy = sy * nz
     oz = sz
-    cur = (vp[0] * ny + vp[1]) * nz + vp[2]
-    end = ((tgt[0] + n0) * ny + (tgt[1] + n1)) * nz + (tgt[2] + n2)
+    cur = ((tgt[0] + n0) * ny + (tgt[1] + n1)) * nz + (tgt[2] + n2)
+    end = (vp[0] * ny + vp[1]) * nz + vp[2]
+    if not passable[cur]:
+        return False
     eps = 1e-9
     for _ in range(1 << 20):
         if cur == end:
