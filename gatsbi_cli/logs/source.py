@@ -141,6 +141,7 @@ class LogSource:
         self._tf: TfBuffer | None = None
         self._last: tuple[str | None, str | None] = (None, None)
         self.geo_reason = ""
+        self._frames: dict[str, str] = {}
 
     # -- plumbing -------------------------------------------------------------------------
     def __enter__(self) -> LogSource:
@@ -579,10 +580,14 @@ class LogSource:
         return poses.tf.root(frame)
 
     def _cloud_frame(self, cloud_topic: str | None) -> str:
-        first = self._first(self.choose_cloud_topic(cloud_topic))
-        if first is None:
-            raise LogError("the cloud topic has no message")
-        return norm_frame(first[1].header.frame_id)
+        """Frame id of the first message of the (chosen) cloud topic, cached."""
+        topic = self.choose_cloud_topic(cloud_topic)
+        if topic not in self._frames:
+            first = self._first(topic)
+            if first is None:
+                raise LogError(f"cloud topic {topic!r} has no message")
+            self._frames[topic] = norm_frame(first[1].header.frame_id)
+        return self._frames[topic]
 
     def _body_position(
         self, poses: _Poses, t: float, cloud_topic: str | None

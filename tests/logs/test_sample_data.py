@@ -1,0 +1,47 @@
+"""The committed sample flight against its truth world: counts, home, and point accuracy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gatsbi_cli.logs import open_log
+from tests.conftest import SAMPLE_DATA
+
+LOG = SAMPLE_DATA / "box_girder.mcap"
+TRUTH = SAMPLE_DATA / "box_girder_truth.npz"
+pytestmark = pytest.mark.skipif(
+    not (LOG.exists() and TRUTH.exists()), reason="sample_data/box_girder.* absent"
+)
+
+
+def test_box_girder_matches_its_truth() -> None:
+    o3d = pytest.importorskip("open3d")
+    z = np.load(TRUTH, allow_pickle=True)
+    meta = json.loads(str(z["meta"]))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(z["vertices"].astype(np.float32)),
+        o3d.core.Tensor(z["triangles"].astype(np.uint32)),
+    )
+    dist = []
+    with open_log(LOG) as src:
+        for scan in src.iter_scans():
+            dist.append(
+                scene.compute_distance(o3d.core.Tensor(scan.points.astype(np.float32))).numpy()
+            )
+        st = src.last_stats
+        home = src.geo_home()
+        takeoff = src.first_position()
+        assert src.map_frame == meta["frame"] == "map"
+    assert st["scans"] == st["placed"] == st["deskewed_scans"] == meta["log"]["scans"]
+    assert st["raw_points"] == meta["log"]["points"]
+    assert 0 < st["invalid_points"] < 0.02 * st["raw_points"]  # the 1 % NaN drop-outs
+    d = np.concatenate(dist)
+    # 2 cm range noise: per-point time keeps 95 % of the points within 5 cm of the true surface
+    assert np.percentile(d, 95) < 0.05 and d.max() < 0.2
+    assert home is not None
+    assert (home.lat, home.lon, home.alt) == pytest.approx(tuple(meta["home"]), abs=1e-7)
+    np.testing.assert_allclose(home.p_map, takeoff, atol=1e-6)
