@@ -111,8 +111,11 @@ def test_sick_2d_cloud_drops_origin_returns(real_logs: Path) -> None:
 
 
 def test_sick_several_clouds_listed(real_logs: Path) -> None:
-    proc = run_gatsbi(["info", str(real_logs / SICK)])
-    assert proc.returncode == 0
+    code, out, _err = run_cli(["info", str(real_logs / SICK)])
+    assert (
+        code == 0
+        and "  cloud none: several PointCloud2 topics; choose one: --cloud-topic /cloud (" in out
+    )
     with open_log(real_logs / SICK) as src, pytest.raises(LogError) as exc:
         list(src.iter_scans())
     assert str(exc.value) == (
