@@ -3,8 +3,9 @@
 Imported only by :mod:`gatsbi_cli.gtsp.solver`. Conventions: sets are 0..m-1, vertices 0..n-1;
 a tour is ``seq`` (m,) int64 set order plus ``vsel`` (m,) int64 chosen vertex *per set*;
 ``pos`` (m,) int64 is the inverse of ``seq``. Distances go through ``dist(D, i, j)`` where
-``D = (wt, mat, X, ovflag, ovkeys, ovvals, n)``: ``wt == 0`` reads the dense matrix, otherwise
-TSPLIB formula ``wt`` on coordinates ``X`` with sparse overrides (sorted keys ``i * n + j``).
+``D`` is either a dense (n, n) int64 matrix or the tuple ``(wt, unused, X, ovflag, ovkeys,
+ovvals, n)``: TSPLIB formula ``wt`` on coordinates ``X`` with sparse overrides (sorted keys
+``i * n + j``). Each kernel is compiled once per kind of ``D``.
 Random numbers: xorshift64* in a (1,) uint64 state, so results depend on the seed only.
 """
 
@@ -13,7 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 _M1 = np.uint64(2685821657736338717)
 _S12 = np.uint64(12)
@@ -44,10 +46,13 @@ def randint(st: np.ndarray, k: int) -> int:
     return r if r < k else k - 1
 
 
-@njit(cache=True)
 def dist(D, i, j):  # type: ignore[no-untyped-def]
-    if D[0] == 0:
-        return D[1][i, j]
+    """Cost of edge i -> j; compiled through the overload below (matrix or formula tuple)."""
+    raise NotImplementedError("dist is only callable from compiled code")
+
+
+@njit(cache=True)
+def _formula_dist(D, i, j):  # type: ignore[no-untyped-def]
     if D[3][i]:
         keys = D[4]
         key = i * D[6] + j
@@ -86,6 +91,21 @@ def dist(D, i, j):  # type: ignore[no-untyped-def]
     return np.int64(math.floor(r + 0.5))
 
 
+@overload(dist, jit_options={"cache": True})
+def _dist_overload(D, i, j):  # type: ignore[no-untyped-def]
+    if isinstance(D, types.Array):
+
+        def impl_matrix(D, i, j):  # type: ignore[no-untyped-def]
+            return D[i, j]
+
+        return impl_matrix
+
+    def impl_formula(D, i, j):  # type: ignore[no-untyped-def]
+        return _formula_dist(D, i, j)
+
+    return impl_formula
+
+
 @njit(cache=True)
 def tour_cost(D, seq, vsel, m):  # type: ignore[no-untyped-def]
     if m < 2:
@@ -101,7 +121,7 @@ def dense_matrix(D, n):  # type: ignore[no-untyped-def]
     out = np.empty((n, n), dtype=np.int64)
     for i in range(n):
         for j in range(n):
-            out[i, j] = 0 if i == j else dist(D, i, j)
+            out[i, j] = 0 if i == j else _formula_dist(D, i, j)
     return out
 
 
@@ -765,7 +785,8 @@ def lns_chunk(  # type: ignore[no-untyped-def]
 ):
     """Run ``ntrials`` LNS trials from the current tour with simulated annealing.
 
-    fstate: [temperature, cooling factor, cur_cost, best_cost, max_removal_frac];
+    fstate: [temperature, cooling factor, cur_cost, best_cost, max_removal_frac, use local
+    search (0/1), removal-size exponent p (k = 1 + u^p * kmax), noise of the noisy insertions];
     istate: [trials_done, improvements]. Weights wrem (3,), wins (8,) adapt in place.
     work: (seq, vsel, pos, nxt, prv, in_tour(uint8), is_rem(uint8), removed, active(uint8),
     stack, tmp, dp, par, gains) buffers.
@@ -777,13 +798,16 @@ def lns_chunk(  # type: ignore[no-untyped-def]
     cur_cost = np.int64(fstate[2])
     best_cost = np.int64(fstate[3])
     kmax = max(1, int(fstate[4] * m))
+    use_ls = fstate[5] > 0.0
+    kpow = fstate[6]
+    noise_hi = fstate[7]
     srem = np.zeros(wrem.shape[0])
     nrem_used = np.zeros(wrem.shape[0])
     sins = np.zeros(wins.shape[0])
     nins_used = np.zeros(wins.shape[0])
     for _trial in range(ntrials):
         u = rand01(st)
-        k = 1 + int(u * u * kmax)
+        k = 1 + int(u**kpow * kmax)
         if k > m - 1:
             k = m - 1
         if k < 1:
@@ -813,7 +837,7 @@ def lns_chunk(  # type: ignore[no-untyped-def]
         if ntour > 0:
             nxt[last] = first
             prv[first] = last
-        noise = 0.0 if hi < 4 else 0.25
+        noise = 0.0 if hi < 4 else noise_hi
         ntour = insert_sets(
             D,
             removed,
@@ -845,10 +869,29 @@ def lns_chunk(  # type: ignore[no-untyped-def]
             top = _activate(r, active, stack, top)
             top = _activate(prv[r], active, stack, top)
             top = _activate(nxt[r], active, stack, top)
-        cost = local_search(
-            D, seq, vsel, pos, m, cost, nbr, set_ptr, set_vert, sym, active, stack, top, tmp, 50 * m
-        )
-        for _rep in range(3):
+        if use_ls:
+            cost = local_search(
+                D,
+                seq,
+                vsel,
+                pos,
+                m,
+                cost,
+                nbr,
+                set_ptr,
+                set_vert,
+                sym,
+                active,
+                stack,
+                top,
+                tmp,
+                50 * m,
+            )
+        else:
+            while top > 0:
+                top -= 1
+                active[stack[top]] = False
+        for _rep in range(3 if use_ls else 1):
             for q in range(m):
                 tmp[q] = vsel[q]
             c2 = reopt(D, seq, vsel, m, set_ptr, set_vert, dp, par)
@@ -857,6 +900,8 @@ def lns_chunk(  # type: ignore[no-untyped-def]
                     vsel[q] = tmp[q]
                 break
             cost = c2
+            if not use_ls:
+                break
             top = 0
             for q in range(m):
                 if vsel[q] != tmp[q]:
@@ -974,3 +1019,13 @@ def polish(D, set_ptr, set_vert, nbr, sym, seq0, vsel0, work):  # type: ignore[n
             break
         cost = c2
     return seq.copy(), vsel.copy(), tour_cost(D, seq, vsel, m)
+
+
+@njit(cache=True)
+def edge_costs(D, seq, vsel):  # type: ignore[no-untyped-def]
+    """(m,) costs of the tour's edges."""
+    m = seq.shape[0]
+    out = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        out[k] = dist(D, vsel[seq[k]], vsel[seq[(k + 1) % m]])
+    return out

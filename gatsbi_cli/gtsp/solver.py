@@ -46,6 +46,9 @@ class ModeConfig:
     t0_warm: float
     t_end: float
     max_removal: float = 0.3
+    local_search: bool = True
+    removal_power: float = 2.0
+    noise: float = 0.25
 
 
 MODES: dict[str, ModeConfig] = {
@@ -69,7 +72,7 @@ def _kernels() -> Any:
 class Prepared:
     """Arrays the kernels need for one instance."""
 
-    D: tuple[Any, ...]
+    D: Any  # (n, n) int64 matrix, or the formula tuple (see _kernels)
     set_ptr: np.ndarray
     set_vert: np.ndarray
     nbr: np.ndarray
@@ -78,7 +81,7 @@ class Prepared:
     n: int
 
 
-def _distance_tuple(inst: GtspInstance) -> tuple[Any, ...]:
+def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
     n = inst.n
     dummy_x = np.zeros((1, 3), dtype=np.float64)
     no_flag = np.zeros(n, dtype=np.uint8)
@@ -89,7 +92,7 @@ def _distance_tuple(inst: GtspInstance) -> tuple[Any, ...]:
             mat = mat.copy()
             for (a, b), c in inst.overrides.items():
                 mat[a, b] = c
-        return (np.int64(0), mat, dummy_x, no_flag, no_keys, no_keys, np.int64(n))
+        return mat
     coords = inst.solver_coords()
     assert coords is not None
     x = np.ascontiguousarray(coords, dtype=np.float64)
@@ -110,9 +113,9 @@ def _distance_tuple(inst: GtspInstance) -> tuple[Any, ...]:
         vals,
         np.int64(n),
     )
-    if n <= DENSE_MAX:
+    if n <= dense_max:
         mat = _kernels().dense_matrix(D, n)
-        return (np.int64(0), mat, dummy_x, no_flag, no_keys, no_keys, np.int64(n))
+        return mat
     return D
 
 
@@ -152,16 +155,19 @@ def _coordinate_neighbours(inst: GtspInstance, set_of: np.ndarray, K: int) -> np
     return nbr
 
 
-def prepare(inst: GtspInstance) -> Prepared:
-    """Distances, set arrays (CSR) and neighbour lists for the kernels."""
+def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Prepared:
+    """Distances, set arrays (CSR) and neighbour lists for the kernels.
+
+    Coordinate instances with more than ``dense_max`` vertices compute distances on the fly.
+    """
     set_ptr = np.zeros(inst.m + 1, dtype=np.int64)
     set_ptr[1:] = np.cumsum([s.size for s in inst.sets])
     set_vert = np.concatenate(inst.sets).astype(np.int64)
-    D = _distance_tuple(inst)
+    D = _distance_tuple(inst, dense_max)
     K = NEIGHBOURS
     if inst.m <= 1:
         nbr = np.zeros((inst.m, 0), dtype=np.int64)
-    elif int(D[0]) == 0:
+    elif isinstance(D, np.ndarray):
         nbr = _kernels().set_neighbours_dense(D, set_ptr, set_vert, inst.m, K)
     else:
         nbr = _coordinate_neighbours(inst, inst.set_of, K)
@@ -191,33 +197,40 @@ def _work(p: Prepared) -> tuple[np.ndarray, ...]:
     )
 
 
-def ensure_compiled() -> float:
-    """Compile (or load from the numba cache) every kernel on a tiny instance; return seconds."""
-    if "s" in _COMPILED:
+def ensure_compiled(kind: str = "matrix") -> float:
+    """Compile (or load from numba's cache) the kernels for ``kind`` of distances; return seconds.
+
+    kind: "matrix" (dense matrix, every instance up to DENSE_MAX vertices) or "formula"
+    (coordinates with on-the-fly distances, larger instances). Only the first call costs.
+    """
+    if kind in _COMPILED:
         return 0.0
     t = time.perf_counter()
     rng = np.random.default_rng(0)
-    xy = rng.uniform(0, 100, size=(12, 2))
+    xy = rng.uniform(0, 100, size=(12, 3))
     sets = [np.arange(k, 12, 4) for k in range(4)]
-    for inst in (
-        GtspInstance("warmup", 12, sets, "EUC_2D", coords=xy),
-        GtspInstance("warmup", 12, sets, "EXPLICIT", matrix=rng.integers(1, 50, (12, 12))),
-    ):
-        p = prepare(inst)
-        _search(p, MODES["fast"], seed=1, time_limit=None, init=None, budget_scale=0.01)
-    _COMPILED["s"] = time.perf_counter() - t
-    return _COMPILED["s"]
+    if kind == "formula":
+        insts = [GtspInstance("warmup", 12, sets, "EUC_3D", coords=xy)]
+        dense_max = 0
+    else:
+        mat = rng.integers(1, 50, (12, 12))
+        insts = [
+            GtspInstance("warmup", 12, sets, "EUC_2D", coords=xy[:, :2]),
+            GtspInstance("warmup", 12, sets, "EXPLICIT", matrix=mat, symmetric=False),
+        ]
+        dense_max = DENSE_MAX
+    for inst in insts:
+        p = prepare(inst, dense_max)
+        for init in (None, [int(s[0]) for s in sets]):
+            _search(p, MODES["fast"], 1, None, init, max_trials=70)
+    _COMPILED[kind] = time.perf_counter() - t
+    return _COMPILED[kind]
 
 
 def _scale(p: Prepared, seq: np.ndarray, vsel: np.ndarray) -> float:
     """Cost scale for the temperature: the tour's cost without forbidden edges."""
-    k = _kernels()
-    tot = 0.0
-    for a, b in zip(seq.tolist(), np.roll(seq, -1).tolist(), strict=True):
-        c = int(k.dist(p.D, int(vsel[a]), int(vsel[b])))
-        if c < FORBIDDEN:
-            tot += c
-    return max(tot, 1.0)
+    c = _kernels().edge_costs(p.D, seq, vsel)
+    return max(float(c[c < FORBIDDEN].sum()), 1.0)
 
 
 def _search(
@@ -227,6 +240,7 @@ def _search(
     time_limit: float | None,
     init: Sequence[int] | None,
     budget_scale: float = 1.0,
+    max_trials: int | None = None,
 ) -> tuple[int, np.ndarray, np.ndarray, dict[str, Any]]:
     """One seeded search. Returns (cost, seq, vsel, stats); Ctrl-C/time limit end it early."""
     k = _kernels()
@@ -245,7 +259,7 @@ def _search(
         return 0, np.zeros(1, np.int64), np.array([int(s[0])], np.int64), stats
     best: tuple[int, np.ndarray, np.ndarray] | None = None
     trials = int(min(cfg.max_trials, max(cfg.min_trials, cfg.trials_per_set * m)) * budget_scale)
-    trials = max(trials, 4)
+    trials = max(trials, 4) if max_trials is None else max_trials
     wrem = np.ones(k.N_REMOVAL)
     wins = np.ones(k.N_INSERT)
     ln2 = math.log(2.0)
@@ -288,7 +302,18 @@ def _search(
                 temp0 = t0 * scale / ln2
                 temp_end = cfg.t_end * scale / ln2
                 cool = (temp_end / temp0) ** (1.0 / trials)
-                fstate = np.array([temp0, cool, float(cost), float(cost), cfg.max_removal])
+                fstate = np.array(
+                    [
+                        temp0,
+                        cool,
+                        float(cost),
+                        float(cost),
+                        cfg.max_removal,
+                        1.0 if cfg.local_search else 0.0,
+                        cfg.removal_power,
+                        cfg.noise,
+                    ]
+                )
                 istate = np.zeros(2, np.int64)
                 best_seq = seq.copy()
                 best_vsel = vsel.copy()
@@ -363,7 +388,8 @@ def solve(
     if jobs < 1:
         raise UsageError(f"jobs {jobs!r} must be at least 1")
     init = inst.check_tour(init_tour) if init_tour is not None else None
-    compile_s = ensure_compiled()
+    kind = "matrix" if inst.matrix is not None or inst.n <= DENSE_MAX else "formula"
+    compile_s = ensure_compiled(kind)
     if jobs > 1:
         return _solve_parallel(inst, mode, time_limit, seed, jobs, init, compile_s)
     t = time.perf_counter()
