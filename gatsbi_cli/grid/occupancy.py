@@ -168,7 +168,7 @@ class OccupancyGrid:
             self._grow(int(resume[2]))
 
     def _grow(self, need: int) -> None:
-        """Make room for ``need`` more blocks (capacity x1.25 at least) and a larger hash table.
+        """Make room for ``need`` more blocks (capacity x1.1 at least) and a larger hash table.
 
         Block arrays grow in place (``ndarray.resize``: realloc, which moves large arrays by
         remapping pages instead of copying), so the peak memory stays near the map's size.
@@ -176,7 +176,7 @@ class OccupancyGrid:
         nb = int(self._nb[0])
         cap = len(self._lo)
         if nb + need > cap:
-            new_cap = max(int(cap * 1.25) + 16, nb + need + 16)
+            new_cap = max(int(cap * 1.1) + 16, nb + need + 16)
             for name in ("_lo", "_bits", "_tags", "_bkeys"):
                 a = getattr(self, name)
                 a.resize((new_cap, *a.shape[1:]), refcheck=False)
