@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +55,7 @@ class Backend:
     topics: dict[str, TopicInfo]
     start_ns: int = 0
     end_ns: int = 0
+    warnings: list[str] = []  # noqa: RUF012 - replaced per instance by backends that warn
 
     def messages(
         self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
@@ -301,8 +303,8 @@ class McapRos1Backend(Backend):
             self._file.close()
 
 
-def _mcap_profile(path: Path) -> tuple[str, set[str]]:
-    """(header profile, channel message encodings) of an mcap file."""
+def _mcap_profile(path: Path) -> tuple[str, set[str], bool]:
+    """(header profile, channel message encodings, has a readable summary) of an mcap file."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -310,13 +312,151 @@ def _mcap_profile(path: Path) -> tuple[str, set[str]]:
         with open(path, "rb") as f:
             reader = make_reader(f)
             profile = reader.get_header().profile
-            summary = reader.get_summary()
-    except (McapError, EOFError, ValueError, OSError) as exc:
+            try:
+                summary = reader.get_summary()
+            except (McapError, EOFError, ValueError, OSError, struct.error):
+                summary = None
+    except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
         raise LogError(
             f"cannot open mcap {str(path)!r}: {type(exc).__name__}: {_tidy(str(exc))} (truncated file?)"
         ) from None
-    encodings = {c.message_encoding for c in summary.channels.values()} if summary else set()
-    return profile, encodings
+    if summary is None:
+        return profile, set(), False
+    return profile, {c.message_encoding for c in summary.channels.values()}, True
+
+
+class McapStreamBackend(Backend):
+    """An MCAP without a readable summary (a recording cut short, or written without one).
+
+    Read sequentially with ``mcap``'s stream reader; ros1 messages are decoded by
+    ``mcap_ros1``, CDR by ``mcap_ros2``. A file that ends inside a record is described up to
+    there (with a warning), but reading past that point raises LogError.
+    """
+
+    def __init__(self, path: Path, profile: str) -> None:
+        from mcap_ros1.decoder import DecoderFactory as Ros1Factory
+        from mcap_ros2.decoder import DecoderFactory as Ros2Factory
+
+        self.format = f"mcap ({profile or 'no'} profile, no summary)"
+        self.paths = [path]
+        self.warnings = []
+        self._factories = [Ros1Factory(), Ros2Factory()]
+        self._schemas: dict[int, Any] = {}
+        self._channels: dict[int, Any] = {}
+        self._decoders: dict[int, Any] = {}
+        self.truncated: str | None = None
+        self.summary_damaged: str | None = None
+        counts: dict[int, int] = {}
+        lo = hi = None
+        for rec in self._records():
+            cid = rec.channel_id
+            counts[cid] = counts.get(cid, 0) + 1
+            lo = rec.log_time if lo is None else min(lo, rec.log_time)
+            hi = rec.log_time if hi is None else max(hi, rec.log_time)
+        encodings = {c.message_encoding for c in self._channels.values()}
+        if not encodings <= {"ros1", "cdr"}:
+            raise LogError(
+                f"mcap {str(path)!r} has profile {profile!r} with message encodings "
+                f"{sorted(encodings)!r}; gatsbi reads the 'ros1' and 'ros2' profiles"
+            )
+        self.topics = {}
+        for cid, ch in self._channels.items():
+            schema = self._schemas.get(ch.schema_id)
+            mt = normalize_type(schema.name) if schema is not None else "?"
+            known = self._decoder(cid) is not None
+            if ch.topic in self.topics:
+                self.topics[ch.topic].count += counts.get(cid, 0)
+            else:
+                self.topics[ch.topic] = TopicInfo(ch.topic, mt, counts.get(cid, 0), known)
+        self.start_ns, self.end_ns = int(lo or 0), int(hi or 0)
+        if self.summary_damaged:
+            self.warnings.append(
+                f"mcap {str(path)!r}: the data section is complete but the summary after it is "
+                f"damaged ({self.summary_damaged}); read sequentially"
+            )
+        if self.truncated:
+            n = sum(counts.values())
+            self.warnings.append(
+                f"mcap {str(path)!r} is truncated ({self.truncated}) after {n} complete messages; "
+                "commands that read it all will refuse it (`mcap recover` salvages the rest)"
+            )
+
+    def _records(self) -> Iterator[Any]:
+        """Message records in file order; schemas and channels are collected on the way."""
+        from mcap.records import Channel, DataEnd, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        with open(self.paths[0], "rb") as f:
+            reader = StreamReader(f, record_size_limit=1 << 32)
+            records = reader.records
+            data_end = False
+            while True:
+                try:
+                    rec = next(records)
+                except StopIteration:
+                    return
+                except Exception as exc:  # any decoding failure past this point means truncation
+                    if not data_end:
+                        self.truncated = f"{type(exc).__name__} at byte {f.tell()}"
+                    elif self.summary_damaged is None:
+                        self.summary_damaged = f"{type(exc).__name__} at byte {f.tell()}"
+                    return
+                if isinstance(rec, DataEnd):
+                    data_end = True
+                elif isinstance(rec, Schema):
+                    self._schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    self._channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    yield rec
+
+    def _decoder(self, cid: int) -> Any:
+        if cid not in self._decoders:
+            ch = self._channels[cid]
+            schema = self._schemas.get(ch.schema_id)
+            dec = None
+            for factory in self._factories:
+                try:
+                    dec = factory.decoder_for(ch.message_encoding, schema)
+                except Exception:  # a schema the decoder cannot parse: the type is unknown
+                    dec = None
+                if dec is not None:
+                    break
+            self._decoders[cid] = dec
+        return self._decoders[cid]
+
+    def messages(
+        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        wanted = {t for t in topics if t in self.topics}
+        if not wanted:
+            return
+        for t in wanted:
+            if not self.topics[t].known:
+                raise LogError(
+                    f"cannot decode topic {t!r}: type {self.topics[t].msgtype!r} has no usable schema"
+                )
+        for rec in self._records():
+            ch = self._channels[rec.channel_id]
+            if ch.topic not in wanted:
+                continue
+            if (start_ns is not None and rec.log_time < start_ns) or (
+                stop_ns is not None and rec.log_time >= stop_ns
+            ):
+                continue
+            try:
+                msg = self._decoder(rec.channel_id)(rec.data)
+            except Exception as exc:
+                raise LogError(
+                    f"cannot decode a message on {ch.topic!r} at log time {rec.log_time * 1e-9:.3f}: "
+                    f"{type(exc).__name__}: {_tidy(str(exc))}"
+                ) from None
+            yield ch.topic, int(rec.log_time), msg
+        if self.truncated:
+            raise LogError(
+                f"mcap {str(self.paths[0])!r} is truncated ({self.truncated}); re-write it with "
+                "`mcap recover` to read what it holds"
+            )
 
 
 def _open_bag(path: Path) -> Backend:
@@ -331,7 +471,9 @@ def _open_db3(path: Path) -> Backend:
 
 def _open_mcap(path: Path) -> Backend:
     _check_file(path, MCAP_MAGIC, "MCAP file")
-    profile, encodings = _mcap_profile(path)
+    profile, encodings, has_summary = _mcap_profile(path)
+    if not has_summary:
+        return McapStreamBackend(path, profile)
     if profile == "ros1" or (not profile and encodings == {"ros1"}):
         return McapRos1Backend(path)
     if profile == "ros2" or (not profile and encodings <= {"cdr"}):

@@ -463,7 +463,7 @@ class LogSource:
             "stamp_source": None,
             "per_point_time": None,
             "deskewed_scans": 0,
-            "warnings": [],
+            "warnings": list(self.backend.warnings),
         }
         self.last_stats = stats
         stamps: list[float] = []
@@ -742,7 +742,7 @@ class LogSource:
                 + "; clouds and poses are matched on header stamps"
             )
         tf = self._tf_sample()
-        warnings += tf.warnings
+        warnings += b.warnings + tf.warnings
         complete = self._tf is not None or all(
             t.count <= TF_SAMPLE_INFO or t.name.endswith("tf_static") for t in self._tf_topics()
         )
@@ -800,11 +800,15 @@ class LogSource:
             if not info.known:
                 continue
             static = info.name.endswith("tf_static")
-            for i, (_t, log_ns, msg) in enumerate(self.backend.messages([info.name])):
-                if i >= TF_SAMPLE_INFO and not static:
-                    break
-                for s, _ in transforms_from_tf(msg, log_ns):
-                    tf.add(s, static)
+            try:
+                for i, (_t, log_ns, msg) in enumerate(self.backend.messages([info.name])):
+                    if i >= TF_SAMPLE_INFO and not static:
+                        break
+                    for s, _ in transforms_from_tf(msg, log_ns):
+                        tf.add(s, static)
+            except LogError as exc:  # describe what could be read; the reason is kept
+                if not getattr(self.backend, "truncated", None) and str(exc) not in tf.warnings:
+                    tf.warnings.append(str(exc))
         tf.finalize()
         return tf
 

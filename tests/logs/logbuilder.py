@@ -161,8 +161,11 @@ def fix_msg(ts: Any, t: float, lat: float, lon: float, alt: float, status: int =
     )
 
 
-def write_log(spec: LogSpec, fmt: str, dest: Path) -> Path:
-    """Write ``spec`` as ``fmt`` under directory ``dest``; returns the path to open."""
+def write_log(spec: LogSpec, fmt: str, dest: Path, chunk_size: int = 1024 * 1024) -> Path:
+    """Write ``spec`` as ``fmt`` under directory ``dest``; returns the path to open.
+
+    ``chunk_size`` (ros1-profile MCAP only): small values give many chunks.
+    """
     dest.mkdir(parents=True, exist_ok=True)
     entries = sorted(spec.entries, key=lambda e: e.log_ns)
     if fmt == "ros1":
@@ -196,7 +199,7 @@ def write_log(spec: LogSpec, fmt: str, dest: Path) -> Path:
         path = dest / "log.mcap"
         classes: dict[str, Any] = {}
         with open(path, "wb") as f:
-            mw = McapWriter(f)
+            mw = McapWriter(f, chunk_size=chunk_size)
             for e in entries:
                 name1 = e.msgtype.replace("/msg/", "/")
                 if name1 not in classes:

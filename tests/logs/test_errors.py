@@ -35,9 +35,6 @@ def make_bad(kind: str, tmp: Path, good_bag: Path, good_mcap: Path) -> Path:
         (tmp / kind).write_bytes(data[: len(data) // 2])
     elif kind == "empty.mcap":
         (tmp / kind).write_bytes(b"")
-    elif kind == "truncated.mcap":
-        data = good_mcap.read_bytes()
-        (tmp / kind).write_bytes(data[: len(data) // 2])
     elif kind == "text.db3":
         (tmp / kind).write_text("nope")
     elif kind == "notes.txt":
@@ -71,7 +68,6 @@ CASES = {
     "truncated.bag": r"^error: cannot open ros1 bag '.*truncated\.bag': .*\(the file is truncated or corrupt; "
     r"`rosbag reindex` repairs",
     "empty.mcap": r"^error: log '.*empty\.mcap' is empty \(0 bytes\); expected a MCAP file$",
-    "truncated.mcap": r"^error: cannot open mcap '.*truncated\.mcap': .*\(truncated file\?\)$",
     "text.db3": r"^error: log '.*text\.db3' is not a ROS2 sqlite3 bag \(\.db3\): it starts with b'nope'",
     "notes.txt": r"^error: log '.*notes\.txt' has unknown suffix '\.txt'; gatsbi reads ROS1 \.bag, ROS2 bag "
     r"directories, \.db3 and \.mcap files$",
@@ -165,3 +161,31 @@ def test_split_bags_directory_and_list(tmp_path: Path) -> None:
     (tmp_path / "x.mcap").write_bytes(b"")
     code, out, err = run_cli(["info", str(folder / "flight_0.bag"), str(tmp_path / "x.mcap")])
     assert code == 1 and "only split ROS1 bags can be read together" in err
+
+
+def test_truncated_mcap_described_but_not_read(tmp_path: Path) -> None:
+    # a recording cut off mid-way: no summary, the last chunk incomplete
+    full = write_log(flight_spec(), "mcap-ros1", tmp_path / "full", chunk_size=400)
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 3])
+    code, out, err = run_cli(["info", str(cut)])
+    assert code == 0, err
+    assert "format:   mcap (ros1 profile, no summary)" in out
+    (warning,) = [x for x in out.splitlines() if x.startswith("warning:")]
+    assert re.search(r"cut\.mcap' is truncated \(.* at byte \d+\) after \d+ complete messages; commands that "
+                     r"read it all will refuse it \(`mcap recover` salvages the rest\)$", warning)  # fmt: skip
+    with (
+        open_log(cut) as src,
+        pytest.raises(LogError, match=r"cut\.mcap' is truncated .*`mcap recover`"),
+    ):
+        list(src.iter_scans())
+    # cut inside the summary only: the data section is whole, so everything reads
+    cut2 = tmp_path / "summary_cut.mcap"
+    cut2.write_bytes(data[: len(data) - 40])
+    with open_log(cut2) as src:
+        assert len(list(src.iter_scans())) == 5
+        assert any(
+            "data section is complete but the summary after it is damaged" in w
+            for w in src.last_stats["warnings"]
+        )
