@@ -342,3 +342,38 @@ def lookup(keys, htab, bkeys, lo, out):  # type: ignore[no-untyped-def]
                 out[i] = lo[idx, (kx & 15) | ((ky & 15) << 4) | ((kz & 15) << 8)]
                 break
             h = (h + 1) & mask
+
+
+@njit(cache=True)
+def count_known(lo, nb):  # type: ignore[no-untyped-def]
+    """Known (non-NaN) voxels per block ``(nb,) int64``."""
+    out = np.zeros(nb, dtype=np.int64)
+    for b in range(nb):
+        c = 0
+        for j in range(BLOCK_VOXELS):
+            v = lo[b, j]
+            if v == v:
+                c += 1
+        out[b] = c
+    return out
+
+
+@njit(cache=True)
+def export_known(lo, bkeys, order, starts, keys_out, vals_out):  # type: ignore[no-untyped-def]
+    """Write the known voxels of blocks ``order`` (block ``order[i]`` from row ``starts[i]``):
+    signed keys ``(K, 3) int32`` and log-odds ``(K,) float32``, voxels in local (z, y, x) order."""
+    for i in range(len(order)):
+        b = order[i]
+        pk = bkeys[b]
+        x0 = (pk & 0xFFF) * 16 - TREE_MAX
+        y0 = ((pk >> 12) & 0xFFF) * 16 - TREE_MAX
+        z0 = (pk >> 24) * 16 - TREE_MAX
+        r = starts[i]
+        for j in range(BLOCK_VOXELS):
+            v = lo[b, j]
+            if v == v:
+                keys_out[r, 0] = x0 + (j & 15)
+                keys_out[r, 1] = y0 + ((j >> 4) & 15)
+                keys_out[r, 2] = z0 + (j >> 8)
+                vals_out[r] = v
+                r += 1

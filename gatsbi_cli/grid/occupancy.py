@@ -209,19 +209,19 @@ class OccupancyGrid:
         )
 
     def to_arrays(self) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
-        """Known voxels: signed keys ``(K, 3) int32`` (OctoMap key - 32768) sorted by (x, y, z),
-        and log-odds ``(K,) float32``."""
+        """Known voxels: signed keys ``(K, 3) int32`` (OctoMap key - 32768) and log-odds ``(K,)
+        float32``, in a fixed order (blocks sorted by (z, y, x) block key, then voxels in
+        (z, y, x) order inside each block), independent of the order scans created blocks."""
         nb = self.n_blocks
-        lo = self._lo[:nb]
-        bi, li = np.nonzero(~np.isnan(lo))
-        bk = self._bkeys[:nb][bi]
-        keys = np.empty((len(bi), 3), dtype=np.int32)
-        keys[:, 0] = (bk & 0xFFF) * BLOCK + (li & 15) - TREE_MAX
-        keys[:, 1] = ((bk >> 12) & 0xFFF) * BLOCK + ((li >> 4) & 15) - TREE_MAX
-        keys[:, 2] = (bk >> 24) * BLOCK + (li >> 8) - TREE_MAX
-        vals = lo[bi, li]
-        order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))
-        return np.ascontiguousarray(keys[order]), np.ascontiguousarray(vals[order])
+        k = _kernels()
+        counts = k.count_known(self._lo, nb)
+        order = np.argsort(self._bkeys[:nb], kind="stable")
+        starts = np.concatenate([[0], np.cumsum(counts[order])]).astype(np.int64)
+        n = int(starts[-1])
+        keys = np.empty((n, 3), dtype=np.int32)
+        vals = np.empty(n, dtype=np.float32)
+        k.export_known(self._lo, self._bkeys, order, starts[:-1], keys, vals)
+        return keys, vals
 
     def logodds_at_keys(self, keys: NDArray[np.integer[Any]]) -> NDArray[np.float32]:
         """Log-odds ``(N,) float32`` of signed keys ``(N, 3)``; NaN where unknown."""

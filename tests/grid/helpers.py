@@ -31,14 +31,20 @@ def octomap_voxels(tree: Any) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
     return keys[order], vals[order]
 
 
+def sort_voxels(keys: NDArray[Any], vals: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any]]:
+    """Voxels sorted by (x, y, z) key."""
+    order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))
+    return keys[order], vals[order]
+
+
 def assert_same_voxels(
     ours: tuple[NDArray[Any], NDArray[Any]],
     theirs: tuple[NDArray[Any], NDArray[Any]],
     exact: bool = True,
 ) -> None:
-    """Same known voxels (both sorted by key), and bit-identical log-odds (or the same state)."""
-    ka, va = ours
-    kb, vb = theirs
+    """Same known voxels (in any order), and bit-identical log-odds (or the same state)."""
+    ka, va = sort_voxels(*ours)
+    kb, vb = sort_voxels(*theirs)
     assert len(ka) == len(kb), f"{len(ka)} known voxels here, {len(kb)} in OctoMap"
     assert np.array_equal(ka.astype(np.int64), kb.astype(np.int64)), "the known voxel sets differ"
     va, vb = va.astype(np.float32), vb.astype(np.float32)

@@ -10,6 +10,7 @@ import pytest
 
 from gatsbi_cli.sitemap import CLASS_BRIDGE, SiteMap
 from tests.conftest import SAMPLE_DATA, run_cli, run_gatsbi
+from tests.grid.helpers import assert_same_voxels
 
 ARCH = SAMPLE_DATA / "arch.bag"
 GIRDER = SAMPLE_DATA / "box_girder.mcap"
@@ -96,7 +97,7 @@ def test_segment_export_chain(arch_map: tuple[Path, dict], tmp_path: Path) -> No
     t = octomap.OcTree(0.1)
     assert t.readBinary(str(tmp_path / "m.bt").encode()) and t.getResolution() == 0.5
     back = SiteMap.load(tmp_path / "m.bt")
-    assert np.array_equal(back.keys, sm.keys) and np.array_equal(back.occupied, sm.occupied)
+    assert_same_voxels((back.keys, back.logodds), (sm.keys, sm.logodds), exact=False)
 
 
 def test_bridge_topic_second_pass(tmp_path: Path) -> None:

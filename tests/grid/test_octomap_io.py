@@ -99,7 +99,7 @@ def test_ot_round_trip_is_lossless(tmp_path: Path) -> None:
     sm = small_map(0.5)
     octomap_io.write_ot(sm, tmp_path / "m.ot")
     back = SiteMap.load(tmp_path / "m.ot")
-    assert np.array_equal(back.keys, sm.keys) and np.array_equal(back.logodds, sm.logodds)
+    assert_same_voxels((back.keys, back.logodds), (sm.keys, sm.logodds), exact=True)
 
 
 def test_empty_map_round_trip(tmp_path: Path) -> None:
