@@ -195,8 +195,9 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
 @click.option(
     "--bridge-topic",
     type=click.Choice(["on", "off"]),
-    default="on",
-    help="Also publish /lidar/bridge_points (bridge returns only).",
+    default="off",
+    help="Also publish /lidar/bridge_points (bridge returns only, as the paper's AirSim wrapper "
+    "did); with two clouds in a log, readers need --cloud-topic /lidar/points.",
 )
 @click.option(
     "--min-clearance",
@@ -249,7 +250,8 @@ def cmd(
     (ENU, origin at the take-off point). The drone takes off, flies LAPS stadium laps at STANDOFF
     from the deck edge at each survey height facing the bridge, returns and lands. A 16-beam
     LiDAR (+-15 deg) is cast with open3d's RaycastingScene. Topics: /lidar/points (PointCloud2:
-    x,y,z,intensity,time,ring,label), /lidar/bridge_points, /tf, /tf_static, /pose, /fix.
+    x,y,z,intensity,time,ring,label), /tf, /tf_static, /pose, /fix, and with
+    --bridge-topic on also /lidar/bridge_points.
     """
     from gatsbi_cli.geo import parse_home
     from gatsbi_cli.sim.flight import FlightConfig

@@ -316,10 +316,12 @@ def write_log(
     flight: Flight,
     path: str | os.PathLike[str],
     fmt: str | None = None,
-    bridge_topic: bool = True,
+    bridge_topic: bool = False,
     compression: str = "auto",
 ) -> dict[str, Any]:
     """Write ``flight`` to ``path`` as ``fmt`` (ros1 | ros2 | mcap; default by suffix); return a summary.
+
+    ``bridge_topic``: also write ``/lidar/bridge_points`` (the label-1 points of each sweep).
 
     Files are written beside the target and renamed into place (an existing file is replaced);
     a ROS2 bag directory must not exist yet. ``compression``: auto (lz4 chunks for ros1, zstd

@@ -19,7 +19,7 @@ def simulate_to_log(
     flight: FlightConfig,
     truth: str | os.PathLike[str] | None = None,
     fmt: str | None = None,
-    bridge_topic: bool = True,
+    bridge_topic: bool = False,
     compression: str = "auto",
     progress: Any = None,
 ) -> dict[str, Any]:

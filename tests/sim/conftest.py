@@ -38,5 +38,5 @@ def tiny_logs(tiny_flight: Flight, tmp_path_factory: pytest.TempPathFactory) -> 
     d = tmp_path_factory.mktemp("logs")
     paths = {"ros1": d / "t.bag", "mcap": d / "t.mcap", "ros2": d / "t_ros2"}
     for p in paths.values():
-        write_log(tiny_flight, p)
+        write_log(tiny_flight, p, bridge_topic=True)
     return paths

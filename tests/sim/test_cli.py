@@ -48,6 +48,7 @@ def test_small_run_writes_log_and_truth(tmp_path: Path) -> None:
     assert code == 0, err
     summary = json.loads(stdout)
     assert summary["format"] == "ros1" and summary["scans"] == 20 and summary["points"] > 1000
+    assert "/lidar/bridge_points" not in summary["topics"] and "/lidar/points" in summary["topics"]
     assert out.stat().st_size == summary["bytes"]
     assert "wrote" in err
     from gatsbi_cli.sim import World
@@ -56,6 +57,21 @@ def test_small_run_writes_log_and_truth(tmp_path: Path) -> None:
     assert w.meta["kind"] == "covered" and w.meta["home"] == [47.0, 8.0, 400.0]
     assert w.meta["params"]["span"] == 24.0 and w.meta["log"]["scans"] == 20
     assert w.meta["flight"]["lidar"]["azimuth_step_deg"] == 3.0
+    code, stdout, err = run_cli(
+        [
+            "sim",
+            "--bridge",
+            "covered",
+            "--out",
+            str(tmp_path / "b.mcap"),
+            "--bridge-topic",
+            "on",
+            "--json",
+            *SMALL,
+        ]
+    )
+    assert code == 0, err
+    assert "/lidar/bridge_points" in json.loads(stdout)["topics"]
 
 
 @pytest.mark.parametrize(

@@ -160,9 +160,9 @@ def test_same_seed_same_bytes_other_seed_differs(small_world: World, tmp_path: P
     b = simulate_flight(small_world, cfg)
     c = simulate_flight(small_world, tiny_config(seed=12))
     for suffix in (".bag", ".mcap"):
-        write_log(a, tmp_path / f"a{suffix}")
-        write_log(b, tmp_path / f"b{suffix}")
-        write_log(c, tmp_path / f"c{suffix}")
+        write_log(a, tmp_path / f"a{suffix}", bridge_topic=True)
+        write_log(b, tmp_path / f"b{suffix}", bridge_topic=True)
+        write_log(c, tmp_path / f"c{suffix}", bridge_topic=True)
         assert (tmp_path / f"a{suffix}").read_bytes() == (tmp_path / f"b{suffix}").read_bytes()
         assert (tmp_path / f"a{suffix}").read_bytes() != (tmp_path / f"c{suffix}").read_bytes()
     for sa, sb in zip(a.scans, b.scans, strict=True):
@@ -208,7 +208,7 @@ def test_round_trip_through_the_project_reader(
     path = tmp_path / f"log{suffix}"
     write_log(flight, path)
     with open_log(path) as src:
-        scans = list(src.iter_scans(cloud_topic="/lidar/points"))
+        scans = list(src.iter_scans())  # the only PointCloud2 topic is picked without options
         stats = src.last_stats
         home = src.geo_home()
         first = src.first_position()
