@@ -79,6 +79,16 @@ def plan_viewpoints(sm: SiteMap, cfg: ViewConfig, name: str | None = None) -> Pl
     t1 = time.perf_counter()
 
     inspectable = np.array([r == "" for r in cand.reason], dtype=bool)
+    if not inspectable.any():
+        why: dict[str, int] = {}
+        for r in cand.reason:
+            why[r] = why.get(r, 0) + 1
+        raise PlanError(
+            f"none of the {len(cand.reason)} bridge clusters can be inspected ("
+            + ", ".join(f"{k}: {v}" for k, v in why.items())
+            + "); try a wider --view band or --cone, --unknown-is-free, a smaller --clearance or "
+            "--gimbal-pitch -90:90"
+        )
     new_id = np.cumsum(inspectable) - 1 + 1  # bridge cluster -> set index (0 is the start)
     n_view = len(cand.position)
     n = n_view + 1

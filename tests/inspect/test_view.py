@@ -336,6 +336,19 @@ def test_bad_configs_and_maps() -> None:
     empty = SiteMap(RES, np.zeros((0, 3), np.int32), np.zeros(0, np.float32), segmented=True)
     with pytest.raises(PlanError, match="no known voxels"):
         find_candidates(empty, ViewConfig())
+    with pytest.raises(
+        PlanError, match="none of the 1 bridge clusters can be inspected .occluded: 1"
+    ):
+        shell = {
+            (i, j, k): CLASS_OBSTACLE
+            for i in range(-3, 4)
+            for j in range(-3, 4)
+            for k in range(-3, 4)
+        }
+        shell = {key: v for key, v in shell.items() if max(map(abs, key)) == 3}
+        plan_viewpoints(
+            make_map({(0, 0, 0): CLASS_BRIDGE, **shell}), ViewConfig(view_min=2, view_max=4)
+        )
     nobridge = make_map({(0, 0, 0): CLASS_OBSTACLE}, half=2)
     with pytest.raises(PlanError, match="no bridge voxel"):
         find_candidates(nobridge, ViewConfig())
