@@ -140,6 +140,11 @@ def cmd(
         echo_json({"instance": out, "sidecar": out + ".json", **c})
         return
     note(f"wrote {out} ({c['weight_type']}, costs in cm) and {out}.json")
+    if c["weight_type"] != "EXPLICIT":
+        note(
+            f"{c['vertices']} vertices > 3000: TSPLIB EUC_3D coordinates (cm) instead of a full "
+            "matrix; 'gatsbi solve' reads it, GLNS does not (use --max-candidates to stay <= 3000)"
+        )
     unit = "cells" if inspect_res is not None else "voxels"
     rows = [
         (

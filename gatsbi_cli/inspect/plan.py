@@ -67,7 +67,8 @@ def cost_matrix(pos: NDArray[np.float64]) -> NDArray[np.int64]:
 
 def _name_of(sm: SiteMap) -> str:
     stem = Path(sm.source).stem if sm.source else "site"
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", stem) or "site"
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem) or "site"
+    return name if re.match(r"[A-Za-z0-9_]", name) else "site_" + name  # GLNS wants NAME : \w
 
 
 def plan_viewpoints(sm: SiteMap, cfg: ViewConfig, name: str | None = None) -> Plan:
