@@ -673,65 +673,12 @@ class LogSource:
         b = self.backend
         dur = (b.end_ns - b.start_ns) * 1e-9
         warnings: list[str] = []
-        topics = []
-        offsets: dict[str, float] = {}
-        firsts: dict[str, tuple[float, float]] = {}
-        for info in sorted(self.topics.values(), key=lambda t: t.name):
-            row: dict[str, Any] = {
-                "name": info.name,
-                "type": info.msgtype,
-                "count": info.count,
-                "rate_hz": round(info.count / dur, 3) if dur > 0 and info.count > 1 else None,
-                "frame_ids": [],
-                "decodable": info.known,
-            }
-            if not info.known:
-                row["note"] = (
-                    b.unknown_reason(info.msgtype)  # type: ignore[attr-defined]
-                    if hasattr(b, "unknown_reason")
-                    else "no schema for this type"
-                )
-            elif info.count > 0:
-                try:
-                    first = self._first(info.name)
-                except LogError as exc:
-                    first = None
-                    row["error"] = str(exc)
-                    warnings.append(str(exc))
-                if first is not None:
-                    log_ns, msg = first
-                    header = getattr(msg, "header", None)
-                    if header is not None and hasattr(header, "stamp"):
-                        row["frame_ids"] = [norm_frame(header.frame_id)]
-                        if stamp_ns(header):
-                            offsets[info.name] = stamp_ns(header) * 1e-9 - log_ns * 1e-9
-                            firsts[info.name] = (stamp_ns(header) * 1e-9, log_ns * 1e-9)
-                            row["header_minus_log_s"] = round(offsets[info.name], 3)
-                    if info.msgtype == "nav_msgs/msg/Odometry":
-                        row["child_frame_id"] = norm_frame(msg.child_frame_id)
-                    if info.msgtype == POINTCLOUD2:
-                        row["cloud"] = {
-                            "height": int(msg.height),
-                            "width": int(msg.width),
-                            "point_step": int(msg.point_step),
-                            "row_step": int(msg.row_step),
-                            "is_bigendian": bool(msg.is_bigendian),
-                            "is_dense": bool(msg.is_dense),
-                            "fields": describe_fields(msg.fields),
-                        }
-                        try:
-                            stamp, _ = msg_time(msg.header, log_ns)
-                            cloud = cloud_from_msg(msg, stamp)
-                            _, ptime, problem = point_times(cloud, stamp)
-                            row["cloud"]["valid_points_first"] = int(cloud.xyz.shape[0])
-                            row["cloud"]["point_time"] = ptime
-                            if problem:
-                                warnings.append(f"{info.name}: {problem}")
-                        except LogError as exc:
-                            row["cloud"]["error"] = str(exc)
-                            warnings.append(f"{info.name}: {exc}")
-            topics.append(row)
-        bad = {k: v for k, v in offsets.items() if abs(v) > STAMP_DISAGREE_S}
+        firsts: dict[str, tuple[float, float]] = {}  # topic -> (first header stamp, its log time)
+        topics = [
+            self._describe_topic(info, dur, firsts, warnings)
+            for info in sorted(self.topics.values(), key=lambda t: t.name)
+        ]
+        bad = {k: h - t for k, (h, t) in firsts.items() if abs(h - t) > STAMP_DISAGREE_S}
         if bad:
             warnings.append(
                 "header stamps and log times disagree: "
@@ -743,19 +690,7 @@ class LogSource:
             )
         tf = self._tf_sample()
         warnings += b.warnings + tf.warnings
-        complete = self._tf is not None or all(
-            t.count <= TF_SAMPLE_INFO or t.name.endswith("tf_static") for t in self._tf_topics()
-        )
-        choice: dict[str, Any] = {}
-        for key, fn in (
-            ("cloud", self.choose_cloud_topic),
-            ("pose", self.choose_pose_topic),
-            ("geo", self.choose_geo_topic),
-        ):
-            try:
-                choice[key] = {"topic": fn()}  # type: ignore[operator]
-            except LogError as exc:
-                choice[key] = {"topic": None, "error": str(exc)}
+        choice = self._choices()
         ct, pt = choice["cloud"]["topic"], choice["pose"]["topic"]
         if ct in firsts and pt in firsts and abs(firsts[ct][0] - firsts[pt][0]) > STAMP_DISAGREE_S:
             warnings.append(
@@ -768,6 +703,9 @@ class LogSource:
             warnings.append(
                 f"message types without a definition (not decodable): {', '.join(unknown)}"
             )
+        complete = self._tf is not None or all(
+            t.count <= TF_SAMPLE_INFO or t.name.endswith("tf_static") for t in self._tf_topics()
+        )
         return {
             "path": [str(p) for p in b.paths] if len(b.paths) > 1 else str(b.paths[0]),
             "format": b.format,
@@ -791,6 +729,63 @@ class LogSource:
             "warnings": warnings,
         }
 
+    def _choices(self) -> dict[str, Any]:
+        """The topic each automatic choice would take, or why it cannot choose."""
+        choice: dict[str, Any] = {}
+        for key, fn in (
+            ("cloud", self.choose_cloud_topic),
+            ("pose", self.choose_pose_topic),
+            ("geo", self.choose_geo_topic),
+        ):
+            try:
+                choice[key] = {"topic": fn()}  # type: ignore[operator]
+            except LogError as exc:
+                choice[key] = {"topic": None, "error": str(exc)}
+        return choice
+
+    def _describe_topic(
+        self,
+        info: TopicInfo,
+        dur: float,
+        firsts: dict[str, tuple[float, float]],
+        warnings: list[str],
+    ) -> dict[str, Any]:
+        """One row of ``describe()['topics']``, from the index plus the topic's first message."""
+        row: dict[str, Any] = {
+            "name": info.name,
+            "type": info.msgtype,
+            "count": info.count,
+            "rate_hz": round(info.count / dur, 3) if dur > 0 and info.count > 1 else None,
+            "frame_ids": [],
+            "decodable": info.known,
+        }
+        if not info.known:
+            reason = getattr(self.backend, "unknown_reason", None)
+            row["note"] = reason(info.msgtype) if reason else "no schema for this type"
+            return row
+        if info.count == 0:
+            return row
+        try:
+            first = self._first(info.name)
+        except LogError as exc:
+            row["error"] = str(exc)
+            warnings.append(str(exc))
+            return row
+        if first is None:
+            return row
+        log_ns, msg = first
+        header = getattr(msg, "header", None)
+        if header is not None and hasattr(header, "stamp"):
+            row["frame_ids"] = [norm_frame(header.frame_id)]
+            if stamp_ns(header):
+                firsts[info.name] = (stamp_ns(header) * 1e-9, log_ns * 1e-9)
+                row["header_minus_log_s"] = round(firsts[info.name][0] - firsts[info.name][1], 3)
+        if info.msgtype == "nav_msgs/msg/Odometry":
+            row["child_frame_id"] = norm_frame(msg.child_frame_id)
+        if info.msgtype == POINTCLOUD2:
+            row["cloud"] = _describe_cloud(info.name, msg, log_ns, warnings)
+        return row
+
     def _tf_sample(self) -> TfBuffer:
         """The TF tree from /tf_static and the first TF_SAMPLE_INFO /tf messages (fast on long logs)."""
         if self._tf is not None:
@@ -811,6 +806,31 @@ class LogSource:
                     tf.warnings.append(str(exc))
         tf.finalize()
         return tf
+
+
+def _describe_cloud(topic: str, msg: Any, log_ns: int, warnings: list[str]) -> dict[str, Any]:
+    """Layout of a PointCloud2 message, its valid points and per-point time field."""
+    out: dict[str, Any] = {
+        "height": int(msg.height),
+        "width": int(msg.width),
+        "point_step": int(msg.point_step),
+        "row_step": int(msg.row_step),
+        "is_bigendian": bool(msg.is_bigendian),
+        "is_dense": bool(msg.is_dense),
+        "fields": describe_fields(msg.fields),
+    }
+    try:
+        stamp, _ = msg_time(msg.header, log_ns)
+        cloud = cloud_from_msg(msg, stamp)
+        _, ptime, problem = point_times(cloud, stamp)
+        out["valid_points_first"] = int(cloud.xyz.shape[0])
+        out["point_time"] = ptime
+        if problem:
+            warnings.append(f"{topic}: {problem}")
+    except LogError as exc:
+        out["error"] = str(exc)
+        warnings.append(f"{topic}: {exc}")
+    return out
 
 
 def _span(lo: float, hi: float) -> str:
