@@ -106,6 +106,9 @@ def test_instance_parses_and_partitions(bridge_map: SiteMap, tmp_path: Path) -> 
     back = read_plan(out)
     assert back.instance.n == n and back.meta["vertices"] == side["vertices"]
     assert back.counts["inspectable"] == 3
+    assert read_plan(str(out) + ".json").instance.n == n  # the sidecar path works too
+    view = back.view
+    assert (view.view_min, view.view_max, view.max_candidates, view.clearance) == (2, 5, 7, 0.5)
 
 
 def test_euc3d_above_the_matrix_limit(
@@ -182,11 +185,15 @@ def test_cli_bad_options_exit_2_without_output(bridge_map: SiteMap, tmp_path: Pa
         (["--keep-out", "1,2,3"], "--keep-out"),
         (["--inspect-res", "0.1"], "finer than the map resolution"),
         (["--start", "1,2"], "--start"),
+        (["--max-candidates", "-1"], "--max-candidates"),
+        (["--clearance", "-1"], "--clearance"),
     ]:
         code, _, err = run_cli(["plan", str(mp), *args, "-o", str(out)])
         assert code == 2, (args, err)
         assert msg in err and "Traceback" not in err
     assert not out.exists()
+    code, _, err = run_cli(["plan", str(mp), "-o", "-"])
+    assert code == 2 and ".json sidecar" in err
 
 
 def test_cli_unsegmented_and_empty_maps(tmp_path: Path) -> None:
