@@ -6,6 +6,9 @@ distance transform (``scipy.ndimage.distance_transform_edt``) of the node grid, 
 lying in an obstacle voxel box marked, gives the *exact* distance from each node to the obstacle
 voxels (occupied, and unknown by default). Computed once per map (box).
 
+The transform is a compiled exact EDT (:mod:`gatsbi_cli.motion._edt`, same result as
+``scipy.ndimage.distance_transform_edt`` of the node mask, several times faster).
+
 A state ``p`` with nearest node ``q`` is valid when ``dist(q) - |p - q| >= clearance + res/8``:
 the true clearance of ``p`` is then at least ``clearance + res/8``, so every point of a motion
 sampled every quarter voxel keeps the clearance between samples too. Nodes far enough from
@@ -33,20 +36,19 @@ MAX_NODES = 60_000_000
 
 @dataclass
 class SafeGrid:
-    """Half-voxel node grid with exact obstacle distances, validity codes and components.
+    """Half-voxel node grid with exact obstacle distances and validity codes.
 
-    origin: map-frame position of node (0, 0, 0); h: node spacing (m); dist: (Nx, Ny, Nz) float32
-    metres to the nearest obstacle box; code: flattened bytes of ``CODE_*`` per node;
-    labels: (Nx, Ny, Nz) int32 26-connected component of valid nodes (0 = not valid);
-    lower/upper: planning bounds (map frame, node-aligned); threshold: clearance + res/8.
+    origin: map-frame position of node (0, 0, 0); h: node spacing (m); d2: (Nx, Ny, Nz) float32
+    squared distance to the nearest obstacle box in node units (metres = sqrt(d2) * h);
+    code: flattened bytes of ``CODE_*`` per node; lower/upper: planning bounds (map frame,
+    node-aligned); threshold: clearance + res/8.
     """
 
     res: float
     origin: NDArray[np.float64]
     h: float
-    dist: NDArray[np.float32]
+    d2: NDArray[np.float32]
     code: bytes
-    labels: NDArray[np.int32]
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
     clearance: float
@@ -55,7 +57,7 @@ class SafeGrid:
 
     @property
     def shape(self) -> tuple[int, int, int]:
-        s = self.dist.shape
+        s = self.d2.shape
         return (int(s[0]), int(s[1]), int(s[2]))
 
     def node_of(self, points: NDArray[np.floating[Any]]) -> NDArray[np.int64]:
@@ -73,17 +75,9 @@ class SafeGrid:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         idx = self.node_of(p)
         q = self.origin + idx * self.h
-        d = self.dist[idx[:, 0], idx[:, 1], idx[:, 2]] - np.linalg.norm(p - q, axis=1)
+        dist = np.sqrt(self.d2[idx[:, 0], idx[:, 1], idx[:, 2]].astype(np.float64)) * self.h
+        d = dist - np.linalg.norm(p - q, axis=1)
         return np.asarray((d >= self.threshold) & self.in_bounds(p))
-
-    def labels_near(self, point: NDArray[np.floating[Any]]) -> set[int]:
-        """Component labels a point can reach: its nearest node's, else its 27 neighbours'."""
-        i, j, k = (int(v) for v in self.node_of(np.asarray(point).reshape(1, 3))[0])
-        lab = int(self.labels[i, j, k])
-        if lab:
-            return {lab}
-        sl = tuple(slice(max(v - 1, 0), v + 2) for v in (i, j, k))
-        return {int(v) for v in np.unique(self.labels[sl]) if v}
 
 
 def build_safe_grid(
@@ -100,13 +94,11 @@ def build_safe_grid(
     ``[(lo (3,), hi (3,)), ...]``."""
     import time
 
-    from scipy import ndimage
-
     t0 = time.perf_counter()
     res = float(sm.res)
     h = 0.5 * res
     threshold = clearance + res / 8.0
-    sure = threshold + math.sqrt(3.0) * 0.5 * h
+    sure = threshold + math.sqrt(3.0) * 0.5 * h + 1e-6
     lo = np.asarray(lo, dtype=np.float64).copy()
     hi = np.asarray(hi, dtype=np.float64).copy()
     if z_limits[0] is not None:
@@ -135,47 +127,96 @@ def build_safe_grid(
     obst = dv.state == STATE_OCCUPIED
     if unknown_is_obstacle:
         obst |= dv.state == STATE_UNKNOWN
-    nx, ny, nz = (int(v) for v in n_vox)
-    nodes_obst = np.zeros((2 * nx + 1, 2 * ny + 1, 2 * nz + 1), dtype=np.bool_)
-    for a in range(3):
-        for b in range(3):
-            for c in range(3):
-                nodes_obst[a : a + 2 * nx : 2, b : b + 2 * ny : 2, c : c + 2 * nz : 2] |= obst
-    if nodes_obst.any():
-        dist = ndimage.distance_transform_edt(~nodes_obst, sampling=h).astype(np.float32)
+    from gatsbi_cli.motion import _edt
+
+    if obst.any():
+        d2 = _edt.node_sq_distance(obst)
     else:
-        dist = np.full(nodes_obst.shape, np.float32(1e9), dtype=np.float32)
-    del nodes_obst
+        d2 = np.full(tuple(int(2 * v + 1) for v in n_vox), np.float32(1e20), dtype=np.float32)
+    del obst, dv
     origin = lo_key.astype(np.float64) * res
     # planning bounds: node-aligned, inside the requested box
     ilo = np.ceil((lo - origin) / h - 1e-9).astype(np.int64)
     ihi = np.floor((hi - origin) / h + 1e-9).astype(np.int64)
-    inside = np.zeros(dist.shape, dtype=np.bool_)
-    inside[ilo[0] : ihi[0] + 1, ilo[1] : ihi[1] + 1, ilo[2] : ihi[2] + 1] = True
-    code = np.where(dist >= sure, CODE_SAFE, np.where(dist >= threshold, CODE_CHECK, CODE_BLOCKED))
-    valid_nodes = (dist >= threshold) & inside
+    code = _edt.node_codes(d2, (threshold / h) ** 2, (sure / h) ** 2).reshape(d2.shape)
+    outside = np.ones(d2.shape, dtype=np.bool_)
+    outside[ilo[0] : ihi[0] + 1, ilo[1] : ihi[1] + 1, ilo[2] : ihi[2] + 1] = False
     # keep-out boxes: block every node whose cell (or a quarter-voxel motion step) may touch one
     grow = math.sqrt(3.0) * 0.5 * h + res / 8.0
     for box_lo, box_hi in keep_out or []:
         blo = np.asarray(box_lo, dtype=np.float64) - grow
         bhi = np.asarray(box_hi, dtype=np.float64) + grow
-        a = np.clip(np.floor((blo - origin) / h).astype(np.int64), 0, np.asarray(dist.shape))
-        b = np.clip(np.ceil((bhi - origin) / h).astype(np.int64) + 1, 0, np.asarray(dist.shape))
-        sl = (slice(a[0], b[0]), slice(a[1], b[1]), slice(a[2], b[2]))
-        inside[sl] = False
-        valid_nodes[sl] = False
-    code = np.where(inside, code, CODE_BLOCKED).astype(np.uint8)
-    labels, _ = ndimage.label(valid_nodes, structure=np.ones((3, 3, 3), dtype=np.bool_))
+        a = np.clip(np.floor((blo - origin) / h).astype(np.int64), 0, np.asarray(d2.shape))
+        b = np.clip(np.ceil((bhi - origin) / h).astype(np.int64) + 1, 0, np.asarray(d2.shape))
+        outside[a[0] : b[0], a[1] : b[1], a[2] : b[2]] = True
+    code[outside] = CODE_BLOCKED
     return SafeGrid(
         res=res,
         origin=origin,
         h=h,
-        dist=dist,
+        d2=d2,
         code=code.tobytes(),
-        labels=labels.astype(np.int32),
         lower=origin + ilo * h,
         upper=origin + ihi * h,
         clearance=float(clearance),
         threshold=float(threshold),
         build_s=time.perf_counter() - t0,
     )
+
+
+@dataclass
+class Components:
+    """Connected regions (26-connected voxels) that may hold valid planner states.
+
+    A voxel is kept when it is not an obstacle and its centre's distance to the nearest
+    obstacle voxel centre plus half a voxel diagonal reaches the clearance: a superset of the
+    voxels any valid state (or quarter-voxel motion step) can touch, so two points in different
+    components cannot be joined by the planner. ``labels`` (nx, ny, nz) int32, 0 = none.
+    """
+
+    res: float
+    lo_key: NDArray[np.int64]
+    labels: NDArray[np.int32]
+    build_s: float = 0.0
+
+    def label_of(self, points: NDArray[np.floating[Any]]) -> NDArray[np.int32]:
+        """Component label ``(N,)`` of each point's voxel (0 = none / outside)."""
+        idx = keys_of(np.asarray(points, dtype=np.float64).reshape(-1, 3), self.res) - self.lo_key
+        ok = np.all((idx >= 0) & (idx < np.asarray(self.labels.shape)), axis=1)
+        out = np.zeros(len(idx), dtype=np.int32)
+        i = idx[ok]
+        out[ok] = self.labels[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+
+def free_components(
+    sm: SiteMap,
+    lo: NDArray[np.floating[Any]],
+    hi: NDArray[np.floating[Any]],
+    clearance: float,
+    unknown_is_obstacle: bool = True,
+) -> Components:
+    """Components of the voxels in the box ``lo``..``hi`` (already clipped to altitude limits)."""
+    import time
+
+    from scipy import ndimage
+
+    from gatsbi_cli.motion import _edt
+
+    t0 = time.perf_counter()
+    res = float(sm.res)
+    lo_key = keys_of(np.asarray(lo, dtype=np.float64).reshape(1, 3), res)[0]
+    hi_key = keys_of(np.asarray(hi, dtype=np.float64).reshape(1, 3), res)[0]
+    pad = int(math.ceil(clearance / res)) + 2
+    dv = sm.dense(lo_key=lo_key - pad, hi_key=hi_key + pad)
+    obst = dv.state == STATE_OCCUPIED
+    if unknown_is_obstacle:
+        obst |= dv.state == STATE_UNKNOWN
+    if obst.any():
+        dist = np.sqrt(_edt.voxel_sq_distance(obst)) * np.float32(res)
+    else:
+        dist = np.full(obst.shape, np.float32(1e9), dtype=np.float32)
+    keep = ~obst & (dist + np.float32(math.sqrt(3.0) * 0.5 * res) >= np.float32(clearance - 1e-6))
+    core = keep[pad:-pad, pad:-pad, pad:-pad]
+    labels, _ = ndimage.label(core, structure=np.ones((3, 3, 3), dtype=np.bool_))
+    return Components(res, lo_key, labels.astype(np.int32), time.perf_counter() - t0)

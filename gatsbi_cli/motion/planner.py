@@ -83,7 +83,7 @@ class _Validity:
 
     def __init__(self, grid: SafeGrid, ends: NDArray[np.float64]) -> None:
         self.code = grid.code
-        self.dist = grid.dist.reshape(-1)
+        self.d2 = grid.d2.reshape(-1)
         self.ox, self.oy, self.oz = (float(v) for v in grid.origin)
         self.inv = 1.0 / grid.h
         self.h = grid.h
@@ -114,7 +114,10 @@ class _Validity:
                 dx = x - (self.ox + i * self.h)
                 dy = y - (self.oy + j * self.h)
                 dz = z - (self.oz + k * self.h)
-                if self.dist[f] - math.sqrt(dx * dx + dy * dy + dz * dz) >= self.thr:
+                if (
+                    math.sqrt(self.d2[f]) * self.h - math.sqrt(dx * dx + dy * dy + dz * dz)
+                    >= self.thr
+                ):
                     return True
         # the leg's own end points were checked exactly by the caller
         for ex, ey, ez in self.ends:

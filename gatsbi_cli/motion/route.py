@@ -270,7 +270,7 @@ def route_tour(
     """
     from gatsbi_cli.gtsp import solve
     from gatsbi_cli.motion import planner
-    from gatsbi_cli.motion.grid import build_safe_grid
+    from gatsbi_cli.motion.grid import build_safe_grid, free_components
     from gatsbi_cli.motion.safety import (
         TOLERANCE,
         ObstacleField,
@@ -314,7 +314,7 @@ def route_tour(
     tour0 = _rotate(inst.check_tour(tour), start)
     set_of = inst.set_of
 
-    # ---- fields: exact obstacle distances and the planner's safe grid -----------------------
+    # ---- fields: exact obstacle distances, free-space components; safe grid on demand --------
     t_grid = time.perf_counter()
     kl, kh = sm.bounds_keys()
     map_lo = (kl - 1) * sm.res
@@ -326,18 +326,43 @@ def route_tour(
     fld: ObstacleField = ObstacleField.from_map(
         sm, lo, hi, clearance + sm.res, cfg.unknown_is_obstacle
     )
-    grid: SafeGrid = build_safe_grid(
-        sm, lo, hi, clearance, cfg.unknown_is_obstacle, (z_lo, z_hi), keep_out
-    )
+    # flyable box: the planning box within the altitude limits
+    fly_lo, fly_hi = lo.copy(), hi.copy()
+    if z_lo is not None:
+        fly_lo[2] = max(fly_lo[2], z_lo)
+    if z_hi is not None:
+        fly_hi[2] = min(fly_hi[2], z_hi)
+    if np.any(fly_hi <= fly_lo):
+        raise RouteError(
+            f"the altitude limits z {z_lo}..{z_hi} m (map frame) leave no room around the plan's "
+            "viewpoints; check --min-alt/--max-alt"
+        )
+    comps = free_components(sm, fly_lo, fly_hi, clearance, cfg.unknown_is_obstacle)
     grid_s = time.perf_counter() - t_grid
-    say(
-        f"safe grid {grid.shape[0]}x{grid.shape[1]}x{grid.shape[2]} nodes at {grid.h:g} m "
-        f"(clearance {clearance:g} m) in {grid_s:.2f} s"
-    )
+    threshold = clearance + sm.res / 8.0
+    grid_box: list[SafeGrid] = []
+
+    def safe_grid() -> SafeGrid:
+        nonlocal grid_s
+        if not grid_box:
+            t0 = time.perf_counter()
+            g = build_safe_grid(
+                sm, lo, hi, clearance, cfg.unknown_is_obstacle, (z_lo, z_hi), keep_out
+            )
+            grid_s += time.perf_counter() - t0
+            say(
+                f"safe grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} nodes at {g.h:g} m "
+                f"(clearance {clearance:g} m) in {g.build_s:.2f} s"
+            )
+            grid_box.append(g)
+        return grid_box[0]
+
+    def in_fly_box(p: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return np.asarray(np.all((p >= fly_lo - 1e-9) & (p <= fly_hi + 1e-9), axis=1))
 
     # ---- which vertices can be reached from the take-off -------------------------------------
     dvert = fld.clearance(pos, need=clearance)
-    inb = grid.in_bounds(pos)
+    inb = in_fly_box(pos)
     reasons: dict[int, str] = {}
     reach = np.zeros(n, dtype=np.bool_)
     for v in range(n):
@@ -359,17 +384,11 @@ def route_tour(
             f"the take-off (start vertex {start + 1}) at {_fmt(pos[start])} is {reasons[start]}; "
             "choose another --start for 'gatsbi plan' or a smaller --clearance"
         )
-    labels = [grid.labels_near(pos[v]) if v not in reasons else set() for v in range(n)]
-    start_labels = labels[start]
-    if not start_labels:
-        raise RouteError(
-            f"the take-off (start vertex {start + 1}) at {_fmt(pos[start])} has no free space with "
-            f"{clearance:g} m clearance around it; choose another --start or a smaller --clearance"
-        )
+    labels = comps.label_of(pos)
     for v in range(n):
         if v in reasons:
             continue
-        if labels[v] & start_labels:
+        if labels[v] and labels[v] == labels[start]:
             reach[v] = True
         else:
             reasons[v] = (
@@ -396,23 +415,18 @@ def route_tour(
         samples, _ = sample_polyline(np.stack([a, b]), step)
         inner = samples[1:-1]
         ok_line = (
-            bool(np.all(grid.in_bounds(inner)))
+            bool(np.all(in_fly_box(inner)))
             and not any(np.any(in_box(inner, b0, b1, sm.res / 8.0)) for b0, b1 in keep_out)
-            and bool(
-                np.all(fld.clearance(inner, need=grid.threshold) >= grid.threshold - TOLERANCE)
-            )
+            and bool(np.all(fld.clearance(inner, need=threshold) >= threshold - TOLERANCE))
         )
         if ok_line:
             stats["straight"] += 1
             leg = _Leg(np.stack([a, b]), straight, straight, "straight")
-        elif not (labels[i] & labels[j]):
-            stats["none"] += 1
-            leg = _Leg(None, math.inf, straight, "none", reason="different free-space components")
         else:
             leg = _Leg(None, math.inf, straight, "none", reason="RRT-Connect found no path")
             for factor in (1.0, 4.0):
                 res = planner.plan_leg(
-                    grid, a, b, cfg.planner_time * factor, planner.leg_seed(cfg.seed, i, j)
+                    safe_grid(), a, b, cfg.planner_time * factor, planner.leg_seed(cfg.seed, i, j)
                 )
                 stats["validity_calls"] += res.validity_calls
                 if res.points is None:
@@ -624,6 +638,7 @@ def route_tour(
         "safety_samples": report.samples,
         "time_s": round(time.perf_counter() - t_start, 3),
         "time_grid_s": round(grid_s, 3),
+        "safe_grid_built": bool(grid_box),
         "time_planning_s": round(plan_s, 3),
         "time_solve_s": round(solve_s, 3),
         "time_check_s": round(check_s, 3),

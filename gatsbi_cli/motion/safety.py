@@ -24,32 +24,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gatsbi_cli.sitemap import SiteMap, keys_of
+from gatsbi_cli.sitemap import STATE_OCCUPIED, STATE_UNKNOWN, SiteMap, keys_of
 
 if TYPE_CHECKING:
     from gatsbi_cli.motion.route import Route
 
-#: Face-neighbour offsets.
-_FACES = np.array(
-    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
-)
-_BIAS = 1 << 20  # keys are shifted by this before packing (|key| < 2**20)
 #: Clearance comparisons allow this much rounding (metres).
 TOLERANCE = 1e-9
-
-
-def pack_keys(keys: NDArray[np.integer[Any]]) -> NDArray[np.int64]:
-    """Voxel keys ``(N, 3)`` -> one sortable int64 code each ``(N,)``."""
-    k = np.asarray(keys, dtype=np.int64).reshape(-1, 3) + _BIAS
-    return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
-
-
-def _member(codes: NDArray[np.int64], sorted_codes: NDArray[np.int64]) -> NDArray[np.bool_]:
-    if len(sorted_codes) == 0:
-        return np.zeros(len(codes), dtype=np.bool_)
-    pos = np.searchsorted(sorted_codes, codes)
-    pos = np.minimum(pos, len(sorted_codes) - 1)
-    return np.asarray(sorted_codes[pos] == codes)
 
 
 def sample_polyline(
@@ -75,17 +56,15 @@ def sample_polyline(
 class ObstacleField:
     """Exact clearance queries against a map's obstacle voxels inside a key box.
 
-    Build with :meth:`from_map`; query with :meth:`clearance`. Points farther than one query
-    radius outside the box (``lo_key``..``hi_key``) are answered as unknown (clearance 0 when
-    unknown is an obstacle).
+    Build with :meth:`from_map`; query with :meth:`clearance`. Points outside the box
+    (``lo_key``..``hi_key``) are answered as unknown (clearance 0 when unknown is an obstacle).
     """
 
     res: float
     unknown_is_obstacle: bool
     lo_key: NDArray[np.int64]
     hi_key: NDArray[np.int64]
-    free_codes: NDArray[np.int64]  # sorted codes of known free voxels in the box
-    occ_codes: NDArray[np.int64]  # sorted codes of occupied voxels in the box
+    blocked: NDArray[np.bool_]  # (nx, ny, nz) obstacle voxels of the box
     surface: NDArray[np.float64]  # (S, 3) centres of obstacle voxels with a face on free space
     _tree: Any = field(default=None, repr=False)
 
@@ -106,27 +85,33 @@ class ObstacleField:
         pad = int(math.ceil(reach / res)) + 2
         lo_key = keys_of(np.asarray(lo, dtype=np.float64).reshape(1, 3), res)[0] - pad
         hi_key = keys_of(np.asarray(hi, dtype=np.float64).reshape(1, 3), res)[0] + pad
-        keys = sm.keys.astype(np.int64)
-        inside = np.all((keys >= lo_key - 1) & (keys <= hi_key + 1), axis=1)
-        occ_mask = sm.occupied[inside]
-        k_in = keys[inside]
-        free_keys = k_in[~occ_mask]
-        occ_keys = k_in[occ_mask]
-        free_codes = np.unique(pack_keys(free_keys))
-        occ_codes = np.unique(pack_keys(occ_keys))
+        dv = sm.dense(lo_key=lo_key, hi_key=hi_key)
+        blocked = dv.state == STATE_OCCUPIED
         if unknown_is_obstacle:
-            # obstacle = not known free: surface = face neighbours of free voxels that are not free
-            cand = (free_keys[:, None, :] + _FACES[None, :, :]).reshape(-1, 3)
-            codes = np.unique(pack_keys(cand))
-            surf_codes = codes[~_member(codes, free_codes)]
-        else:
-            cand = (occ_keys[:, None, :] + _FACES[None, :, :]).reshape(-1, 3)
-            exposed = ~_member(pack_keys(cand), occ_codes)
-            surf_codes = np.unique(pack_keys(occ_keys[exposed.reshape(-1, 6).any(axis=1)]))
-        surf_keys = _unpack(surf_codes)
-        centres = (surf_keys.astype(np.float64) + 0.5) * res
+            blocked |= dv.state == STATE_UNKNOWN
+        # surface: obstacle voxels with a face neighbour that is not an obstacle; beyond the
+        # box is unknown (an obstacle only when unknown is)
+        open_nb = np.zeros(blocked.shape, dtype=np.bool_)
+        free = ~blocked
+        for ax in range(3):
+            n = blocked.shape[ax]
+            lo_sl = [slice(None)] * 3
+            hi_sl = [slice(None)] * 3
+            lo_sl[ax] = slice(0, n - 1)
+            hi_sl[ax] = slice(1, n)
+            open_nb[tuple(lo_sl)] |= free[tuple(hi_sl)]
+            open_nb[tuple(hi_sl)] |= free[tuple(lo_sl)]
+            if not unknown_is_obstacle:
+                first = [slice(None)] * 3
+                last = [slice(None)] * 3
+                first[ax] = slice(0, 1)
+                last[ax] = slice(n - 1, n)
+                open_nb[tuple(first)] = True
+                open_nb[tuple(last)] = True
+        surf_idx = np.argwhere(blocked & open_nb)
+        centres = (surf_idx + lo_key).astype(np.float64) * res + 0.5 * res
         tree = cKDTree(centres) if len(centres) else None
-        return cls(res, unknown_is_obstacle, lo_key, hi_key, free_codes, occ_codes, centres, tree)
+        return cls(res, unknown_is_obstacle, lo_key, hi_key, blocked, centres, tree)
 
     def clearance(
         self, points: NDArray[np.floating[Any]], need: float | None = None
@@ -140,13 +125,11 @@ class ObstacleField:
         out = np.full(len(p), np.inf)
         if len(p) == 0:
             return out
-        keys = keys_of(p, self.res)
-        codes = pack_keys(keys)
-        outside = np.any((keys < self.lo_key) | (keys > self.hi_key), axis=1)
-        if self.unknown_is_obstacle:
-            blocked = ~_member(codes, self.free_codes) | outside
-        else:
-            blocked = _member(codes, self.occ_codes)
+        idx = keys_of(p, self.res) - self.lo_key
+        outside = np.any((idx < 0) | (idx >= np.asarray(self.blocked.shape)), axis=1)
+        blocked = np.full(len(p), self.unknown_is_obstacle, dtype=np.bool_)
+        i = idx[~outside]
+        blocked[~outside] = self.blocked[i[:, 0], i[:, 1], i[:, 2]]
         out[blocked] = 0.0
         todo = np.flatnonzero(~blocked)
         if self._tree is None or len(todo) == 0:
@@ -179,12 +162,6 @@ class ObstacleField:
             res_d[idx] = best
         out[todo] = res_d
         return out
-
-
-def _unpack(codes: NDArray[np.int64]) -> NDArray[np.int64]:
-    mask = (1 << 21) - 1
-    k = np.stack([(codes >> 42) & mask, (codes >> 21) & mask, codes & mask], axis=1)
-    return k - _BIAS
 
 
 def _box_dist(

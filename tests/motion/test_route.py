@@ -176,7 +176,8 @@ def test_safe_grid_distances_are_exact():
     q = g.origin + idx * g.h
     gap = np.maximum(np.abs(q[:, None, :] - occ[None, :, :]) - 0.25, 0.0)
     brute = np.sqrt((gap**2).sum(axis=2)).min(axis=1)
-    assert g.dist[idx[:, 0], idx[:, 1], idx[:, 2]] == pytest.approx(brute, abs=1e-5)
+    got = np.sqrt(g.d2[idx[:, 0], idx[:, 1], idx[:, 2]].astype(float)) * g.h
+    assert got == pytest.approx(brute, abs=1e-5)
 
 
 def test_route_save_load_roundtrip(tmp_path: Path, wall_map):
