@@ -495,33 +495,11 @@ class LogSource:
                     f"clouds of {topic!r} resolve to two map frames {stats['map_frame']!r} and "
                     f"{map_frame!r}; give --pose-topic"
                 )
-            ok, T = place(np.array([stamp]))
-            if not ok[0]:
+            placed = _place(cloud, stamp, place, registered, per_point_time, stats)
+            if placed is None:
                 stats["skipped_no_pose"] += 1
                 continue
-            origin = T[0, :3, 3].copy()
-            times = None
-            if registered:
-                pts = cloud.xyz.copy()
-            elif per_point_time and cloud.xyz.shape[0]:
-                times, name, problem = point_times(cloud, stamp)
-                if problem and problem not in stats["warnings"]:
-                    stats["warnings"].append(problem)
-                stats["per_point_time"] = stats["per_point_time"] or name
-            if registered:
-                pass
-            elif times is None:
-                pts = cloud.xyz @ T[0, :3, :3].T + origin
-            else:
-                bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
-                uniq, inv = np.unique(bins, return_inverse=True)
-                ok_b, Tb = place(times.min() + uniq * TIME_BIN_S)
-                if not ok_b.all():
-                    stats["skipped_no_pose"] += 1
-                    continue
-                Tp = Tb[inv.reshape(-1)]
-                pts = np.einsum("nij,nj->ni", Tp[:, :3, :3], cloud.xyz) + Tp[:, :3, 3]
-                stats["deskewed_scans"] += 1
+            pts, origin = placed
             stats["placed"] += 1
             stats["points"] += int(pts.shape[0])
             yield Scan(stamp, pts, origin, cloud.fields, cloud.frame_id)
@@ -806,6 +784,42 @@ class LogSource:
                     tf.warnings.append(str(exc))
         tf.finalize()
         return tf
+
+
+def _place(
+    cloud: Cloud,
+    stamp: float,
+    place: Placer,
+    registered: bool,
+    per_point_time: bool,
+    stats: dict[str, Any],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """(points (N, 3) map frame, origin (3,)) of one cloud, or None when a pose is missing.
+
+    Per point when the cloud has a usable time field (poses on a 1 ms grid), else per scan.
+    """
+    ok, T = place(np.array([stamp]))
+    if not ok[0]:
+        return None
+    origin = T[0, :3, 3].copy()
+    if registered:
+        return cloud.xyz.copy(), origin
+    times = None
+    if per_point_time and cloud.xyz.shape[0]:
+        times, name, problem = point_times(cloud, stamp)
+        if problem and problem not in stats["warnings"]:
+            stats["warnings"].append(problem)
+        stats["per_point_time"] = stats["per_point_time"] or name
+    if times is None:
+        return cloud.xyz @ T[0, :3, :3].T + origin, origin
+    bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
+    uniq, inv = np.unique(bins, return_inverse=True)
+    ok_b, Tb = place(times.min() + uniq * TIME_BIN_S)
+    if not ok_b.all():
+        return None
+    Tp = Tb[inv.reshape(-1)]
+    stats["deskewed_scans"] += 1
+    return np.einsum("nij,nj->ni", Tp[:, :3, :3], cloud.xyz) + Tp[:, :3, 3], origin
 
 
 def _describe_cloud(topic: str, msg: Any, log_ns: int, warnings: list[str]) -> dict[str, Any]:
