@@ -539,6 +539,11 @@ def open_backend(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
         raise LogError(f"log {str(p)!r} does not exist")
     key = "dir" if p.is_dir() else p.suffix
     opener = REGISTRY.get(key)
+    if opener is None and p.name.endswith(".bag.active"):
+        raise LogError(
+            f"log {str(p)!r} is an unfinished ROS1 recording (.bag.active, no index); run "
+            "`rosbag reindex` on it and rename it to .bag"
+        )
     if opener is None:
         raise LogError(
             f"log {str(p)!r} has unknown suffix {p.suffix!r}; gatsbi reads ROS1 .bag, ROS2 bag "

@@ -37,6 +37,8 @@ def make_bad(kind: str, tmp: Path, good_bag: Path, good_mcap: Path) -> Path:
         (tmp / kind).write_bytes(b"")
     elif kind == "text.db3":
         (tmp / kind).write_text("nope")
+    elif kind == "flight.bag.active":
+        (tmp / kind).write_bytes(good_bag.read_bytes()[:2000])
     elif kind == "notes.txt":
         (tmp / kind).write_text("hello")
     elif kind == "emptydir":
@@ -71,6 +73,8 @@ CASES = {
     "text.db3": r"^error: log '.*text\.db3' is not a ROS2 sqlite3 bag \(\.db3\): it starts with b'nope'",
     "notes.txt": r"^error: log '.*notes\.txt' has unknown suffix '\.txt'; gatsbi reads ROS1 \.bag, ROS2 bag "
     r"directories, \.db3 and \.mcap files$",
+    "flight.bag.active": r"^error: log '.*flight\.bag\.active' is an unfinished ROS1 recording \(\.bag\.active, "
+    r"no index\); run `rosbag reindex` on it and rename it to \.bag$",
     "emptydir": r"^error: directory '.*emptydir' is neither a ROS2 bag \(no metadata\.yaml\) nor a folder of "
     r"ROS1 \.bag files$",
     "missing.bag": r"^error: log '.*missing\.bag' does not exist$",
