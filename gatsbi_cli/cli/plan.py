@@ -31,7 +31,7 @@ from gatsbi_cli.errors import UsageError
     "--clearance",
     type=float,
     default=None,
-    help="Min distance from a viewpoint to any occupied voxel, metres [default: one map voxel = 26 neighbours free].",
+    help="Min distance from a viewpoint to any occupied or unknown voxel, metres [default: one map voxel = 26 neighbours known free].",
 )
 @click.option(
     "--min-alt",

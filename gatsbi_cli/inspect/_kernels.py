@@ -23,14 +23,29 @@ _NORMALS = np.array(
 
 
 @njit(cache=True)
-def dilate(occ: np.ndarray, struct: np.ndarray) -> np.ndarray:
-    """Boolean grid: True where some ``occ`` voxel lies at an offset in ``struct (S, 3)``."""
-    nx, ny, nz = occ.shape
-    out = np.zeros(occ.shape, dtype=np.bool_)
+def dilate(obstacle: np.ndarray, free: np.ndarray, struct: np.ndarray) -> np.ndarray:
+    """Boolean grid: True where some ``obstacle`` voxel lies at an offset in ``struct (S, 3)``.
+
+    Only obstacle voxels with a ``free`` face neighbour are spread: the nearest obstacle point of
+    a free point always lies on such a voxel (the union's boundary), so the result is exact on
+    free voxels, which are the only ones it is used for.
+    """
+    nx, ny, nz = obstacle.shape
+    out = np.zeros(obstacle.shape, dtype=np.bool_)
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
-                if not occ[i, j, k]:
+                if not obstacle[i, j, k]:
+                    continue
+                surface = (
+                    (i > 0 and free[i - 1, j, k])
+                    or (i + 1 < nx and free[i + 1, j, k])
+                    or (j > 0 and free[i, j - 1, k])
+                    or (j + 1 < ny and free[i, j + 1, k])
+                    or (k > 0 and free[i, j, k - 1])
+                    or (k + 1 < nz and free[i, j, k + 1])
+                )
+                if not surface:
                     continue
                 for s in range(struct.shape[0]):
                     a = i + struct[s, 0]

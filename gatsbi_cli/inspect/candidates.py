@@ -15,7 +15,8 @@ Pipeline (all on a dense box cut out of the map around the bridge, see :func:`fi
 A cluster without candidates is uninspectable, with the reason of the furthest test any of its
 candidates passed (the most specific one): ``no free space in the band`` (no candidate voxel is
 known free), ``outside altitude limits``, ``inside keep-out boxes``, ``too close to obstacles``,
-``occluded``. Clusters whose faces are all buried say ``no exposed face``; those whose exposed
+``occluded``. Clearance counts from every voxel that is not known free (occupied or unknown),
+like the route stage's safety check. Clusters whose faces are all buried say ``no exposed face``; those whose exposed
 faces need a pitch the gimbal lacks (an underside with a gimbal that cannot look up) say
 ``no face within the gimbal pitch limits``.
 """
@@ -69,7 +70,7 @@ STAGE_REASONS = (
 )
 REASONS = (*STAGE_REASONS, REASON_BURIED, REASON_GIMBAL)
 
-#: Refuse (face, offset) work lists larger than this (about 1 GB of intermediate arrays).
+#: Refuse searches with more (face, offset) pairs than this (minutes of work, a sign of bad options).
 MAX_PAIRS = 300_000_000
 
 
@@ -108,8 +109,9 @@ class Candidates:
 def clearance_struct(clearance: float, res: float) -> NDArray[np.int64]:
     """Voxel offsets ``(S, 3)`` whose cube comes closer than ``clearance`` to a voxel's centre.
 
-    A candidate keeps ``clearance`` when every point of every occupied voxel cube is at least
-    ``clearance`` away from it; the default (one voxel) thus needs exactly its 26 neighbours free.
+    A candidate keeps ``clearance`` when every point of every voxel cube that is not known free
+    (occupied or unknown) is at least ``clearance`` away from it; the default (one voxel) thus
+    needs exactly its 26 neighbours known free, as the reference code did.
     """
     if clearance <= 0:
         return np.zeros((0, 3), dtype=np.int64)
@@ -164,7 +166,9 @@ def viewpoint_stage(
         inside[sl[0], sl[1], sl[2]] = True
     stage[(stage == K.VP_KEEP_OUT) & ~inside] = K.VP_CLEARANCE
     struct = clearance_struct(clearance, res)
-    near = K.dilate(dv.state == STATE_OCCUPIED, struct) if len(struct) else np.zeros(dv.shape, bool)
+    # clearance counts from every voxel that is not known free: occupied or unknown (as the
+    # route stage's safety check does); outside the box is unknown
+    near = K.dilate(~free, free, struct) if len(struct) else np.zeros(dv.shape, bool)
     stage[(stage == K.VP_CLEARANCE) & ~near] = K.VP_OK
     return stage
 
@@ -344,8 +348,8 @@ def start_position(
     """The start vertex straight above the take-off, and the take-off point, both ``(3,)``.
 
     The start is the lowest height (the take-off height or ``min_alt``, else a voxel centre
-    above it) where the point lies in a known free voxel, keeps ``clearance`` from every occupied
-    voxel cube, is within the altitude limits and outside the keep-out boxes. ``grid``: a dense
+    above it) where the point lies in a known free voxel, keeps ``clearance`` from every voxel cube
+    that is not known free, is within the altitude limits and outside the keep-out boxes. ``grid``: a dense
     box of ``sm`` to cut the column from when it contains it (saves a pass over the map).
     """
     takeoff = cfg.start if cfg.start is not None else sm.takeoff
@@ -383,7 +387,9 @@ def start_position(
     ok = col.state_at(pts) == STATE_FREE
     for lo, hi in cfg.keep_out:
         ok &= ~np.all((pts >= np.asarray(lo)) & (pts <= np.asarray(hi)), axis=1)
-    occ_idx = np.argwhere(col.state == STATE_OCCUPIED)
+    # as for viewpoints: clearance from every voxel that is not known free (the column box is
+    # grown by the clearance, and unknown outside the map)
+    occ_idx = np.argwhere(col.state != STATE_FREE)
     if len(occ_idx) and clearance > 0:
         c = col.centers(occ_idx)
         for i in np.flatnonzero(ok):

@@ -46,7 +46,8 @@ class ViewConfig:
 
     view_min, view_max: distance band from the face centre; cone_deg: half-angle around the face
     normal, in [0, 90); clearance: minimum distance from a viewpoint to every point of every
-    occupied voxel (None: one map voxel, i.e. all 26 neighbours free); min_alt, max_alt: limits
+    voxel that is not known free, occupied or unknown (None: one map voxel, i.e. all 26
+    neighbours known free); min_alt, max_alt: limits
     on the viewpoint height above the altitude reference (home ``p_map`` z, else the take-off z);
     keep_out: axis-aligned boxes ``((x0, y0, z0), (x1, y1, z1))`` no viewpoint may lie in;
     gimbal_pitch: (min, max) camera pitch in degrees; unknown_is_free: unknown voxels do not block

@@ -159,6 +159,34 @@ def test_clearance_removes_cells_near_an_obstacle() -> None:
     assert got["+x"] == {(10, 0, 0)}
 
 
+def test_clearance_counts_unknown_space_too() -> None:
+    sm = make_map({(0, 0, 0): CLASS_BRIDGE})
+    # an unknown voxel beside the axis: drop the known free voxel (7, 1, 0)
+    drop = np.all(sm.keys == [7, 1, 0], axis=1)
+    assert sm.classes is not None
+    sm2 = SiteMap(
+        sm.res,
+        sm.keys[~drop],
+        sm.logodds[~drop],
+        classes=sm.classes[~drop],
+        segmented=True,
+        takeoff=sm.takeoff,
+    )
+    for loose in (False, True):  # --unknown-is-free relaxes sight lines only, not clearance
+        cfg = ViewConfig(
+            view_min=2, view_max=5, cone_deg=0, max_candidates=0, unknown_is_free=loose
+        )
+        assert cands_by_face(sm2, cfg)["+x"] == {(k, 0, 0) for k in (5, 9, 10)}
+    # the known free cube ends at key 11: a viewpoint there would touch the unknown key 12
+    got = cands_by_face(
+        make_map({(0, 0, 0): CLASS_BRIDGE}, half=11),
+        ViewConfig(view_min=2, view_max=5.5, cone_deg=0, max_candidates=0),
+    )
+    assert got["+x"] == {
+        (k, 0, 0) for k in range(5, 11)
+    }  # k = 11 (5.25 m) is in the band but next to unknown
+
+
 def test_yaw_and_pitch_point_at_the_face_centre() -> None:
     sm = make_map({(0, 0, 0): CLASS_BRIDGE})
     c = find_candidates(sm, ViewConfig(view_min=2, view_max=4, cone_deg=25, max_candidates=0))
