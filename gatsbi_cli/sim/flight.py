@@ -1,6 +1,7 @@
 """Survey trajectories around a bridge and the simulated flight (poses, GNSS fixes, LiDAR sweeps).
 
-The drone takes off vertically from the map origin (the home point, on the ground), climbs,
+The drone takes off vertically from the map origin (the home point on the ground; base_link
+rests ``rest_height`` above it), climbs,
 flies ``laps`` stadium-shaped laps at ``standoff`` metres from the deck edge around the bridge at
 each survey height (alternating direction), returns above home and lands. Its heading always
 faces the nearest point of the bridge axis (smoothed), so the default vertically-spinning LiDAR
@@ -35,6 +36,7 @@ class FlightConfig:
     the downward rays of the upper laps map the free space above the deck). ``decimate``: keep
     one sweep in ``decimate`` (a 10 Hz sensor with ``decimate=5`` logs 2 clouds per second).
     ``duration``: cut the flight after this many seconds (``None`` = whole flight).
+    ``rest_height``: height of base_link above the home ground when landed (take-off pose z).
     """
 
     speed: float = 3.0
@@ -50,6 +52,7 @@ class FlightConfig:
     motion_distortion: bool = True
     keep_misses: bool = False
     min_clearance: float = 2.0
+    rest_height: float = 0.3
     seed: int = 0
     start_time: float = 1_700_000_000.0
     home: tuple[float, float, float] = DEFAULT_HOME
@@ -64,6 +67,7 @@ class FlightConfig:
             ("--pose-rate", self.pose_rate, 1.0, 400.0, "Hz"),
             ("--fix-rate", self.fix_rate, 0.1, 50.0, "Hz"),
             ("minimum clearance", self.min_clearance, 0.0, 20.0, "m"),
+            ("rest height", self.rest_height, 0.0, 5.0, "m"),
         ]
         for name, val, lo, hi, unit in checks:
             if not (math.isfinite(val) and lo <= val <= hi):
@@ -213,7 +217,7 @@ def build_trajectory(world: World, cfg: FlightConfig) -> Trajectory:
     heights = survey_heights(world, cfg)
     step = 0.2
     loop = _stadium(axis[0], axis[1], radius, step)
-    home = np.zeros(3)
+    home = np.array([0.0, 0.0, cfg.rest_height])
     start = int(np.argmin(np.linalg.norm(loop - home[:2], axis=1)))
     loop = np.roll(loop, -start, axis=0)
     waypoints: list[NDArray[np.float64]] = [home, np.array([0.0, 0.0, heights[0]])]

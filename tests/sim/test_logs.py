@@ -213,7 +213,7 @@ def test_round_trip_through_the_project_reader(
         home = src.geo_home()
         first = src.first_position()
     assert len(scans) == stats["scans"] == len(flight.scans) == 30
-    np.testing.assert_allclose(first, [0.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(first, [0.0, 0.0, 0.3], atol=1e-6)  # landed: base_link 0.3 m up
     assert home is not None and home.lat == pytest.approx(38.9897, abs=1e-7)
     labels = np.concatenate([s.fields["label"] for s in scans])
     pts = np.vstack([s.points for s in scans])

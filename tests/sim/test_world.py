@@ -114,8 +114,8 @@ def test_trajectory_takes_off_laps_both_sides_and_lands() -> None:
     w = make_world("arch", seed=0, heading_deg=30.0)
     cfg = FlightConfig(speed=3.0, laps=1)
     tr = build_trajectory(w, cfg)
-    np.testing.assert_allclose(tr.p[0], [0, 0, 0], atol=1e-9)
-    np.testing.assert_allclose(tr.p[-1], [0, 0, 0], atol=0.05)
+    np.testing.assert_allclose(tr.p[0], [0, 0, 0.3], atol=1e-9)
+    np.testing.assert_allclose(tr.p[-1], [0, 0, 0.3], atol=0.05)
     speed = np.linalg.norm(np.diff(tr.p, axis=0), axis=1) / np.diff(tr.t)
     assert speed.max() < 3.0 * 1.05
     lo, hi = w.bridge_bounds()
