@@ -242,8 +242,20 @@ def main() -> None:
         for res, mr in CONFIGS:
             r = {"res": res, "max_range": mr}
             for kind in ("ours", "octomap"):
-                r[kind] = _child(
-                    ["--worker", kind, str(scans), str(res), str(mr), str(t / f"{kind}-{res}.npz")]
+                args = [
+                    "--worker",
+                    kind,
+                    str(scans),
+                    str(res),
+                    str(mr),
+                    str(t / f"{kind}-{res}.npz"),
+                ]
+                runs = [_child(args) for _ in range(ns.repeat)]
+                r[kind] = max(runs, key=lambda d: d["pts_per_cpu_s"])
+                print(
+                    f"  {kind:8s} {res} m / {mr:g} m: {r[kind]['pts_per_cpu_s']:,.0f} points per CPU-second"
+                    f" ({r[kind]['pts_per_s']:,.0f} per wall-second)",
+                    flush=True,
                 )
             r["agreement"] = agreement(t / f"ours-{res}.npz", t / f"octomap-{res}.npz")
             rows.append(r)
@@ -265,6 +277,10 @@ def main() -> None:
             f"{_mb(o['rss_growth'])} {_mb(c['rss_growth'])} {mem:>5.2f} | {_mb(o['structure_bytes'])} {_mb(c['structure_bytes'])} | "
             f"{a['ours_known']:>9,} {100 * a['state_agreement']:>6.2f}% {100 * a['logodds_identical']:>6.2f}%"
         )
+    print(
+        "pts/s = points per CPU-second of the mapping process (robust to other load; the ratio uses it), "
+        "wall = the ratio on wall-clock time"
+    )
     print(
         "ratio = our points/s over OctoMap's; mem = our peak RSS growth over OctoMap's; state/logodds = share of all known voxels (union) that agree"
     )
