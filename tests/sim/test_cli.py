@@ -129,3 +129,26 @@ def test_sample_data_is_small_and_described(name: str, clouds: int, kind: str) -
     readme = (SAMPLE_DATA / "README.md").read_text()
     assert f"--out {name}" in readme
     assert np.isfinite(w.vertices).all()
+
+
+def test_gatsbi_info_describes_a_sim_log(tmp_path: Path) -> None:
+    pytest.importorskip("gatsbi_cli.cli.info", reason="gatsbi info (helper A) not importable")
+    out = tmp_path / "s.mcap"
+    code, _, err = run_cli(["sim", "--bridge", "steel", "--out", str(out), *SMALL])
+    assert code == 0, err
+    code, stdout, err = run_cli(["info", str(out), "--json"])
+    assert code == 0, err
+    doc = json.loads(stdout)
+    topics = {t["name"]: t for t in doc["topics"]}
+    assert set(topics) == {"/lidar/points", "/tf", "/tf_static", "/pose", "/fix"}
+    assert topics["/lidar/points"]["count"] == 20 and topics["/lidar/points"]["frame_ids"] == [
+        "lidar"
+    ]
+    assert topics["/pose"]["count"] == 401 and topics["/pose"]["frame_ids"] == ["map"]
+    assert doc["duration_s"] == pytest.approx(20.1, abs=0.11)
+    assert (
+        doc["choice"]["cloud"]["topic"] == "/lidar/points"
+        and doc["choice"]["geo"]["topic"] == "/fix"
+    )
+    edges = {(e["parent"], e["child"], e["static"]) for e in doc["tf"]["edges"]}
+    assert edges == {("map", "base_link", False), ("base_link", "lidar", True)}
