@@ -19,6 +19,8 @@ from gatsbi_cli.errors import LogError
 from gatsbi_cli.logs.messages import PoseSample
 
 DEFAULT_TOL = 0.1  # seconds of pose coverage tolerance at either end of a track
+MIN_GAP_S = 1.0  # poses further apart than max(MIN_GAP_S, GAP_FACTOR x median step) are a hole
+GAP_FACTOR = 10.0
 
 
 def quat_ok(q: NDArray[np.float64]) -> bool:
@@ -88,6 +90,9 @@ class Track:
         if self.t.size == 0:
             raise LogError("a pose track needs at least one pose")
         self._slerp: Any = None
+        # a hole in the poses (a dropout) is not bridged: beyond this gap there is no coverage
+        steps = np.diff(self.t)
+        self.max_gap = max(MIN_GAP_S, GAP_FACTOR * float(np.median(steps))) if steps.size else 0.0
 
     @classmethod
     def from_samples(cls, samples: Sequence[PoseSample]) -> Track:
@@ -113,15 +118,8 @@ class Track:
 
     def at(self, t: float, tol: float = DEFAULT_TOL) -> NDArray[np.float64] | None:
         """(4, 4) transform at ``t`` (clamped to the ends within ``tol``), or None outside."""
-        if not self.covers(t, tol):
-            return None
-        if self.t.size == 1:
-            return matrix(self.p[0], quat_to_matrix(self.q[0]))
-        tc = min(max(t, self.start), self.end)
-        i = int(np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, self.t.size - 2))
-        a = (tc - self.t[i]) / (self.t[i + 1] - self.t[i])
-        p = self.p[i] + a * (self.p[i + 1] - self.p[i])
-        return matrix(p, self._rotation_at(tc))
+        ok, T = self.at_many(np.array([t], dtype=np.float64), tol)
+        return T[0] if ok[0] else None
 
     def _rotation_at(self, t: float) -> NDArray[np.float64]:
         R: NDArray[np.float64] = self._rotations(np.array([t]))[0]
@@ -147,15 +145,21 @@ class Track:
         T = np.broadcast_to(np.eye(4), (t.size, 4, 4)).copy()
         if not ok.any():
             return ok, T
-        tc = np.clip(t[ok], self.start, self.end)
+        idx = np.flatnonzero(ok)
+        tc = np.clip(t[idx], self.start, self.end)
         if self.t.size == 1:
             p = np.broadcast_to(self.p[0], (tc.size, 3))
         else:
             i = np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, self.t.size - 2)
+            bridged = (self.t[i + 1] - self.t[i]) <= self.max_gap
+            if not bridged.all():
+                ok[idx[~bridged]] = False
+                idx, tc, i = idx[bridged], tc[bridged], i[bridged]
             a = ((tc - self.t[i]) / (self.t[i + 1] - self.t[i]))[:, None]
             p = self.p[i] + a * (self.p[i + 1] - self.p[i])
-        T[ok, :3, :3] = self._rotations(tc)
-        T[ok, :3, 3] = p
+        if idx.size:
+            T[idx, :3, :3] = self._rotations(tc)
+            T[idx, :3, 3] = p
         return ok, T
 
 

@@ -41,7 +41,14 @@ from gatsbi_cli.logs.messages import (
     transforms_from_tf,
 )
 from gatsbi_cli.logs.pointcloud import Cloud, describe_fields
-from gatsbi_cli.logs.poses import DEFAULT_TOL, TfBuffer, Track, extrinsic_matrix
+from gatsbi_cli.logs.poses import (
+    DEFAULT_TOL,
+    GAP_FACTOR,
+    MIN_GAP_S,
+    TfBuffer,
+    Track,
+    extrinsic_matrix,
+)
 
 TF = "/tf"
 STAMP_DISAGREE_S = 10.0  # header stamps this far from log times are reported
@@ -539,7 +546,8 @@ class LogSource:
             cov = "TF covers " + (_span(*c) if c else "nothing") + f" for {frame!r} -> {root!r}"
         msg = (
             f"no scan of {topic!r} could be placed: {stats['scans']} scans at {_span(lo, hi)} but "
-            f"{cov} (tolerance {self.tol} s)"
+            f"{cov} (tolerance {self.tol} s; gaps between poses longer than "
+            f"max({MIN_GAP_S} s, {GAP_FACTOR:g} x the median step) are not bridged)"
         )
         if "stamp_offset_s" in stats and abs(stats["stamp_offset_s"]) > STAMP_DISAGREE_S:
             msg += f"; {_disagree(stats['stamp_offset_s'])}"

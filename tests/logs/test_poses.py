@@ -275,3 +275,28 @@ def test_tf_only_with_extrinsic_for_a_frame_outside_the_tree(tmp_path: Path) -> 
     assert len(scans) == 5
     for s in scans:
         np.testing.assert_allclose(s.points, P_MAP, atol=2e-4)
+
+
+def test_pose_dropouts_are_not_bridged(tmp_path: Path) -> None:
+    # poses at 10 Hz over 0..1 s, none in 1..4 s, again 4..5 s; a scan at 2.5 s has no pose
+    spec = LogSpec()
+    spec.add("/tf_static", "tf2_msgs/msg/TFMessage", NS(-0.01), lambda ts: tf_msg(ts, [
+        transform_msg(ts, T0, "base_link", "lidar", (0.5, 0.0, -0.2), (1.0, 0.0, 0.0, 0.0))]))  # fmt: skip
+    for t in [i / 10 for i in range(11)] + [4 + i / 10 for i in range(11)]:
+        p, yaw = base_pose(t)
+        q = quat_yaw(yaw)
+        spec.add("/pose", "geometry_msgs/msg/PoseStamped", NS(t),
+                 lambda ts, t=t, p=p, q=q: pose_msg(ts, T0 + t, "map", p, q))  # fmt: skip
+    for t in (0.5, 2.5, 4.5):
+        spec.add("/points", "sensor_msgs/msg/PointCloud2", NS(t),
+                 lambda ts, t=t: cloud_msg(ts, T0 + t, "lidar", lidar_points(t)))  # fmt: skip
+    path = write_log(spec, "ros1", tmp_path)
+    with open_log(path) as src:
+        scans = list(src.iter_scans())
+        st = src.last_stats
+    assert [round(s.stamp - T0, 3) for s in scans] == [0.5, 4.5]
+    assert (st["placed"], st["skipped_no_pose"]) == (2, 1)
+    for s in scans:
+        np.testing.assert_allclose(s.points, P_MAP, atol=2e-4)
+    tr = Track(np.array([0.0, 0.1, 0.2, 3.0]), np.zeros((4, 3)), np.tile([0, 0, 0, 1.0], (4, 1)))
+    assert tr.max_gap == 1.0 and tr.at(0.15) is not None and tr.at(1.5) is None
