@@ -25,6 +25,8 @@ _S11 = np.uint64(11)
 _INV53 = 1.0 / 9007199254740992.0
 BIG = np.int64(1) << np.int64(62)
 
+#: Cap on the sets removed per trial, so a trial costs O(MAX_REMOVE^2), not O(m^2), on big m.
+MAX_REMOVE = 80
 # heuristic menu sizes (solver.py mirrors them)
 N_REMOVAL = 3  # worst, segment, distance
 N_INSERT = 8  # (random, cheapest, nearest, farthest) x (no noise, noise)
@@ -52,20 +54,27 @@ def dist(D, i, j):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _lookup(keys, vals, key):  # type: ignore[no-untyped-def]
+    """vals[k] where keys[k] == key (keys sorted), else -1."""
+    lo = 0
+    hi = keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < keys.shape[0] and keys[lo] == key:
+        return vals[lo]
+    return np.int64(-1)
+
+
+@njit(cache=True, inline="always")
 def _formula_dist(D, i, j):  # type: ignore[no-untyped-def]
-    if D[3][i]:
-        keys = D[4]
-        key = i * D[6] + j
-        lo = 0
-        hi = keys.shape[0]
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if keys[mid] < key:
-                lo = mid + 1
-            else:
-                hi = mid
-        if lo < keys.shape[0] and keys[lo] == key:
-            return D[5][lo]
+    if D[3][i] != 0:
+        c = _lookup(D[4], D[5], i * D[6] + j)
+        if c >= 0:
+            return c
     X = D[2]
     wt = D[0]
     if wt == 4:  # GEO (radians already)
@@ -91,7 +100,7 @@ def _formula_dist(D, i, j):  # type: ignore[no-untyped-def]
     return np.int64(math.floor(r + 0.5))
 
 
-@overload(dist, jit_options={"cache": True})
+@overload(dist, inline="always", jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
 def _dist_overload(D, i, j):  # type: ignore[no-untyped-def]
     if isinstance(D, types.Array):
 
@@ -249,7 +258,7 @@ def _reverse(seq, pos, m, i, j):  # type: ignore[no-untyped-def]
         pos[sa] = b
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _seg_cost(D, seq, vsel, m, i, L, rev):  # type: ignore[no-untyped-def]
     c = np.int64(0)
     for k in range(L - 1):
@@ -797,7 +806,7 @@ def lns_chunk(  # type: ignore[no-untyped-def]
     cool = fstate[1]
     cur_cost = np.int64(fstate[2])
     best_cost = np.int64(fstate[3])
-    kmax = max(1, int(fstate[4] * m))
+    kmax = max(1, min(int(fstate[4] * m), MAX_REMOVE))
     use_ls = fstate[5] > 0.0
     kpow = fstate[6]
     noise_hi = fstate[7]
@@ -961,13 +970,59 @@ def lns_chunk(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def construct(D, set_ptr, set_vert, nbr, sym, how, st, work):  # type: ignore[no-untyped-def]
-    """A new tour by inserting every set (heuristic ``how``), then local search + reopt.
+def nearest_neighbour(D, set_ptr, set_vert, nbr, st, seq, vsel):  # type: ignore[no-untyped-def]
+    """Greedy nearest-neighbour set order from a random set (neighbour lists, global fallback)."""
+    m = seq.shape[0]
+    seen = np.zeros(m, dtype=np.bool_)
+    s = randint(st, m)
+    v = set_vert[set_ptr[s] + randint(st, set_ptr[s + 1] - set_ptr[s])]
+    for q in range(m):
+        seq[q] = s
+        vsel[s] = v
+        seen[s] = True
+        if q == m - 1:
+            break
+        bd = BIG
+        bs = -1
+        bv = -1
+        for r in range(nbr.shape[1]):
+            t = nbr[s, r]
+            if seen[t]:
+                continue
+            for a in range(set_ptr[t], set_ptr[t + 1]):
+                w = set_vert[a]
+                d = dist(D, v, w)
+                if d < bd:
+                    bd = d
+                    bs = t
+                    bv = w
+        if bs < 0:
+            for t in range(m):
+                if seen[t]:
+                    continue
+                for a in range(set_ptr[t], set_ptr[t + 1]):
+                    w = set_vert[a]
+                    d = dist(D, v, w)
+                    if d < bd:
+                        bd = d
+                        bs = t
+                        bv = w
+        s = bs
+        v = bv
 
-    Returns (seq, vsel, cost).
+
+@njit(cache=True)
+def construct(D, set_ptr, set_vert, nbr, sym, how, st, work):  # type: ignore[no-untyped-def]
+    """A new tour, then local search + layered shortest path; returns (seq, vsel, cost).
+
+    how 0..3: insertion of every set in random/cheapest/nearest/farthest order (m <= 1000);
+    larger instances start from a nearest-neighbour order (insertion would cost O(m^2)).
     """
     seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
     m = seq.shape[0]
+    if m > 1000:
+        nearest_neighbour(D, set_ptr, set_vert, nbr, st, seq, vsel)
+        return polish(D, set_ptr, set_vert, nbr, sym, seq.copy(), vsel.copy(), work)
     for q in range(m):
         removed[q] = q
         in_tour[q] = False

@@ -83,7 +83,6 @@ class Prepared:
 
 def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
     n = inst.n
-    dummy_x = np.zeros((1, 3), dtype=np.float64)
     no_flag = np.zeros(n, dtype=np.uint8)
     no_keys = np.zeros(0, dtype=np.int64)
     if inst.matrix is not None:

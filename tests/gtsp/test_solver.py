@@ -1,0 +1,226 @@
+"""The GTSP solver: proven optima on tiny instances, feasibility on GTSPLIB, determinism,
+overrides/warm start, time limit, Ctrl-C, parallel jobs."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import signal
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gatsbi_cli.gtsp import FORBIDDEN, GtspInstance, read_gtsplib, read_tour, solve
+from tests.conftest import run_cli
+
+
+def random_instance(seed: int, m: int, kind: str) -> GtspInstance:
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(1, 4, m)
+    n = int(sizes.sum())
+    perm = rng.permutation(n)
+    sets = np.split(perm, np.cumsum(sizes)[:-1])
+    if kind == "asym":
+        mat = rng.integers(1, 100, (n, n))
+        return GtspInstance(f"r{seed}", n, list(sets), "EXPLICIT", matrix=mat, symmetric=False)
+    return GtspInstance(f"r{seed}", n, list(sets), "EUC_2D", coords=rng.uniform(0, 1000, (n, 2)))
+
+
+def brute_force(inst: GtspInstance) -> int:
+    """Proven optimum: every order of sets 1..m-1 after set 0, every vertex choice."""
+    d = inst.dense_matrix()
+    best = math.inf
+    m = inst.m
+    for order in itertools.permutations(range(1, m)):
+        seq = (0, *order)
+        for choice in itertools.product(*(inst.sets[s].tolist() for s in seq)):
+            c = sum(int(d[choice[k], choice[(k + 1) % m]]) for k in range(m))
+            best = min(best, c)
+    return int(best)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("kind", ["euc", "asym"])
+def test_tiny_instances_reach_proven_optimum(seed: int, kind: str) -> None:
+    inst = random_instance(100 + seed, 6, kind)
+    res = solve(inst, mode="fast", seed=seed)
+    assert res.cost == brute_force(inst)
+    assert sorted(inst.set_of[res.tour].tolist()) == list(range(inst.m))
+    assert res.tour[0] in inst.sets[0].tolist()  # tours start at set 0
+
+
+def independent_cost(path: Path, tour: list[int]) -> int:
+    """Re-read the GTSPLIB file here (not through gatsbi) and evaluate the 0-based tour."""
+    lines = path.read_text().splitlines()
+    head = {}
+    k = 0
+    while ":" in lines[k] and not lines[k].strip().endswith("SECTION"):
+        key, _, val = lines[k].partition(":")
+        head[key.strip()] = val.strip()
+        k += 1
+    n = int(head["DIMENSION"])
+    wt = head["EDGE_WEIGHT_TYPE"]
+    toks: list[str] = []
+    k += 1
+    while not lines[k].startswith("GTSP_SET_SECTION"):
+        toks += lines[k].split()
+        k += 1
+    if wt == "EXPLICIT":
+        w = [int(t) for t in toks]
+        fmt = head["EDGE_WEIGHT_FORMAT"]
+        full = [[0] * n for _ in range(n)]
+        it = iter(w)
+        for i in range(n):
+            if fmt == "FULL_MATRIX":
+                cols = range(n)
+            elif fmt == "UPPER_ROW":
+                cols = range(i + 1, n)
+            elif fmt == "UPPER_DIAG_ROW":
+                cols = range(i, n)
+            else:
+                raise AssertionError(fmt)
+            for j in cols:
+                full[i][j] = next(it)
+                if fmt != "FULL_MATRIX":
+                    full[j][i] = full[i][j]
+
+        def d(i: int, j: int) -> int:
+            return full[i][j]
+    else:
+        xy = {
+            int(toks[q]) - 1: (float(toks[q + 1]), float(toks[q + 2]))
+            for q in range(0, len(toks), 3)
+        }
+
+        def geo(x: float) -> float:
+            deg = int(x)
+            return 3.141592 * (deg + 5.0 * (x - deg) / 3.0) / 180.0
+
+        def d(i: int, j: int) -> int:
+            (x1, y1), (x2, y2) = xy[i], xy[j]
+            if wt == "GEO":
+                q1 = math.cos(geo(y1) - geo(y2))
+                q2 = math.cos(geo(x1) - geo(x2))
+                q3 = math.cos(geo(x1) + geo(x2))
+                return int(6378.388 * math.acos(0.5 * ((1 + q1) * q2 - (1 - q1) * q3)) + 1.0)
+            r2 = (x1 - x2) ** 2 + (y1 - y2) ** 2
+            if wt == "ATT":
+                r = math.sqrt(r2 / 10.0)
+                t = int(r + 0.5)
+                return t + 1 if t < r else t
+            if wt == "CEIL_2D":
+                return math.ceil(math.sqrt(r2))
+            return int(math.sqrt(r2) + 0.5)
+
+    return sum(d(tour[q], tour[(q + 1) % len(tour)]) for q in range(len(tour)))
+
+
+def test_every_gtsplib_instance_feasible(shared_dir: Path) -> None:
+    rows = (shared_dir / "gtsplib" / "best_known.tsv").read_text().splitlines()[1:]
+    for row in rows:
+        name, _, _, best, status = row.split("\t")
+        path = shared_dir / "gtsplib" / f"{name}.gtsp"
+        inst = read_gtsplib(path)
+        res = solve(inst, mode="fast", seed=1, budget_scale=0.01)
+        owners = inst.set_of[res.tour]
+        assert sorted(owners.tolist()) == list(range(inst.m)), name  # one vertex per set
+        cost = independent_cost(path, res.tour)
+        assert cost == res.cost, name
+        if status.strip() == "optimal":
+            assert cost >= int(best), name  # nobody beats a proven optimum
+
+
+def test_small_gtsplib_optimal_in_fast_mode(shared_dir: Path) -> None:
+    for name, best in (("11eil51", 174), ("20kroA100", 9711), ("41gr202", 23301)):
+        res = solve(read_gtsplib(shared_dir / "gtsplib" / f"{name}.gtsp"), mode="fast")
+        assert res.cost == best, name
+
+
+def test_same_seed_same_tour() -> None:
+    inst = random_instance(7, 40, "euc")
+    a = solve(inst, mode="fast", seed=5)
+    b = solve(inst, mode="fast", seed=5)
+    assert a.tour == b.tour and a.cost == b.cost
+    asym = random_instance(8, 30, "asym")
+    assert solve(asym, mode="fast", seed=2).tour == solve(asym, mode="fast", seed=2).tour
+
+
+def test_forbidding_an_edge_changes_the_tour() -> None:
+    inst = random_instance(11, 12, "euc")
+    res = solve(inst, mode="fast", seed=1)
+    edges = {(res.tour[k], res.tour[(k + 1) % len(res.tour)]) for k in range(len(res.tour))}
+    a, b = sorted(edges)[0]
+    forb = inst.with_overrides({(a, b): None})
+    res2 = solve(forb, mode="fast", seed=1, init_tour=res.tour)
+    t2 = res2.tour
+    used = {(t2[k], t2[(k + 1) % len(t2)]) for k in range(len(t2))}
+    assert (a, b) not in used and (b, a) not in used
+    assert res2.cost < FORBIDDEN and res2.cost >= res.cost
+    assert res2.cost == forb.tour_cost(t2)
+    assert res2.stats["forbidden_edges"] == 0
+
+
+def test_override_on_coordinate_instance_is_honoured() -> None:
+    inst = random_instance(12, 10, "euc")
+    res = solve(inst, mode="fast", seed=1)
+    a, b = res.tour[0], res.tour[1]
+    cheap = inst.with_overrides({(a, b): 10 * inst.cost(a, b) + 1000})
+    res2 = solve(cheap, mode="fast", seed=1, init_tour=res.tour)
+    assert res2.cost == cheap.tour_cost(res2.tour)
+
+
+def test_time_limit_returns_best_so_far(shared_dir: Path) -> None:
+    inst = read_gtsplib(shared_dir / "gtsplib" / "200dsj1000.gtsp")
+    res = solve(inst, mode="slow", time_limit=1.0, seed=1)
+    assert res.stats["stopped_by"] == "time limit"
+    assert res.time_s < 6.0
+    assert res.cost == inst.tour_cost(res.tour)
+
+
+def test_ctrl_c_returns_best_so_far(shared_dir: Path) -> None:
+    inst = read_gtsplib(shared_dir / "gtsplib" / "200dsj1000.gtsp")
+    solve(random_instance(1, 5, "euc"), mode="fast")  # compile outside the timer
+    timer = threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        res = solve(inst, mode="slow", seed=1)
+    finally:
+        timer.cancel()
+    assert res.stats["interrupted"] is True
+    assert res.cost == inst.tour_cost(res.tour)
+
+
+def test_jobs_keep_the_best_of_independent_seeds() -> None:
+    inst = random_instance(21, 30, "euc")
+    res = solve(inst, mode="fast", seed=3, jobs=2)
+    by_seed = res.stats["costs_by_seed"]
+    assert set(by_seed) == {3, 4}
+    assert res.cost == min(by_seed.values()) and res.seed in (3, 4)
+    assert res.cost == solve(inst, mode="fast", seed=res.seed).cost
+
+
+def test_cli_writes_glns_tour_file(tmp_path: Path, shared_dir: Path) -> None:
+    inst_path = shared_dir / "gtsplib" / "16pr76.gtsp"
+    out = tmp_path / "t.tour"
+    code, stdout, err = run_cli(
+        ["solve", str(inst_path), "-o", str(out), "--mode", "fast", "--seed", "4", "--json"]
+    )
+    assert code == 0, err
+    doc = json.loads(stdout)
+    assert doc["cost"] == 64925 and doc["seed"] == 4 and doc["mode"] == "fast"
+    tf = read_tour(out)
+    assert tf.cost == 64925
+    assert [v + 1 for v in tf.tour] == doc["tour"]
+    assert tf.instance_path is not None and tf.instance_path.resolve() == inst_path.resolve()
+    assert "tour cost 64925" in err
+
+
+def test_cli_bad_option_values(shared_dir: Path) -> None:
+    p = str(shared_dir / "gtsplib" / "11eil51.gtsp")
+    assert run_cli(["solve", p, "--time-limit", "0"])[0] == 2
+    assert run_cli(["solve", p, "--mode", "turbo"])[0] == 2
+    assert run_cli(["solve", p, "--jobs", "0"])[0] == 2
