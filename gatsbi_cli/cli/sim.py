@@ -184,7 +184,7 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
 @click.option(
     "--home",
     default="38.9897,-76.9378,40",
-    help="WGS84 lat,lon,alt of the take-off point (map origin) for /fix.",
+    help="WGS84 lat,lon,alt of the vehicle at take-off (the first pose, 0.3 m above the map origin on the ground); /fix follows from it.",
 )
 @click.option(
     "--start-time",

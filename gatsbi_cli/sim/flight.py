@@ -37,6 +37,8 @@ class FlightConfig:
     one sweep in ``decimate`` (a 10 Hz sensor with ``decimate=5`` logs 2 clouds per second).
     ``duration``: cut the flight after this many seconds (``None`` = whole flight).
     ``rest_height``: height of base_link above the home ground when landed (take-off pose z).
+    ``home``: WGS84 lat, lon, alt of the take-off pose ``(0, 0, rest_height)``, as an autopilot
+    records its home at arming; the map origin (the ground under it) is ``rest_height`` lower.
     """
 
     speed: float = 3.0
@@ -388,7 +390,8 @@ def simulate_flight(world: World, cfg: FlightConfig, progress: Any = None) -> Fl
     pose_t = np.arange(0.0, traj.duration + 1e-9, 1.0 / cfg.pose_rate)
     pose_p, pose_R = traj.at(pose_t)
     fix_t = np.arange(0.0, traj.duration + 1e-9, 1.0 / cfg.fix_rate)
-    home = GeoHome(*cfg.home, p_map=(0.0, 0.0, 0.0), source="sim")
+    # --home is where the vehicle stands when armed (PX4/ArduPilot "home"): the take-off pose
+    home = GeoHome(*cfg.home, p_map=(0.0, 0.0, cfg.rest_height), source="sim")
     fix_p, _ = traj.at(fix_t)
     fix_lla = home.map_to_geodetic(fix_p)
     return Flight(

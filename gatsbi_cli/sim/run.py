@@ -47,6 +47,7 @@ def simulate_to_log(
     if truth is not None:
         cfg = flight
         world.meta["home"] = list(cfg.home)
+        world.meta["home_p_map"] = list(result.home.p_map)
         world.meta["flight"] = {
             "seed": cfg.seed,
             "speed": cfg.speed,

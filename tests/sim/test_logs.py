@@ -94,7 +94,7 @@ def test_log_reads_back_through_anyreader(
 def test_fixes_agree_with_poses_through_home(tiny_logs: dict[str, Path]) -> None:
     msgs = _read(tiny_logs["mcap"])
     poses = {round(_stamp(m), 6): m.pose.position for _, m in msgs["/pose"]}
-    home = GeoHome(38.9897, -76.9378, 40.0)
+    home = GeoHome(38.9897, -76.9378, 40.0, p_map=(0.0, 0.0, 0.3))  # --home is the take-off pose
     n = 0
     for _, f in msgs["/fix"]:
         p = poses.get(round(_stamp(f), 6))
@@ -104,7 +104,10 @@ def test_fixes_agree_with_poses_through_home(tiny_logs: dict[str, Path]) -> None
         np.testing.assert_allclose(enu, [p.x, p.y, p.z], atol=1e-3)
         n += 1
     assert n > 100
-    assert msgs["/fix"][0][1].latitude == pytest.approx(38.9897, abs=1e-9)
+    first = msgs["/fix"][0][1]
+    assert (first.latitude, first.longitude, first.altitude) == pytest.approx(
+        (38.9897, -76.9378, 40.0), abs=1e-9
+    )
 
 
 def _poses(msgs: dict[str, list[tuple[int, Any]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -214,7 +217,9 @@ def test_round_trip_through_the_project_reader(
         first = src.first_position()
     assert len(scans) == stats["scans"] == len(flight.scans) == 30
     np.testing.assert_allclose(first, [0.0, 0.0, 0.3], atol=1e-6)  # landed: base_link 0.3 m up
-    assert home is not None and home.lat == pytest.approx(38.9897, abs=1e-7)
+    assert home is not None
+    assert (home.lat, home.lon, home.alt) == pytest.approx((38.9897, -76.9378, 40.0), abs=1e-7)
+    np.testing.assert_allclose(home.p_map, first, atol=1e-6)
     labels = np.concatenate([s.fields["label"] for s in scans])
     pts = np.vstack([s.points for s in scans])
     assert int((labels == 1).sum()) == sum(
