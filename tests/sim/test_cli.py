@@ -152,3 +152,36 @@ def test_gatsbi_info_describes_a_sim_log(tmp_path: Path) -> None:
     )
     edges = {(e["parent"], e["child"], e["static"]) for e in doc["tf"]["edges"]}
     assert edges == {("map", "base_link", False), ("base_link", "lidar", True)}
+
+
+def test_sample_readme_command_regenerates_box_girder(tmp_path: Path) -> None:
+    """The README's command still makes the committed sample (bytes may differ across CPUs/versions)."""
+    import re
+    import shlex
+
+    from gatsbi_cli.sim import World
+
+    readme = (SAMPLE_DATA / "README.md").read_text()
+    line = next(
+        ln for ln in readme.splitlines() if re.match(r"gatsbi sim --bridge box_girder ", ln)
+    )
+    args = shlex.split(line)[1:]
+    args = [str(tmp_path / a) if a.endswith((".mcap", ".npz")) else a for a in args]
+    code, _, err = run_cli([*args, "--json"])
+    assert code == 0, err
+    new, old = (
+        World.load(tmp_path / "box_girder_truth.npz"),
+        World.load(SAMPLE_DATA / "box_girder_truth.npz"),
+    )
+    np.testing.assert_allclose(new.vertices, old.vertices, atol=1e-9)
+    np.testing.assert_array_equal(new.labels, old.labels)
+    assert new.meta["log"]["scans"] == old.meta["log"]["scans"]
+    assert (
+        abs(new.meta["log"]["points"] - old.meta["log"]["points"])
+        <= 0.002 * old.meta["log"]["points"]
+    )
+    size_new, size_old = (
+        (tmp_path / "box_girder.mcap").stat().st_size,
+        (SAMPLE_DATA / "box_girder.mcap").stat().st_size,
+    )
+    assert abs(size_new - size_old) <= 0.01 * size_old
