@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,7 +83,7 @@ class World:
                     )
                 meta = json.loads(str(z["meta"][()]))
                 world = cls(z["vertices"], z["triangles"], z["labels"], {})
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
             raise SimError(f"{str(path)!r} is not a gatsbi world file (.npz): {exc}") from None
         if meta.get("format") != TRUTH_FORMAT:
             raise SimError(

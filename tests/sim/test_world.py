@@ -104,6 +104,12 @@ def test_bad_world_inputs(tmp_path: Path) -> None:
     bad.write_bytes(b"not a zip")
     with pytest.raises(SimError, match="not a gatsbi world file"):
         World.load(bad)
+    good = tmp_path / "good.npz"
+    make_world("covered", obstacles=False).save(good)
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(SimError, match="not a gatsbi world file"):
+        World.load(cut)
     other = tmp_path / "other.npz"
     np.savez(other, a=np.zeros(3))
     with pytest.raises(SimError, match="not a gatsbi world file"):
