@@ -17,6 +17,7 @@ once per face direction here (:func:`offset_table`).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -106,12 +107,12 @@ class ViewConfig:
             not math.isfinite(self.inspect_res) or self.inspect_res <= 0
         ):
             raise UsageError(f"--inspect-res {self.inspect_res!r} must be a cell size > 0 metres")
-        if self.max_candidates is not None and (
-            not isinstance(self.max_candidates, int) or self.max_candidates < 0
-        ):
-            raise UsageError(
-                f"--max-candidates {self.max_candidates!r} must be an integer >= 0 (0 keeps all)"
-            )
+        if self.max_candidates is not None:
+            if not isinstance(self.max_candidates, numbers.Integral) or self.max_candidates < 0:
+                raise UsageError(
+                    f"--max-candidates {self.max_candidates!r} must be an integer >= 0 (0 keeps all)"
+                )
+            self.max_candidates = int(self.max_candidates)
         boxes: list[Box] = []
         for box in self.keep_out:
             try:
