@@ -32,7 +32,7 @@ from gatsbi_cli.inspect.candidates import (
     start_position,
 )
 from gatsbi_cli.inspect.view import FACE_NAMES, ViewConfig
-from gatsbi_cli.sitemap import SiteMap
+from gatsbi_cli.sitemap import CLASS_INSPECTED, SiteMap
 
 PLAN_KIND = "gatsbi-plan"
 PLAN_VERSION = 1
@@ -90,7 +90,7 @@ def plan_viewpoints(sm: SiteMap, cfg: ViewConfig, name: str | None = None) -> Pl
             + "); try a wider --view band or --cone, --unknown-is-free, a smaller --clearance or "
             "--gimbal-pitch -90:90"
         )
-    new_id = np.cumsum(inspectable) - 1 + 1  # bridge cluster -> set index (0 is the start)
+    new_id = np.cumsum(inspectable)  # bridge cluster -> set index (set 0 is the start)
     n_view = len(cand.position)
     n = n_view + 1
     pos = np.vstack([start[None, :], cand.position])
@@ -127,7 +127,7 @@ def plan_viewpoints(sm: SiteMap, cfg: ViewConfig, name: str | None = None) -> Pl
     n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
     counts: dict[str, Any] = {
         "bridge_voxels": n_bridge,
-        "inspected_voxels_skipped": int(((sm.classes == 4) & sm.occupied).sum()),
+        "inspected_voxels_skipped": int(((sm.classes == CLASS_INSPECTED) & sm.occupied).sum()),
         "clusters_to_inspect": int(len(cand.reason)),
         "inspectable": int(inspectable.sum()),
         "uninspectable": int((~inspectable).sum()),
