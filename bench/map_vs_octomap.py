@@ -61,15 +61,16 @@ def _load_scans(path: str) -> list[tuple[np.ndarray, np.ndarray]]:
 def worker(kind: str, scans_path: str, res: float, max_range: float, dump: str) -> None:
     scans = _load_scans(scans_path)
     n_points = sum(len(p) for p, _ in scans)
-    if kind == "ours":
+    if kind in ("ours", "ours2"):
         from gatsbi_cli.grid.occupancy import OccupancyGrid
 
-        OccupancyGrid(res, max_range=max_range).insert_scan(
+        threads = 2 if kind == "ours2" else 1
+        OccupancyGrid(res, max_range=max_range, threads=threads).insert_scan(
             scans[0][0][:10], scans[0][1]
         )  # load kernels
         base = _status()["VmRSS"]
         reset = _reset_peak()
-        g = OccupancyGrid(res, max_range=max_range)
+        g = OccupancyGrid(res, max_range=max_range, threads=threads)
         t0, c0 = time.perf_counter(), time.process_time()
         for p, o in scans:
             g.insert_scan(p, o)
@@ -216,6 +217,13 @@ def main() -> None:
         default=1,
         help="Runs per mapper and configuration; the fastest counts.",
     )
+    ap.add_argument(
+        "--threads",
+        type=int,
+        choices=(1, 2),
+        default=1,
+        help="2: also run the two-thread variant (OccupancyGrid(threads=2)); compared on wall time.",
+    )
     ap.add_argument("--json", action="store_true", help="Also print all figures as JSON.")
     ns = ap.parse_args()
     log = ns.log or next(
@@ -241,7 +249,7 @@ def main() -> None:
         rows = []
         for res, mr in CONFIGS:
             r = {"res": res, "max_range": mr}
-            for kind in ("ours", "octomap"):
+            for kind in ("ours", "octomap", *(("ours2",) if ns.threads == 2 else ())):
                 args = [
                     "--worker",
                     kind,
@@ -258,6 +266,8 @@ def main() -> None:
                     flush=True,
                 )
             r["agreement"] = agreement(t / f"ours-{res}.npz", t / f"octomap-{res}.npz")
+            if ns.threads == 2:
+                r["agreement_2t"] = agreement(t / f"ours2-{res}.npz", t / f"octomap-{res}.npz")
             rows.append(r)
     print(
         f"numba compile: cold {cold:.2f} s, cached {cached:.2f} s (import + first insert, fresh process)"
@@ -284,6 +294,14 @@ def main() -> None:
     print(
         "ratio = our points/s over OctoMap's; mem = our peak RSS growth over OctoMap's; state/logodds = share of all known voxels (union) that agree"
     )
+    for r in rows:
+        if "ours2" in r:
+            o2, o, c, a2 = r["ours2"], r["ours"], r["octomap"], r["agreement_2t"]
+            print(
+                f"two threads, {r['res']} m: {o2['pts_per_s']:,.0f} points per wall-second = "
+                f"{o2['pts_per_s'] / o['pts_per_s']:.2f}x one thread, {o2['pts_per_s'] / c['pts_per_s']:.1f}x OctoMap "
+                f"(wall); state agreement {100 * a2['state_agreement']:.2f}%, log-odds {100 * a2['logodds_identical']:.2f}%"
+            )
     if ns.json:
         print(
             json.dumps(

@@ -266,13 +266,14 @@ def integrate_scan(
         if norm < minrange:
             counts[3] += 1
             continue
+        clipped = 0
         if maxrange >= 0.0 and norm > maxrange:
             # OctoMap: clear up to origin + direction * maxrange, mark nothing occupied
             fl = np.float32(norm)
             px = np.float32(ox + np.float32(np.float32(dx / fl) * fmax))
             py = np.float32(oy + np.float32(np.float32(dy / fl) * fmax))
             pz = np.float32(oz + np.float32(np.float32(dz / fl) * fmax))
-            counts[2] += 1
+            clipped = 1
         # blocks this ray can enter: at most one per block boundary crossed, plus the first
         need = (
             abs((_key(px, inv_res) >> 4) - (_key(ox, inv_res) >> 4))
@@ -305,6 +306,7 @@ def integrate_scan(
             nb,
         )
         counts[1] += 1
+        counts[2] += clipped  # counted once the ray is traced (a resumed ray is not counted twice)
     resume[0] = 2
     resume[1] = 0
     return DONE

@@ -91,10 +91,62 @@ def _kernels() -> ModuleType:
     return _kernels
 
 
+class _Store:
+    """Blocks of one grid (or of one thread's share): log-odds, scan bitmasks and tags, block
+    keys, hash table, block count. Allocated and grown by NumPy, filled by the kernels."""
+
+    def __init__(self, cap: int) -> None:
+        self.lo = np.empty((cap, BLOCK_VOXELS), dtype=np.float32)
+        self.bits = np.empty((cap, 64), dtype=np.int64)
+        self.tags = np.empty(cap, dtype=np.int64)
+        self.bkeys = np.empty(cap, dtype=np.int64)
+        self.htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
+        self.nb = np.zeros(1, dtype=np.int64)
+        self.resume = np.zeros(3, dtype=np.int64)
+        self.counts = np.zeros(4, dtype=np.int64)
+
+    @property
+    def n_blocks(self) -> int:
+        return int(self.nb[0])
+
+    def grow(self, need: int) -> None:
+        """Make room for ``need`` more blocks (capacity x1.1 at least) and a larger hash table.
+
+        Block arrays grow in place (``ndarray.resize``: realloc, which moves large arrays by
+        remapping pages instead of copying), so the peak memory stays near the map's size.
+        """
+        nb = self.n_blocks
+        cap = len(self.lo)
+        if nb + need > cap:
+            new_cap = max(int(cap * 1.1) + 16, nb + need + 16)
+            for a in (self.lo, self.bits, self.tags, self.bkeys):
+                a.resize((new_cap, *a.shape[1:]), refcheck=False)
+        cap = len(self.lo)
+        if 2 * cap > len(self.htab):
+            self.htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
+            _kernels().rehash(self.htab, self.bkeys, nb)
+
+    @property
+    def nbytes(self) -> int:
+        return self.n_blocks * (BLOCK_VOXELS * 4 + 64 * 8 + 8 + 8) + self.htab.nbytes
+
+    @property
+    def reserved_bytes(self) -> int:
+        return (
+            self.lo.nbytes
+            + self.bits.nbytes
+            + self.tags.nbytes
+            + self.bkeys.nbytes
+            + self.htab.nbytes
+        )
+
+
 class OccupancyGrid:
     """Sparse log-odds grid at resolution ``res`` (metres) with OctoMap's ray semantics.
 
-    ``max_range`` ``None`` means unlimited (OctoMap's ``maxrange = -1``).
+    ``max_range`` ``None`` means unlimited (OctoMap's ``maxrange = -1``). ``threads=2`` splits
+    the blocks between two threads by block parity (``_kernels_mt``): the same voxels and
+    log-odds, the ray traversal done by both threads, the updates shared.
     """
 
     def __init__(
@@ -104,6 +156,7 @@ class OccupancyGrid:
         max_range: float | None = None,
         min_range: float = 0.0,
         initial_blocks: int = 64,
+        threads: int = 1,
     ) -> None:
         if not (isinstance(res, (int, float)) and math.isfinite(res) and res > 0):
             raise MapError(f"resolution {res!r} must be a positive number of metres, e.g. 0.5")
@@ -113,25 +166,30 @@ class OccupancyGrid:
             raise MapError(
                 f"max range {max_range!r} must be greater than the min range {min_range!r}"
             )
+        if threads not in (1, 2):
+            raise MapError(f"threads {threads!r} must be 1 or 2")
         self.res = float(res)
         self.sensor = sensor or SensorModel()
         self.max_range = None if max_range is None else float(max_range)
         self.min_range = float(min_range)
+        self.threads = threads
         self.scans = 0
-        # endpoints marked occupied, rays traced, rays clipped at max range, points below min range
-        self.counts = np.zeros(4, dtype=np.int64)
         cap = max(1, int(initial_blocks))
-        self._lo = np.empty((cap, BLOCK_VOXELS), dtype=np.float32)
-        self._bits = np.empty((cap, 64), dtype=np.int64)
-        self._tags = np.empty(cap, dtype=np.int64)
-        self._bkeys = np.empty(cap, dtype=np.int64)
-        self._htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
-        self._nb = np.zeros(1, dtype=np.int64)
+        self._stores = [_Store(cap) for _ in range(threads)]
         s = self.sensor
         self._hit = np.float32(s.hit_log)
         self._miss = np.float32(s.miss_log)
         self._cmin = np.float32(s.clamp_min_log)
         self._cmax = np.float32(s.clamp_max_log)
+
+    @property
+    def counts(self) -> NDArray[np.int64]:
+        """(end points marked occupied, rays traced, rays clipped at max range, points dropped
+        below min range) so far."""
+        c = self._stores[0].counts.copy()
+        for st in self._stores[1:]:
+            c[0] += st.counts[0]
+        return c
 
     # -- insertion --------------------------------------------------------------------------
     def insert_scan(
@@ -153,81 +211,101 @@ class OccupancyGrid:
             pts32 = pts32[finite]
         pts32 = np.ascontiguousarray(pts32)
         o32 = o.astype(np.float32)
-        k = _kernels()
         self.scans += 1
-        resume = np.zeros(3, dtype=np.int64)
         maxrange = -1.0 if self.max_range is None else self.max_range
+        if self.threads == 2:
+            self._insert_two(pts32, o32, maxrange)
+            return
+        k = _kernels()
+        st = self._stores[0]
+        st.resume[:] = 0
         while True:
             status = k.integrate_scan(
                 pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
-                self._cmax, self.scans, resume, self._htab, self._bkeys, self._lo, self._bits,
-                self._tags, self._nb, self.counts,
+                self._cmax, self.scans, st.resume, st.htab, st.bkeys, st.lo, st.bits,
+                st.tags, st.nb, st.counts,
             )  # fmt: skip
             if status == k.DONE:
                 return
-            self._grow(int(resume[2]))
+            st.grow(int(st.resume[2]))
 
-    def _grow(self, need: int) -> None:
-        """Make room for ``need`` more blocks (capacity x1.1 at least) and a larger hash table.
+    def _insert_two(
+        self, pts32: NDArray[np.float32], o32: NDArray[np.float32], maxrange: float
+    ) -> None:
+        from gatsbi_cli.grid import _kernels_mt as mt
 
-        Block arrays grow in place (``ndarray.resize``: realloc, which moves large arrays by
-        remapping pages instead of copying), so the peak memory stays near the map's size.
-        """
-        nb = int(self._nb[0])
-        cap = len(self._lo)
-        if nb + need > cap:
-            new_cap = max(int(cap * 1.1) + 16, nb + need + 16)
-            for name in ("_lo", "_bits", "_tags", "_bkeys"):
-                a = getattr(self, name)
-                a.resize((new_cap, *a.shape[1:]), refcheck=False)
-        cap = len(self._lo)
-        if 2 * cap > len(self._htab):
-            self._htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
-            _kernels().rehash(self._htab, self._bkeys, nb)
+        a, b = self._stores
+        a.resume[:] = 0
+        b.resume[:] = 0
+        while True:
+            status = mt.integrate_two(
+                pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
+                self._cmax, self.scans,
+                a.resume, a.htab, a.bkeys, a.lo, a.bits, a.tags, a.nb, a.counts,
+                b.resume, b.htab, b.bkeys, b.lo, b.bits, b.tags, b.nb, b.counts,
+            )  # fmt: skip
+            if status[0] == mt.DONE and status[1] == mt.DONE:
+                return
+            for st, s in ((a, status[0]), (b, status[1])):
+                if s != mt.DONE:
+                    st.grow(int(st.resume[2]))
 
     # -- queries --------------------------------------------------------------------------
     @property
     def n_blocks(self) -> int:
-        return int(self._nb[0])
+        return sum(st.n_blocks for st in self._stores)
 
     @property
     def nbytes(self) -> int:
-        """Bytes of map memory in use (allocated blocks, their tags, the hash table)."""
-        nb = self.n_blocks
-        per_block = BLOCK_VOXELS * 4 + 64 * 8 + 8 + 8
-        return nb * per_block + self._htab.nbytes
+        """Bytes of map memory in use (allocated blocks, their tags, the hash tables)."""
+        return sum(st.nbytes for st in self._stores)
 
     @property
     def reserved_bytes(self) -> int:
         """Bytes reserved for blocks and hash (capacity, touched or not)."""
-        return (
-            self._lo.nbytes
-            + self._bits.nbytes
-            + self._tags.nbytes
-            + self._bkeys.nbytes
-            + self._htab.nbytes
-        )
+        return sum(st.reserved_bytes for st in self._stores)
 
     def to_arrays(self) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
         """Known voxels: signed keys ``(K, 3) int32`` (OctoMap key - 32768) and log-odds ``(K,)
         float32``, in a fixed order (blocks sorted by (z, y, x) block key, then voxels in
-        (z, y, x) order inside each block), independent of the order scans created blocks."""
-        nb = self.n_blocks
+        (z, y, x) order inside each block), independent of the order scans created blocks and
+        of the number of threads."""
         k = _kernels()
-        counts = k.count_known(self._lo, nb)
-        order = np.argsort(self._bkeys[:nb], kind="stable")
+        bkeys = np.concatenate([st.bkeys[: st.n_blocks] for st in self._stores])
+        part = np.concatenate([np.full(st.n_blocks, i) for i, st in enumerate(self._stores)])
+        local = np.concatenate([np.arange(st.n_blocks) for st in self._stores])
+        counts = np.concatenate([k.count_known(st.lo, st.n_blocks) for st in self._stores])
+        order = np.argsort(bkeys, kind="stable")
         starts = np.concatenate([[0], np.cumsum(counts[order])]).astype(np.int64)
         n = int(starts[-1])
         keys = np.empty((n, 3), dtype=np.int32)
         vals = np.empty(n, dtype=np.float32)
-        k.export_known(self._lo, self._bkeys, order, starts[:-1], keys, vals)
+        for i, st in enumerate(self._stores):
+            sel = part[order] == i
+            k.export_known(
+                st.lo,
+                st.bkeys,
+                np.ascontiguousarray(local[order][sel]),
+                np.ascontiguousarray(starts[:-1][sel]),
+                keys,
+                vals,
+            )
         return keys, vals
 
     def logodds_at_keys(self, keys: NDArray[np.integer[Any]]) -> NDArray[np.float32]:
         """Log-odds ``(N,) float32`` of signed keys ``(N, 3)``; NaN where unknown."""
         k = np.ascontiguousarray(np.asarray(keys, dtype=np.int64).reshape(-1, 3) + TREE_MAX)
-        out = np.empty(len(k), dtype=np.float32)
-        _kernels().lookup(k, self._htab, self._bkeys, self._lo, out)
+        out = np.full(len(k), np.nan, dtype=np.float32)
+        if self.threads == 1:
+            st = self._stores[0]
+            _kernels().lookup(k, st.htab, st.bkeys, st.lo, out)
+            return out
+        owner = ((k >> 4).sum(axis=1)) & 1
+        for i, st in enumerate(self._stores):
+            sel = owner == i
+            sub = np.empty(int(sel.sum()), dtype=np.float32)
+            _kernels().lookup(np.ascontiguousarray(k[sel]), st.htab, st.bkeys, st.lo, sub)
+            out[sel] = sub
         return out
 
     def logodds_at(self, points: NDArray[np.floating[Any]]) -> NDArray[np.float32]:

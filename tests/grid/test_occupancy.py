@@ -224,3 +224,35 @@ def test_bad_grid_arguments() -> None:
         g.insert_scan(np.zeros((3, 2)), np.zeros(3))
     with pytest.raises(MapError, match="origin"):
         g.insert_scan(np.zeros((3, 3)), np.array([np.nan, 0, 0]))
+
+
+def test_counts_survive_growth() -> None:
+    """Rays resumed after the grid grows are counted once."""
+    rng = np.random.default_rng(8)
+    o = np.zeros(3)
+    pts = rng.normal(size=(3000, 3)) * 8
+    clipped = int((np.linalg.norm(pts.astype(np.float32), axis=1) > 5.0).sum())
+    for blocks in (1, 100000):
+        g = OccupancyGrid(0.2, max_range=5.0, initial_blocks=blocks)
+        g.insert_scan(pts, o)
+        assert g.counts.tolist() == [3000 - clipped, 3000, clipped, 0]
+
+
+def test_two_threads_bit_identical() -> None:
+    rng = np.random.default_rng(9)
+    one = OccupancyGrid(0.2, max_range=8.0)
+    two = OccupancyGrid(0.2, max_range=8.0, threads=2, initial_blocks=1)
+    for _ in range(3):
+        o = rng.uniform(-1, 1, 3)
+        pts = o + rng.normal(size=(3000, 3)) * 5
+        one.insert_scan(pts, o)
+        two.insert_scan(pts, o)
+    a, b = one.to_arrays(), two.to_arrays()
+    assert len(a[0]) > 50000
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert one.counts.tolist() == two.counts.tolist()
+    assert min(st.n_blocks for st in two._stores) > 0.4 * one.n_blocks
+    probe = np.concatenate(
+        [a[0][::97].astype(np.float64) * 0.2 + 0.1, rng.uniform(-20, 20, (200, 3))]
+    )
+    assert np.array_equal(one.logodds_at(probe), two.logodds_at(probe), equal_nan=True)
