@@ -240,7 +240,7 @@ class OccupancyGrid:
             v in os.environ for v in ("NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY")
         ):
             # TBB first (numba's default) warns on stderr when the installed TBB is too old
-            numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+            numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
         from gatsbi_cli.grid import _kernels_mt as mt
 
         a, b = self._stores
