@@ -27,6 +27,11 @@ from numpy.typing import NDArray
 from gatsbi_cli.motion.grid import CODE_CHECK, CODE_SAFE, SafeGrid
 
 _OMPL_LOG: dict[str, int | None] = {"level": None}
+#: RRT-Connect's work budget: ``time_limit`` seconds buy this many planner iterations (a
+#: deterministic budget, so the same seed gives the same path on a busy machine too) ...
+ITERATIONS_PER_SECOND = 20_000
+#: ... and a wall-clock cap of this many times ``time_limit`` guards against a stalled machine.
+WALL_FACTOR = 4.0
 
 
 def ompl_version() -> str:
@@ -39,16 +44,24 @@ def ompl_version() -> str:
 
 
 def configure_logging(verbose: int = 0) -> None:
-    """OMPL messages off (``verbose <= 0``), warnings and info (1), debug (2+)."""
-    import ompl.util as ou
+    """OMPL messages off (``verbose <= 0``), info (1) or debug (2+) while legs are planned."""
+    _OMPL_LOG["level"] = verbose
 
-    if verbose <= 0:
+
+#: The console handler in use (kept referenced while OMPL may call it).
+_HANDLER: list[Any] = []
+
+
+def _output_on(ou: Any) -> None:
+    level = _OMPL_LOG["level"] or 0
+    if level <= 0:
         ou.noOutputHandler()
         ou.setLogLevel(ou.LOG_NONE)
-    else:
-        ou.useOutputHandler(ou.OutputHandlerSTD())
-        ou.setLogLevel(ou.LOG_INFO if verbose == 1 else ou.LOG_DEBUG)
-    _OMPL_LOG["level"] = verbose
+        return
+    if not _HANDLER:
+        _HANDLER.append(ou.OutputHandlerSTD())
+    ou.useOutputHandler(_HANDLER[0])
+    ou.setLogLevel(ou.LOG_INFO if level == 1 else ou.LOG_DEBUG)
 
 
 @contextlib.contextmanager
@@ -78,68 +91,51 @@ def leg_seed(seed: int, a: int, b: int) -> int:
     return x or 1
 
 
-class _Validity:
-    """The state validity callback: a byte lookup in the safe grid, exact test near its edge."""
+def make_validity(grid: SafeGrid, ends: NDArray[np.float64]) -> Any:
+    """The state validity callback: a byte lookup in the safe grid, an exact bound near its
+    edge (``CODE_CHECK`` nodes), and the leg's own end points (checked exactly by the caller)."""
+    code = grid.code
+    d2 = grid.d2.reshape(-1)
+    ox, oy, oz = (float(v) for v in grid.origin)
+    inv = 1.0 / grid.h
+    h = grid.h
+    nx, ny, nz = grid.shape
+    thr = grid.threshold
+    e = [(float(p[0]), float(p[1]), float(p[2])) for p in ends]
+    safe, check = CODE_SAFE, CODE_CHECK
+    sqrt = math.sqrt
 
-    def __init__(self, grid: SafeGrid, ends: NDArray[np.float64]) -> None:
-        self.code = grid.code
-        self.d2 = grid.d2.reshape(-1)
-        self.ox, self.oy, self.oz = (float(v) for v in grid.origin)
-        self.inv = 1.0 / grid.h
-        self.h = grid.h
-        nx, ny, nz = grid.shape
-        self.nx, self.ny, self.nz = nx, ny, nz
-        self.thr = grid.threshold
-        self.ends: list[tuple[float, float, float]] = []
-        self.set_ends(ends)
-        self.calls = 0
-
-    def set_ends(self, ends: NDArray[np.float64]) -> None:
-        self.ends = [(float(e[0]), float(e[1]), float(e[2])) for e in ends]
-
-    def __call__(self, s: Any) -> bool:
-        self.calls += 1
-        x = s[0]
-        y = s[1]
-        z = s[2]
-        i = int((x - self.ox) * self.inv + 0.5)
-        j = int((y - self.oy) * self.inv + 0.5)
-        k = int((z - self.oz) * self.inv + 0.5)
-        if 0 <= i < self.nx and 0 <= j < self.ny and 0 <= k < self.nz:
-            f = (i * self.ny + j) * self.nz + k
-            c = self.code[f]
-            if c == CODE_SAFE:
+    def valid(s: Any) -> bool:
+        x, y, z = s[0:3]
+        i = int((x - ox) * inv + 0.5)
+        j = int((y - oy) * inv + 0.5)
+        k = int((z - oz) * inv + 0.5)
+        if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+            f = (i * ny + j) * nz + k
+            c = code[f]
+            if c == safe:
                 return True
-            if c == CODE_CHECK:
-                dx = x - (self.ox + i * self.h)
-                dy = y - (self.oy + j * self.h)
-                dz = z - (self.oz + k * self.h)
-                if (
-                    math.sqrt(self.d2[f]) * self.h - math.sqrt(dx * dx + dy * dy + dz * dz)
-                    >= self.thr
-                ):
+            if c == check:
+                dx = x - (ox + i * h)
+                dy = y - (oy + j * h)
+                dz = z - (oz + k * h)
+                if sqrt(d2[f]) * h - sqrt(dx * dx + dy * dy + dz * dz) >= thr:
                     return True
-        # the leg's own end points were checked exactly by the caller
-        for ex, ey, ez in self.ends:
+        for ex, ey, ez in e:
             if abs(x - ex) < 1e-9 and abs(y - ey) < 1e-9 and abs(z - ez) < 1e-9:
                 return True
         return False
 
-
-_VALIDITY: dict[int, _Validity] = {}
-
-
-def _validity_for(grid: SafeGrid) -> _Validity:
-    v = _VALIDITY.get(id(grid))
-    if v is None or v.code is not grid.code:
-        _VALIDITY.clear()
-        v = _VALIDITY[id(grid)] = _Validity(grid, np.zeros((0, 3)))
-    return v
+    return valid
 
 
 def release() -> None:
     """Drop cached callbacks and collect garbage so no OMPL object outlives the route stage."""
-    _VALIDITY.clear()
+    if _HANDLER:
+        import ompl.util as ou
+
+        ou.noOutputHandler()
+        _HANDLER.clear()
     gc.collect()
 
 
@@ -151,7 +147,7 @@ class LegPlan:
     length: float
     time_s: float
     status: str
-    validity_calls: int
+    iterations: int
 
 
 def plan_leg(
@@ -161,10 +157,11 @@ def plan_leg(
     time_limit: float,
     seed: int,
     simplify: bool = True,
+    rrt_range: float | None = None,
 ) -> LegPlan:
     """Plan from ``start`` to ``goal`` (``(3,)``, both already known valid) in ``grid``'s bounds."""
     with _stdout_to_stderr((_OMPL_LOG["level"] or 0) > 0):
-        return _plan_leg(grid, start, goal, time_limit, seed, simplify)
+        return _plan_leg(grid, start, goal, time_limit, seed, simplify, rrt_range)
 
 
 def _plan_leg(
@@ -174,6 +171,7 @@ def _plan_leg(
     time_limit: float,
     seed: int,
     simplify: bool,
+    rrt_range: float | None,
 ) -> LegPlan:
     import time
 
@@ -181,19 +179,22 @@ def _plan_leg(
     import ompl.geometric as og
     import ompl.util as ou
 
-    if _OMPL_LOG["level"] is None:
-        configure_logging(0)
     t0 = time.perf_counter()
     a = np.asarray(start, dtype=np.float64).reshape(3)
     b = np.asarray(goal, dtype=np.float64).reshape(3)
     # re-seeding after the first use makes OMPL log an error; keep it off the console
     ou.noOutputHandler()
     ou.RNG.setSeed(int(seed))
-    if (_OMPL_LOG["level"] or 0) > 0:
-        ou.restorePreviousOutputHandler()
-    validity = _validity_for(grid)
-    validity.set_ends(np.stack([a, b]))
-    validity.calls = 0
+    _output_on(ou)
+    validity = make_validity(grid, np.stack([a, b]))
+    iterations = [0]
+    max_iter = max(1, int(time_limit * ITERATIONS_PER_SECOND))
+    deadline = time.perf_counter() + WALL_FACTOR * time_limit
+
+    def stop() -> bool:
+        iterations[0] += 1
+        return iterations[0] > max_iter or time.perf_counter() > deadline
+
     points: NDArray[np.float64] | None = None
     length = math.inf
     status = "not run"
@@ -216,9 +217,13 @@ def _plan_leg(
         s1[d] = float(b[d])
     ss.setStartAndGoalStates(s0, s1)
     planner = og.RRTConnect(si)
+    if rrt_range is not None:
+        planner.setRange(float(rrt_range))
     ss.setPlanner(planner)
     try:
-        solved = ss.solve(float(time_limit))
+        ptc = ob.PlannerTerminationCondition(stop)
+        solved = ss.solve(ptc)
+        del ptc
         status = str(solved)
         if ss.haveExactSolutionPath():
             path = ss.getSolutionPath()
@@ -234,7 +239,8 @@ def _plan_leg(
             points[-1] = b
             length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
     finally:
-        calls = validity.calls
+        calls = iterations[0]
         ss.clear()
-        del planner, ss, s0, s1, si, bounds, space
+        del planner, ss, s0, s1, si, bounds, space, validity
+        ou.noOutputHandler()
     return LegPlan(points, length, time.perf_counter() - t0, status, calls)

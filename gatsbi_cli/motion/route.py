@@ -51,8 +51,10 @@ class RouteConfig:
     seed: OMPL and solver seed. unknown_is_obstacle: unknown voxels count as obstacles.
     max_iterations: cap on re-solves of the lazy loop. min_alt/max_alt: heights above the
     altitude reference as in the plan (None = the plan's). solve_mode/solve_time: re-solve
-    options of :func:`gatsbi_cli.gtsp.solve`. margin: how far beyond the plan's vertices legs
-    may go.
+    options of :func:`gatsbi_cli.gtsp.solve`; solve_budget: its ``budget_scale`` (a re-solve
+    starts from the current tour, so a small share of the trial budget suffices). margin: how far beyond the plan's vertices legs
+    may go. rrt_range: RRT-Connect's extension length (None = 8 voxels; OMPL's own default of a
+    fifth of the box diagonal makes long, costly motion checks and detours on large sites).
     """
 
     dd: float = 1.25
@@ -65,7 +67,9 @@ class RouteConfig:
     max_alt: float | None = None
     solve_mode: str = "fast"
     solve_time: float | None = None
+    solve_budget: float = 0.05
     margin: float = 10.0
+    rrt_range: float | None = None
 
     def __post_init__(self) -> None:
         self.check()
@@ -84,6 +88,14 @@ class RouteConfig:
             raise UsageError(f"--seed {self.seed!r} must be an integer >= 0")
         if not isinstance(self.max_iterations, int) or self.max_iterations < 0:
             raise UsageError(f"max_iterations {self.max_iterations!r} must be an integer >= 0")
+        if not (math.isfinite(self.solve_budget) and self.solve_budget > 0):
+            raise UsageError(
+                f"solve_budget {self.solve_budget!r} must be > 0 (1 = the mode's full budget)"
+            )
+        if self.rrt_range is not None and not (
+            math.isfinite(self.rrt_range) and self.rrt_range > 0
+        ):
+            raise UsageError(f"rrt_range {self.rrt_range!r} must be > 0 metres")
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise UsageError(f"margin {self.margin!r} must be >= 0 metres")
         for name in ("min_alt", "max_alt"):
@@ -340,6 +352,7 @@ def route_tour(
     comps = free_components(sm, fly_lo, fly_hi, clearance, cfg.unknown_is_obstacle)
     grid_s = time.perf_counter() - t_grid
     threshold = clearance + sm.res / 8.0
+    rrt_range = cfg.rrt_range if cfg.rrt_range is not None else 8.0 * sm.res
     grid_box: list[SafeGrid] = []
 
     def safe_grid() -> SafeGrid:
@@ -377,7 +390,9 @@ def route_tour(
             reasons[v] = (
                 "inside an obstacle or unknown voxel"
                 if dvert[v] <= 0
-                else f"only {dvert[v]:.2f} m from an obstacle voxel (clearance {clearance:g} m)"
+                else f"only {dvert[v]:.2f} m from an occupied"
+                + (" or unknown" if cfg.unknown_is_obstacle else "")
+                + f" voxel (clearance {clearance:g} m)"
             )
     if start in reasons:
         raise RouteError(
@@ -399,36 +414,57 @@ def route_tour(
     # ---- lazy evaluation ---------------------------------------------------------------------
     legs: dict[tuple[int, int], _Leg] = {}
     overrides: dict[tuple[int, int], int | None] = {}
-    stats = {"straight": 0, "rrt": 0, "none": 0, "over_dd": 0, "validity_calls": 0}
+    stats = {"straight": 0, "rrt": 0, "none": 0, "over_dd": 0, "iterations": 0}
     plan_s = 0.0
     solve_s = 0.0
     resolves = 0
     capped = False
     step = sm.res / 4.0
 
-    def evaluate(u: int, v: int) -> _Leg:
+    def straight_clear(keys: list[tuple[int, int]]) -> list[bool]:
+        """Batch test of straight legs: every inner sample keeps clearance + res/8."""
+        if not keys:
+            return []
+        parts = []
+        owner = []
+        for n_, (i, j) in enumerate(keys):
+            smp, _ = sample_polyline(np.stack([pos[i], pos[j]]), step)
+            parts.append(smp[1:-1])
+            owner.append(np.full(len(smp) - 2, n_, dtype=np.int64))
+        inner = np.concatenate(parts)
+        own = np.concatenate(owner)
+        bad = ~in_fly_box(inner)
+        for b0, b1 in keep_out:
+            bad |= in_box(inner, b0, b1, sm.res / 8.0)
+        bad |= fld.clearance(inner, need=threshold) < threshold - TOLERANCE
+        blocked = np.zeros(len(keys), dtype=np.bool_)
+        blocked[own[bad]] = True
+        return [not x for x in blocked.tolist()]
+
+    def evaluate(keys: list[tuple[int, int]]) -> list[_Leg]:
         nonlocal plan_s
         t0 = time.perf_counter()
-        i, j = (u, v) if u < v else (v, u)
-        a, b = pos[i], pos[j]
-        straight = float(np.linalg.norm(b - a))
-        samples, _ = sample_polyline(np.stack([a, b]), step)
-        inner = samples[1:-1]
-        ok_line = (
-            bool(np.all(in_fly_box(inner)))
-            and not any(np.any(in_box(inner, b0, b1, sm.res / 8.0)) for b0, b1 in keep_out)
-            and bool(np.all(fld.clearance(inner, need=threshold) >= threshold - TOLERANCE))
-        )
-        if ok_line:
-            stats["straight"] += 1
-            leg = _Leg(np.stack([a, b]), straight, straight, "straight")
-        else:
+        clear = straight_clear(keys)
+        out = []
+        for (i, j), ok_line in zip(keys, clear, strict=True):
+            t1 = time.perf_counter()
+            a, b = pos[i], pos[j]
+            straight = float(np.linalg.norm(b - a))
+            if ok_line:
+                stats["straight"] += 1
+                out.append(_Leg(np.stack([a, b]), straight, straight, "straight"))
+                continue
             leg = _Leg(None, math.inf, straight, "none", reason="RRT-Connect found no path")
             for factor in (1.0, 4.0):
                 res = planner.plan_leg(
-                    safe_grid(), a, b, cfg.planner_time * factor, planner.leg_seed(cfg.seed, i, j)
+                    safe_grid(),
+                    a,
+                    b,
+                    cfg.planner_time * factor,
+                    planner.leg_seed(cfg.seed, i, j),
+                    rrt_range=rrt_range,
                 )
-                stats["validity_calls"] += res.validity_calls
+                stats["iterations"] += res.iterations
                 if res.points is None:
                     continue
                 chk, _ = sample_polyline(res.points, step)
@@ -437,9 +473,10 @@ def route_tour(
                     break
                 leg.reason = "RRT-Connect path failed the exact clearance check"
             stats["rrt" if leg.points is not None else "none"] += 1
-        leg.time_s = time.perf_counter() - t0
-        plan_s += leg.time_s
-        return leg
+            leg.time_s = time.perf_counter() - t1
+            out.append(leg)
+        plan_s += time.perf_counter() - t0
+        return out
 
     def resolve(
         cur_tour: list[int],
@@ -460,6 +497,7 @@ def route_tour(
             time_limit=cfg.solve_time,
             seed=cfg.seed if cfg.seed > 0 else 1,
             init_tour=[int(old2new[v]) for v in cur_tour],
+            budget_scale=cfg.solve_budget,
         )
         solve_s += time.perf_counter() - t0
         resolves += 1
@@ -506,18 +544,23 @@ def route_tour(
             tour = resolve(tour, sub, old2new, new2old)
         while True:
             updated = False
-            for u, v in _cyc_legs(tour):
-                key = (min(u, v), max(u, v))
-                if key in legs:
-                    continue
-                leg = legs[key] = evaluate(u, v)
+            todo = sorted({(min(u, v), max(u, v)) for u, v in _cyc_legs(tour)} - set(legs))
+            n_over = n_none = 0
+            for key, leg in zip(todo, evaluate(todo), strict=True):
+                legs[key] = leg
                 if leg.points is None:
                     overrides[key] = None
+                    n_none += 1
                     updated = True
                 elif leg.length > cfg.dd * leg.straight + 1e-9:
                     overrides[key] = int(round(leg.length * 100.0))
                     stats["over_dd"] += 1
+                    n_over += 1
                     updated = True
+            say(
+                f"lazy round {resolves}: {len(todo)} new legs, {n_over} longer than {cfg.dd:g} x "
+                f"straight, {n_none} without a path"
+            )
             if not updated:
                 break
             if resolves >= cfg.max_iterations:
@@ -590,6 +633,9 @@ def route_tour(
             "planner": "RRTConnect",
             "ompl": planner.ompl_version(),
             "planner_time": cfg.planner_time,
+            "rrt_range": rrt_range,
+            "solve_mode": cfg.solve_mode,
+            "solve_budget": cfg.solve_budget,
             "seed": cfg.seed,
             "unknown_is_obstacle": cfg.unknown_is_obstacle,
             "max_iterations": cfg.max_iterations,

@@ -260,3 +260,31 @@ def test_cli_errors(tmp_path: Path):
     code, _, err = run_cli(["route", tour, "--map", gmap, "-o", gmap])
     assert code == 2 and "overwrite an input" in err
     assert not (tmp_path / "site.route").exists()
+
+
+def test_compiled_edt_matches_scipy():
+    from scipy import ndimage
+
+    from gatsbi_cli.motion._edt import node_sq_distance, voxel_sq_distance
+
+    rng = np.random.default_rng(4)
+    obst = rng.random((9, 7, 11)) < 0.05
+    nodes = np.zeros((19, 15, 23), dtype=bool)
+    for a in range(3):
+        for b in range(3):
+            for c in range(3):
+                nodes[a : a + 18 : 2, b : b + 14 : 2, c : c + 22 : 2] |= obst
+    ref = ndimage.distance_transform_edt(~nodes)
+    assert np.sqrt(node_sq_distance(obst)) == pytest.approx(ref, abs=1e-4)
+    assert np.sqrt(voxel_sq_distance(obst)) == pytest.approx(
+        ndimage.distance_transform_edt(~obst), abs=1e-4
+    )
+
+
+def test_free_components_separate_a_sealed_pocket():
+    from gatsbi_cli.motion.grid import free_components
+
+    sm = box_map(shells=[((15.25, 6.25, 4.25), 2)])
+    comps = free_components(sm, np.zeros(3), np.array([20.0, 12.0, 8.0]), 0.5)
+    lab = comps.label_of(np.array([S, (15.25, 6.25, 4.25), (15.25, 6.25, 5.25)]))
+    assert lab[0] > 0 and lab[1] > 0 and lab[0] != lab[1] and lab[1] == lab[2]
