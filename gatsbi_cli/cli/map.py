@@ -201,6 +201,15 @@ def cmd(
         f"map: {st.placed} scans placed, {st.skipped} skipped (of {st.scans}); {st.points} points "
         f"-> {c['known']} known voxels at {sm.res:g} m ({c['occupied']} occupied, {c['free']} free)"
     )
+    if sm.params.get("bridge_source") and bridge_occ == 0:
+        what = (
+            f"--bridge-topic {bridge_topic}"
+            if bridge_topic
+            else f"label {bridge_label} in field {bridge_label_field!r}"
+        )
+        note(
+            f"warning: the bridge grid is empty (no point from {what}); 'gatsbi segment' will need --box"
+        )
     if sm.params.get("bridge_source"):
         note(
             f"bridge grid ({sm.params['bridge_source']}): {st.bridge_points} points -> {bridge_occ} occupied voxels"
