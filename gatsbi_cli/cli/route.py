@@ -66,6 +66,13 @@ from gatsbi_cli.cli.common import echo_json, note, verbosity
     help="Cap on GTSP re-solves of the lazy evaluation.",
 )
 @click.option(
+    "--unknown-clearance",
+    type=float,
+    default=None,
+    help="Metres kept from unknown voxels (default: --clearance; 0: only never enter one, "
+    "the plan's own viewpoint rule).",
+)
+@click.option(
     "--unknown-free",
     is_flag=True,
     help="Fly through unknown voxels (default: unknown is an obstacle).",
@@ -88,6 +95,7 @@ def cmd(
     planner_time: float,
     seed: int,
     max_iterations: int,
+    unknown_clearance: float | None,
     unknown_free: bool,
     solve_mode: str,
     as_json: bool,
@@ -110,6 +118,7 @@ def cmd(
         seed=seed,
         max_iterations=max_iterations,
         unknown_is_obstacle=not unknown_free,
+        unknown_clearance=unknown_clearance,
         solve_mode=solve_mode,
     )
     tf = read_tour(tour)
@@ -148,7 +157,7 @@ def cmd(
         f"over DD {s['legs_over_dd']}, no path {s['legs_forbidden']}); re-solves {s['resolves']}"
         + (" (iteration cap hit)" if s["iteration_cap_hit"] else ""),
         f"  dropped viewpoints {len(s['dropped'])}; min clearance {s['min_clearance_m']:.2f} m "
-        f"(required {route.params['clearance']:g} m)",
+        f"(required: {s['clearance_rule']})",
         f"  time {s['time_s']:.2f} s (grid {s['time_grid_s']:.2f}, legs {s['time_planning_s']:.2f}, "
         f"re-solves {s['time_solve_s']:.2f}, check {s['time_check_s']:.2f})",
     ]

@@ -38,26 +38,26 @@ MAX_NODES = 60_000_000
 class SafeGrid:
     """Half-voxel node grid with exact obstacle distances and validity codes.
 
-    origin: map-frame position of node (0, 0, 0); h: node spacing (m); d2: (Nx, Ny, Nz) float32
-    squared distance to the nearest obstacle box in node units (metres = sqrt(d2) * h);
-    code: flattened bytes of ``CODE_*`` per node; lower/upper: planning bounds (map frame,
-    node-aligned); threshold: clearance + res/8.
+    origin: map-frame position of node (0, 0, 0); h: node spacing (m); d2s: per obstacle kind of
+    the clearance rule, (Nx, Ny, Nz) float32 squared distance to the nearest obstacle box in node
+    units (metres = sqrt(d2) * h); thresholds: the matching required distance + res/8;
+    code: flattened bytes of ``CODE_*`` per node (the worst over kinds); lower/upper: planning
+    bounds (map frame, node-aligned).
     """
 
     res: float
     origin: NDArray[np.float64]
     h: float
-    d2: NDArray[np.float32]
+    d2s: list[NDArray[np.float32]]
+    thresholds: list[float]
     code: bytes
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
-    clearance: float
-    threshold: float
     build_s: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int, int]:
-        s = self.d2.shape
+        s = self.d2s[0].shape
         return (int(s[0]), int(s[1]), int(s[2]))
 
     def node_of(self, points: NDArray[np.floating[Any]]) -> NDArray[np.int64]:
@@ -75,9 +75,12 @@ class SafeGrid:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         idx = self.node_of(p)
         q = self.origin + idx * self.h
-        dist = np.sqrt(self.d2[idx[:, 0], idx[:, 1], idx[:, 2]].astype(np.float64)) * self.h
-        d = dist - np.linalg.norm(p - q, axis=1)
-        return np.asarray((d >= self.threshold) & self.in_bounds(p))
+        off = np.linalg.norm(p - q, axis=1)
+        ok = self.in_bounds(p)
+        for d2, thr in zip(self.d2s, self.thresholds, strict=True):
+            dist = np.sqrt(d2[idx[:, 0], idx[:, 1], idx[:, 2]].astype(np.float64)) * self.h
+            ok &= dist - off >= thr
+        return np.asarray(ok)
 
 
 def build_safe_grid(
@@ -88,17 +91,22 @@ def build_safe_grid(
     unknown_is_obstacle: bool = True,
     z_limits: tuple[float | None, float | None] = (None, None),
     keep_out: list[tuple[Any, Any]] | None = None,
+    unknown_clearance: float | None = None,
 ) -> SafeGrid:
     """Safe grid for planning inside the box ``lo``..``hi`` (map frame ``(3,)``), clipped to the
     altitude limits ``z_limits`` (map-frame z; None = no limit), avoiding ``keep_out`` boxes
-    ``[(lo (3,), hi (3,)), ...]``."""
+    ``[(lo (3,), hi (3,)), ...]``; ``unknown_clearance`` (default ``clearance``) is kept from
+    unknown voxels when they are obstacles."""
     import time
+
+    from gatsbi_cli.motion.safety import ClearanceRule
 
     t0 = time.perf_counter()
     res = float(sm.res)
     h = 0.5 * res
-    threshold = clearance + res / 8.0
-    sure = threshold + math.sqrt(3.0) * 0.5 * h + 1e-6
+    rule = ClearanceRule.of(clearance, unknown_is_obstacle, unknown_clearance)
+    reach = max(req for _, req in rule.parts())
+    sure_reach = reach + res / 8.0 + math.sqrt(3.0) * 0.5 * h + 1e-6
     lo = np.asarray(lo, dtype=np.float64).copy()
     hi = np.asarray(hi, dtype=np.float64).copy()
     if z_limits[0] is not None:
@@ -111,7 +119,7 @@ def build_safe_grid(
             f"{z_limits!r} (map frame z) leave no room; widen --min-alt/--max-alt of the plan"
         )
     # planning box in voxel keys, then grown so that every obstacle within reach is included
-    pad = int(math.ceil((sure + res) / res)) + 1
+    pad = int(math.ceil((sure_reach + res) / res)) + 1
     plo_key = keys_of(lo.reshape(1, 3), res)[0]
     phi_key = keys_of(hi.reshape(1, 3), res)[0]
     lo_key = plo_key - pad
@@ -124,42 +132,50 @@ def build_safe_grid(
             f"nodes (limit {MAX_NODES}); plan a smaller site or use a coarser map"
         )
     dv = sm.dense(lo_key=lo_key, hi_key=hi_key)
-    obst = dv.state == STATE_OCCUPIED
-    if unknown_is_obstacle:
-        obst |= dv.state == STATE_UNKNOWN
     from gatsbi_cli.motion import _edt
 
-    if obst.any():
-        d2 = _edt.node_sq_distance(obst)
-    else:
-        d2 = np.full(tuple(int(2 * v + 1) for v in n_vox), np.float32(1e20), dtype=np.float32)
-    del obst, dv
+    d2s: list[NDArray[np.float32]] = []
+    thresholds: list[float] = []
+    code: NDArray[np.uint8] | None = None
+    for kinds, req in rule.parts():
+        obst = _kind_mask(dv.state, kinds)
+        if obst.any():
+            d2 = _edt.node_sq_distance(obst)
+        else:
+            d2 = np.full(tuple(int(2 * v + 1) for v in n_vox), np.float32(1e20), dtype=np.float32)
+        thr = req + res / 8.0
+        sure = thr + math.sqrt(3.0) * 0.5 * h + 1e-6
+        c = _edt.node_codes(d2, (thr / h) ** 2, (sure / h) ** 2).reshape(d2.shape)
+        code = c if code is None else np.minimum(code, c)
+        d2s.append(d2)
+        thresholds.append(thr)
+    assert code is not None
+    del dv
     origin = lo_key.astype(np.float64) * res
     # planning bounds: node-aligned, inside the requested box
     ilo = np.ceil((lo - origin) / h - 1e-9).astype(np.int64)
     ihi = np.floor((hi - origin) / h + 1e-9).astype(np.int64)
-    code = _edt.node_codes(d2, (threshold / h) ** 2, (sure / h) ** 2).reshape(d2.shape)
-    outside = np.ones(d2.shape, dtype=np.bool_)
+    shape = d2s[0].shape
+    outside = np.ones(shape, dtype=np.bool_)
     outside[ilo[0] : ihi[0] + 1, ilo[1] : ihi[1] + 1, ilo[2] : ihi[2] + 1] = False
     # keep-out boxes: block every node whose cell (or a quarter-voxel motion step) may touch one
     grow = math.sqrt(3.0) * 0.5 * h + res / 8.0
     for box_lo, box_hi in keep_out or []:
         blo = np.asarray(box_lo, dtype=np.float64) - grow
         bhi = np.asarray(box_hi, dtype=np.float64) + grow
-        a = np.clip(np.floor((blo - origin) / h).astype(np.int64), 0, np.asarray(d2.shape))
-        b = np.clip(np.ceil((bhi - origin) / h).astype(np.int64) + 1, 0, np.asarray(d2.shape))
+        a = np.clip(np.floor((blo - origin) / h).astype(np.int64), 0, np.asarray(shape))
+        b = np.clip(np.ceil((bhi - origin) / h).astype(np.int64) + 1, 0, np.asarray(shape))
         outside[a[0] : b[0], a[1] : b[1], a[2] : b[2]] = True
     code[outside] = CODE_BLOCKED
     return SafeGrid(
         res=res,
         origin=origin,
         h=h,
-        d2=d2,
+        d2s=d2s,
+        thresholds=thresholds,
         code=code.tobytes(),
         lower=origin + ilo * h,
         upper=origin + ihi * h,
-        clearance=float(clearance),
-        threshold=float(threshold),
         build_s=time.perf_counter() - t0,
     )
 
@@ -195,6 +211,7 @@ def free_components(
     hi: NDArray[np.floating[Any]],
     clearance: float,
     unknown_is_obstacle: bool = True,
+    unknown_clearance: float | None = None,
 ) -> Components:
     """Components of the voxels in the box ``lo``..``hi`` (already clipped to altitude limits)."""
     import time
@@ -202,21 +219,31 @@ def free_components(
     from scipy import ndimage
 
     from gatsbi_cli.motion import _edt
+    from gatsbi_cli.motion.safety import ClearanceRule
 
     t0 = time.perf_counter()
     res = float(sm.res)
     lo_key = keys_of(np.asarray(lo, dtype=np.float64).reshape(1, 3), res)[0]
     hi_key = keys_of(np.asarray(hi, dtype=np.float64).reshape(1, 3), res)[0]
-    pad = int(math.ceil(clearance / res)) + 2
+    rule = ClearanceRule.of(clearance, unknown_is_obstacle, unknown_clearance)
+    pad = int(math.ceil(max(req for _, req in rule.parts()) / res)) + 2
     dv = sm.dense(lo_key=lo_key - pad, hi_key=hi_key + pad)
-    obst = dv.state == STATE_OCCUPIED
-    if unknown_is_obstacle:
-        obst |= dv.state == STATE_UNKNOWN
-    if obst.any():
-        dist = np.sqrt(_edt.voxel_sq_distance(obst)) * np.float32(res)
-    else:
-        dist = np.full(obst.shape, np.float32(1e9), dtype=np.float32)
-    keep = ~obst & (dist + np.float32(math.sqrt(3.0) * 0.5 * res) >= np.float32(clearance - 1e-6))
+    keep = ~_kind_mask(dv.state, "both" if unknown_is_obstacle else "occupied")
+    half_diag = np.float32(math.sqrt(3.0) * 0.5 * res)
+    for kinds, req in rule.parts():
+        obst = _kind_mask(dv.state, kinds)
+        if obst.any():
+            dist = np.sqrt(_edt.voxel_sq_distance(obst)) * np.float32(res)
+            keep &= dist + half_diag >= np.float32(req - 1e-6)
     core = keep[pad:-pad, pad:-pad, pad:-pad]
     labels, _ = ndimage.label(core, structure=np.ones((3, 3, 3), dtype=np.bool_))
     return Components(res, lo_key, labels.astype(np.int32), time.perf_counter() - t0)
+
+
+def _kind_mask(state: NDArray[np.int8], kinds: str) -> NDArray[np.bool_]:
+    """Obstacle voxels of a dense ``state`` box for kinds occupied / unknown / both."""
+    if kinds == "occupied":
+        return np.asarray(state == STATE_OCCUPIED)
+    if kinds == "unknown":
+        return np.asarray(state == STATE_UNKNOWN)
+    return np.asarray(state != 0)

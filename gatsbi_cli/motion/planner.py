@@ -95,12 +95,13 @@ def make_validity(grid: SafeGrid, ends: NDArray[np.float64]) -> Any:
     """The state validity callback: a byte lookup in the safe grid, an exact bound near its
     edge (``CODE_CHECK`` nodes), and the leg's own end points (checked exactly by the caller)."""
     code = grid.code
-    d2 = grid.d2.reshape(-1)
+    parts = [
+        (d2.reshape(-1), float(thr)) for d2, thr in zip(grid.d2s, grid.thresholds, strict=True)
+    ]
     ox, oy, oz = (float(v) for v in grid.origin)
     inv = 1.0 / grid.h
     h = grid.h
     nx, ny, nz = grid.shape
-    thr = grid.threshold
     e = [(float(p[0]), float(p[1]), float(p[2])) for p in ends]
     safe, check = CODE_SAFE, CODE_CHECK
     sqrt = math.sqrt
@@ -119,7 +120,11 @@ def make_validity(grid: SafeGrid, ends: NDArray[np.float64]) -> Any:
                 dx = x - (ox + i * h)
                 dy = y - (oy + j * h)
                 dz = z - (oz + k * h)
-                if sqrt(d2[f]) * h - sqrt(dx * dx + dy * dy + dz * dz) >= thr:
+                off = sqrt(dx * dx + dy * dy + dz * dz)
+                for d2, thr in parts:
+                    if sqrt(d2[f]) * h - off < thr:
+                        break
+                else:
                     return True
         for ex, ey, ez in e:
             if abs(x - ex) < 1e-9 and abs(y - ey) < 1e-9 and abs(z - ez) < 1e-9:

@@ -27,7 +27,7 @@ from gatsbi_cli.sitemap import SiteMap
 if TYPE_CHECKING:
     from gatsbi_cli.gtsp import GtspInstance
     from gatsbi_cli.motion.grid import SafeGrid
-    from gatsbi_cli.motion.safety import ObstacleField
+    from gatsbi_cli.motion.safety import ClearanceField
 
 ROUTE_KIND = "gatsbi-route"
 ROUTE_VERSION = 1
@@ -48,7 +48,9 @@ class RouteConfig:
     dd: discrepancy ratio; a leg whose planned length exceeds ``dd`` x straight line updates
     the GTSP edge cost and triggers a re-solve. clearance: None = the plan's clearance, else one
     voxel. planner_time: RRT-Connect time per leg (a failed leg is retried once with 4x).
-    seed: OMPL and solver seed. unknown_is_obstacle: unknown voxels count as obstacles.
+    seed: OMPL and solver seed. unknown_is_obstacle: unknown voxels count as obstacles;
+    unknown_clearance: distance kept from them (None = ``clearance``; 0 = only never enter one,
+    the plan's own viewpoint rule).
     max_iterations: cap on re-solves of the lazy loop. min_alt/max_alt: heights above the
     altitude reference as in the plan (None = the plan's). solve_mode/solve_time: re-solve
     options of :func:`gatsbi_cli.gtsp.solve`; solve_budget: its ``budget_scale`` (a re-solve
@@ -62,6 +64,7 @@ class RouteConfig:
     planner_time: float = 0.5
     seed: int = 1
     unknown_is_obstacle: bool = True
+    unknown_clearance: float | None = None
     max_iterations: int = 20
     min_alt: float | None = None
     max_alt: float | None = None
@@ -84,6 +87,12 @@ class RouteConfig:
             raise UsageError(f"--clearance {self.clearance!r} must be a distance >= 0 metres")
         if not (math.isfinite(self.planner_time) and self.planner_time > 0):
             raise UsageError(f"--planner-time {self.planner_time!r} must be > 0 seconds, e.g. 0.5")
+        if self.unknown_clearance is not None and not (
+            math.isfinite(self.unknown_clearance) and self.unknown_clearance >= 0
+        ):
+            raise UsageError(
+                f"--unknown-clearance {self.unknown_clearance!r} must be a distance >= 0 metres"
+            )
         if not isinstance(self.seed, int) or self.seed < 0:
             raise UsageError(f"--seed {self.seed!r} must be an integer >= 0")
         if not isinstance(self.max_iterations, int) or self.max_iterations < 0:
@@ -195,6 +204,19 @@ def _fmt(p: Any) -> str:
     return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ")"
 
 
+def _too_close(v: int, dist: dict[str, NDArray[np.float64]], rule: Any) -> str:
+    """Why vertex ``v`` breaks the clearance rule (distances per obstacle kind)."""
+    names = {"occupied": "occupied", "unknown": "unknown", "both": "occupied or unknown"}
+    need = {"occupied": rule.occupied_m, "unknown": rule.unknown_m, "both": rule.occupied_m}
+    for kinds, d in dist.items():
+        if d[v] <= 0:
+            return f"inside an {names[kinds]} voxel"
+    for kinds, d in dist.items():
+        if d[v] < need[kinds] - 1e-9:
+            return f"only {d[v]:.2f} m from an {names[kinds]} voxel (needs {need[kinds]:g} m)"
+    return "too close to an obstacle"
+
+
 def _alt_reference(sm: SiteMap, meta: dict[str, Any]) -> float:
     """Map-frame z the plan's altitude limits are measured from (home p_map z, else take-off)."""
     view = meta.get("view") or {}
@@ -285,7 +307,8 @@ def route_tour(
     from gatsbi_cli.motion.grid import build_safe_grid, free_components
     from gatsbi_cli.motion.safety import (
         TOLERANCE,
-        ObstacleField,
+        ClearanceField,
+        ClearanceRule,
         check_route,
         in_box,
         sample_polyline,
@@ -335,9 +358,8 @@ def route_tour(
     hi = np.minimum(pos.max(axis=0) + cfg.margin, map_hi)
     lo = np.minimum(lo, pos.min(axis=0))
     hi = np.maximum(hi, pos.max(axis=0))
-    fld: ObstacleField = ObstacleField.from_map(
-        sm, lo, hi, clearance + sm.res, cfg.unknown_is_obstacle
-    )
+    rule = ClearanceRule.of(clearance, cfg.unknown_is_obstacle, cfg.unknown_clearance)
+    fld: ClearanceField = ClearanceField(sm, lo, hi, rule, extra=sm.res / 8.0)
     # flyable box: the planning box within the altitude limits
     fly_lo, fly_hi = lo.copy(), hi.copy()
     if z_lo is not None:
@@ -349,9 +371,10 @@ def route_tour(
             f"the altitude limits z {z_lo}..{z_hi} m (map frame) leave no room around the plan's "
             "viewpoints; check --min-alt/--max-alt"
         )
-    comps = free_components(sm, fly_lo, fly_hi, clearance, cfg.unknown_is_obstacle)
+    comps = free_components(
+        sm, fly_lo, fly_hi, clearance, cfg.unknown_is_obstacle, cfg.unknown_clearance
+    )
     grid_s = time.perf_counter() - t_grid
-    threshold = clearance + sm.res / 8.0
     rrt_range = cfg.rrt_range if cfg.rrt_range is not None else 8.0 * sm.res
     grid_box: list[SafeGrid] = []
 
@@ -360,12 +383,19 @@ def route_tour(
         if not grid_box:
             t0 = time.perf_counter()
             g = build_safe_grid(
-                sm, lo, hi, clearance, cfg.unknown_is_obstacle, (z_lo, z_hi), keep_out
+                sm,
+                lo,
+                hi,
+                clearance,
+                cfg.unknown_is_obstacle,
+                (z_lo, z_hi),
+                keep_out,
+                cfg.unknown_clearance,
             )
             grid_s += time.perf_counter() - t0
             say(
                 f"safe grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} nodes at {g.h:g} m "
-                f"(clearance {clearance:g} m) in {g.build_s:.2f} s"
+                f"({rule.describe()}) in {g.build_s:.2f} s"
             )
             grid_box.append(g)
         return grid_box[0]
@@ -374,7 +404,8 @@ def route_tour(
         return np.asarray(np.all((p >= fly_lo - 1e-9) & (p <= fly_hi + 1e-9), axis=1))
 
     # ---- which vertices can be reached from the take-off -------------------------------------
-    dvert = fld.clearance(pos, need=clearance)
+    vslack = fld.slack(pos)
+    vdist = fld.distances(pos)
     inb = in_fly_box(pos)
     reasons: dict[int, str] = {}
     reach = np.zeros(n, dtype=np.bool_)
@@ -386,14 +417,8 @@ def route_tour(
             )
         elif any(in_box(pos[v : v + 1], b0, b1)[0] for b0, b1 in keep_out):
             reasons[v] = "inside a keep-out box"
-        elif dvert[v] < clearance - TOLERANCE:
-            reasons[v] = (
-                "inside an obstacle or unknown voxel"
-                if dvert[v] <= 0
-                else f"only {dvert[v]:.2f} m from an occupied"
-                + (" or unknown" if cfg.unknown_is_obstacle else "")
-                + f" voxel (clearance {clearance:g} m)"
-            )
+        elif vslack[v] < -TOLERANCE:
+            reasons[v] = _too_close(v, vdist, rule)
     if start in reasons:
         raise RouteError(
             f"the take-off (start vertex {start + 1}) at {_fmt(pos[start])} is {reasons[start]}; "
@@ -436,7 +461,7 @@ def route_tour(
         bad = ~in_fly_box(inner)
         for b0, b1 in keep_out:
             bad |= in_box(inner, b0, b1, sm.res / 8.0)
-        bad |= fld.clearance(inner, need=threshold) < threshold - TOLERANCE
+        bad |= fld.slack(inner, extra=sm.res / 8.0) < -TOLERANCE
         blocked = np.zeros(len(keys), dtype=np.bool_)
         blocked[own[bad]] = True
         return [not x for x in blocked.tolist()]
@@ -468,7 +493,7 @@ def route_tour(
                 if res.points is None:
                     continue
                 chk, _ = sample_polyline(res.points, step)
-                if np.all(fld.clearance(chk, need=clearance) >= clearance - TOLERANCE):
+                if np.all(fld.slack(chk) >= -TOLERANCE):
                     leg = _Leg(res.points, res.length, straight, "rrt")
                     break
                 leg.reason = "RRT-Connect path failed the exact clearance check"
@@ -638,6 +663,7 @@ def route_tour(
             "solve_budget": cfg.solve_budget,
             "seed": cfg.seed,
             "unknown_is_obstacle": cfg.unknown_is_obstacle,
+            "unknown_clearance": rule.unknown_m,
             "max_iterations": cfg.max_iterations,
             "min_alt": min_alt,
             "max_alt": max_alt,
@@ -650,7 +676,9 @@ def route_tour(
         waypoints=wps,
     )
     t_chk = time.perf_counter()
-    report = check_route(route, sm, clearance, cfg.unknown_is_obstacle, keep_out)
+    report = check_route(
+        route, sm, clearance, cfg.unknown_is_obstacle, keep_out, cfg.unknown_clearance
+    )
     check_s = time.perf_counter() - t_chk
     planner.release()
     route.summary = {
@@ -681,6 +709,10 @@ def route_tour(
             for (i, j), leg in legs.items()
         ],
         "min_clearance_m": round(report.min_clearance_m, 4),
+        "min_unknown_clearance_m": None
+        if report.min_unknown_clearance_m is None
+        else round(report.min_unknown_clearance_m, 4),
+        "clearance_rule": rule.describe(),
         "safety_samples": report.samples,
         "time_s": round(time.perf_counter() - t_start, 3),
         "time_grid_s": round(grid_s, 3),

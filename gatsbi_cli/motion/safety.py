@@ -61,7 +61,7 @@ class ObstacleField:
     """
 
     res: float
-    unknown_is_obstacle: bool
+    unknown_is_obstacle: bool  # whether unknown voxels (and outside the box) are obstacles
     lo_key: NDArray[np.int64]
     hi_key: NDArray[np.int64]
     blocked: NDArray[np.bool_]  # (nx, ny, nz) obstacle voxels of the box
@@ -76,17 +76,28 @@ class ObstacleField:
         hi: NDArray[np.floating[Any]],
         reach: float,
         unknown_is_obstacle: bool = True,
+        kinds: str | None = None,
     ) -> ObstacleField:
         """Field valid for points in the box ``lo``..``hi`` (map frame, ``(3,)``) and distances
-        up to ``reach`` metres (farther obstacles are not needed to decide clearances below it)."""
+        up to ``reach`` metres (farther obstacles are not needed to decide clearances below it).
+
+        kinds: which voxels are obstacles, "occupied", "unknown" or "both" (default: "both" when
+        ``unknown_is_obstacle`` else "occupied").
+        """
         from scipy.spatial import cKDTree
 
         res = float(sm.res)
         pad = int(math.ceil(reach / res)) + 2
         lo_key = keys_of(np.asarray(lo, dtype=np.float64).reshape(1, 3), res)[0] - pad
         hi_key = keys_of(np.asarray(hi, dtype=np.float64).reshape(1, 3), res)[0] + pad
+        kinds = kinds or ("both" if unknown_is_obstacle else "occupied")
+        if kinds not in ("occupied", "unknown", "both"):
+            raise ValueError(f"kinds {kinds!r}")
+        unknown_is_obstacle = kinds != "occupied"
         dv = sm.dense(lo_key=lo_key, hi_key=hi_key)
-        blocked = dv.state == STATE_OCCUPIED
+        blocked = np.zeros(dv.state.shape, dtype=np.bool_)
+        if kinds != "unknown":
+            blocked |= dv.state == STATE_OCCUPIED
         if unknown_is_obstacle:
             blocked |= dv.state == STATE_UNKNOWN
         # surface: obstacle voxels with a face neighbour that is not an obstacle; beyond the
@@ -94,7 +105,7 @@ class ObstacleField:
         open_nb = np.zeros(blocked.shape, dtype=np.bool_)
         free = ~blocked
         for ax in range(3):
-            n = blocked.shape[ax]
+            n = int(blocked.shape[ax])
             lo_sl = [slice(None)] * 3
             hi_sl = [slice(None)] * 3
             lo_sl[ax] = slice(0, n - 1)
@@ -113,6 +124,16 @@ class ObstacleField:
         tree = cKDTree(centres) if len(centres) else None
         return cls(res, unknown_is_obstacle, lo_key, hi_key, blocked, centres, tree)
 
+    def inside(self, points: NDArray[np.floating[Any]]) -> NDArray[np.bool_]:
+        """Mask ``(N,)`` of points inside an obstacle voxel (outside the box: unknown)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        idx = keys_of(p, self.res) - self.lo_key
+        outside = np.any((idx < 0) | (idx >= np.asarray(self.blocked.shape)), axis=1)
+        out = np.full(len(p), self.unknown_is_obstacle, dtype=np.bool_)
+        i = idx[~outside]
+        out[~outside] = self.blocked[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
     def clearance(
         self, points: NDArray[np.floating[Any]], need: float | None = None
     ) -> NDArray[np.float64]:
@@ -125,11 +146,7 @@ class ObstacleField:
         out = np.full(len(p), np.inf)
         if len(p) == 0:
             return out
-        idx = keys_of(p, self.res) - self.lo_key
-        outside = np.any((idx < 0) | (idx >= np.asarray(self.blocked.shape)), axis=1)
-        blocked = np.full(len(p), self.unknown_is_obstacle, dtype=np.bool_)
-        i = idx[~outside]
-        blocked[~outside] = self.blocked[i[:, 0], i[:, 1], i[:, 2]]
+        blocked = self.inside(p)
         out[blocked] = 0.0
         todo = np.flatnonzero(~blocked)
         if self._tree is None or len(todo) == 0:
@@ -164,6 +181,72 @@ class ObstacleField:
         return out
 
 
+@dataclass(frozen=True)
+class ClearanceRule:
+    """What "safe" means: at least ``occupied_m`` from every occupied voxel and ``unknown_m``
+    from every unknown voxel (None: unknown space is free to fly); never inside either."""
+
+    occupied_m: float
+    unknown_m: float | None
+
+    @classmethod
+    def of(
+        cls,
+        clearance: float,
+        unknown_is_obstacle: bool = True,
+        unknown_clearance: float | None = None,
+    ) -> ClearanceRule:
+        if not unknown_is_obstacle:
+            return cls(float(clearance), None)
+        return cls(
+            float(clearance), float(clearance if unknown_clearance is None else unknown_clearance)
+        )
+
+    def parts(self) -> list[tuple[str, float]]:
+        """(obstacle kinds, required metres) pairs, one per distance field needed."""
+        if self.unknown_m is None:
+            return [("occupied", self.occupied_m)]
+        if self.unknown_m == self.occupied_m:
+            return [("both", self.occupied_m)]
+        return [("occupied", self.occupied_m), ("unknown", self.unknown_m)]
+
+    def describe(self) -> str:
+        if self.unknown_m is None:
+            return f"{self.occupied_m:g} m from occupied voxels (unknown space is free)"
+        if self.unknown_m == self.occupied_m:
+            return f"{self.occupied_m:g} m from occupied and unknown voxels"
+        return f"{self.occupied_m:g} m from occupied and {self.unknown_m:g} m from unknown voxels"
+
+
+class ClearanceField:
+    """Exact fields for a :class:`ClearanceRule` over a box (see :meth:`ObstacleField.from_map`)."""
+
+    def __init__(
+        self, sm: SiteMap, lo: Any, hi: Any, rule: ClearanceRule, extra: float = 0.0
+    ) -> None:
+        self.rule = rule
+        self.parts = [
+            (ObstacleField.from_map(sm, lo, hi, req + extra + sm.res, kinds=kinds), req, kinds)
+            for kinds, req in rule.parts()
+        ]
+
+    def slack(self, points: NDArray[np.floating[Any]], extra: float = 0.0) -> NDArray[np.float64]:
+        """Per point ``(N,)``: smallest ``distance - (required + extra)`` over the rule's parts;
+        -inf inside an obstacle voxel. Non-negative (within TOLERANCE) means safe."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        out = np.full(len(p), np.inf)
+        for fld, req, _ in self.parts:
+            d = fld.clearance(p, need=req + extra) - (req + extra)
+            d[fld.inside(p)] = -np.inf
+            out = np.minimum(out, d)
+        return out
+
+    def distances(self, points: NDArray[np.floating[Any]]) -> dict[str, NDArray[np.float64]]:
+        """Exact distance per obstacle kind of the rule (``occupied``/``unknown``/``both``)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        return {kinds: fld.clearance(p) for fld, _, kinds in self.parts}
+
+
 def _box_dist(
     p: NDArray[np.float64], centres: NDArray[np.float64], half: float
 ) -> NDArray[np.float64]:
@@ -187,6 +270,8 @@ class SafetyReport:
     samples: int = 0
     clearance_m: float = 0.0
     step_m: float = 0.0
+    min_unknown_clearance_m: float | None = None
+    rule: str = ""
 
     def message(self, limit: int = 3) -> str:
         """One line describing the violations (empty when ``ok``)."""
@@ -199,7 +284,7 @@ class SafetyReport:
         ]
         more = len(self.violations) - limit
         tail = f" and {more} more legs" if more > 0 else ""
-        return f"{'; '.join(parts)}{tail} (required clearance {self.clearance_m:g} m)"
+        return f"{'; '.join(parts)}{tail} (required: {self.rule or f'{self.clearance_m:g} m'})"
 
 
 def _fmt(p: Any) -> str:
@@ -213,37 +298,46 @@ def check_points(
     unknown_is_obstacle: bool = True,
     step: float | None = None,
     keep_out: list[tuple[Any, Any]] | None = None,
+    unknown_clearance: float | None = None,
 ) -> SafetyReport:
     """Check the polyline ``points (P, 3)``: samples at most ``step`` (default a quarter voxel)
-    apart must all be at least ``clearance`` metres from every obstacle voxel, and outside the
-    ``keep_out`` boxes ``[(lo (3,), hi (3,)), ...]`` (a sample inside one has clearance 0)."""
+    apart must all be at least ``clearance`` metres from every occupied voxel and (when
+    ``unknown_is_obstacle``) ``unknown_clearance`` (default ``clearance``) from every unknown
+    one, never inside either, and outside the ``keep_out`` boxes ``[(lo (3,), hi (3,)), ...]``."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     step = sm.res / 4.0 if step is None else float(step)
+    rule = ClearanceRule.of(clearance, unknown_is_obstacle, unknown_clearance)
     if len(pts) == 0:
         return SafetyReport(True, [], math.inf, 0, clearance, step)
     samples, legs = sample_polyline(pts, step)
-    reach = clearance + sm.res
-    fld = ObstacleField.from_map(
-        sm, samples.min(axis=0), samples.max(axis=0), reach, unknown_is_obstacle
-    )
-    d = fld.clearance(samples, need=clearance)
+    cf = ClearanceField(sm, samples.min(axis=0), samples.max(axis=0), rule)
+    slack = cf.slack(samples)
+    dist = cf.distances(samples)
+    d_main = dist["occupied"] if "occupied" in dist else dist["both"]
     for box_lo, box_hi in keep_out or []:
-        d[in_box(samples, box_lo, box_hi)] = 0.0
-    bad = d < clearance - TOLERANCE
+        slack[in_box(samples, box_lo, box_hi)] = -np.inf
+    bad = slack < -TOLERANCE
     violations: list[dict[str, Any]] = []
     for leg in np.unique(legs[bad]).tolist():
         sel = np.flatnonzero((legs == leg) & bad)
-        w = int(sel[np.argmin(d[sel])])
+        w = int(sel[np.argmin(slack[sel])])
+        near = min(float(d[w]) for d in dist.values())
         violations.append(
             {
                 "leg": int(leg),
                 "from": int(leg),
                 "to": int(leg) + 1,
                 "position": [float(v) for v in samples[w]],
-                "clearance_m": float(d[w]),
+                "clearance_m": near if math.isfinite(slack[w]) else 0.0,
             }
         )
-    return SafetyReport(not violations, violations, float(np.min(d)), len(samples), clearance, step)
+    rep = SafetyReport(
+        not violations, violations, float(np.min(d_main)), len(samples), clearance, step
+    )
+    if "unknown" in dist:
+        rep.min_unknown_clearance_m = float(np.min(dist["unknown"]))
+    rep.rule = rule.describe()
+    return rep
 
 
 def in_box(points: NDArray[np.float64], lo: Any, hi: Any, grow: float = 0.0) -> NDArray[np.bool_]:
@@ -259,8 +353,16 @@ def check_route(
     clearance: float,
     unknown_is_obstacle: bool = True,
     keep_out: list[tuple[Any, Any]] | None = None,
+    unknown_clearance: float | None = None,
 ) -> SafetyReport:
     """Check every leg of ``route`` (waypoint to waypoint) against ``sm`` with ``clearance`` metres
-    (and outside ``keep_out`` boxes); the vertical take-off climb and landing descent are the
-    autopilot's and not checked."""
-    return check_points(route.positions(), sm, clearance, unknown_is_obstacle, keep_out=keep_out)
+    (``unknown_clearance`` from unknown voxels, default the same) and outside ``keep_out`` boxes;
+    the vertical take-off climb and landing descent are the autopilot's and not checked."""
+    return check_points(
+        route.positions(),
+        sm,
+        clearance,
+        unknown_is_obstacle,
+        keep_out=keep_out,
+        unknown_clearance=unknown_clearance,
+    )

@@ -101,13 +101,13 @@ def test_viewpoint_inside_obstacle_dropped(wall_map):
     plan = make_plan([S, Q, inside], [0, 1, 2])
     route = route_tour(wall_map, plan, [0, 1, 2], RouteConfig())
     (d,) = route.summary["dropped"]
-    assert d["vertex"] == 2 and "inside an obstacle" in d["reason"] and "removed" in d["reason"]
+    assert d["vertex"] == 2 and "inside an occupied" in d["reason"] and "removed" in d["reason"]
     _safe(route, wall_map)
 
 
 def test_takeoff_inside_obstacle_is_an_error(wall_map):
     plan = make_plan([(10.0, 4.0, 4.0), Q], [0, 1])
-    with pytest.raises(RouteError, match="take-off .* inside an obstacle"):
+    with pytest.raises(RouteError, match="take-off .* inside an occupied"):
         route_tour(wall_map, plan, [0, 1], RouteConfig())
 
 
@@ -176,7 +176,7 @@ def test_safe_grid_distances_are_exact():
     q = g.origin + idx * g.h
     gap = np.maximum(np.abs(q[:, None, :] - occ[None, :, :]) - 0.25, 0.0)
     brute = np.sqrt((gap**2).sum(axis=2)).min(axis=1)
-    got = np.sqrt(g.d2[idx[:, 0], idx[:, 1], idx[:, 2]].astype(float)) * g.h
+    got = np.sqrt(g.d2s[0][idx[:, 0], idx[:, 1], idx[:, 2]].astype(float)) * g.h
     assert got == pytest.approx(brute, abs=1e-5)
 
 
@@ -288,3 +288,17 @@ def test_free_components_separate_a_sealed_pocket():
     comps = free_components(sm, np.zeros(3), np.array([20.0, 12.0, 8.0]), 0.5)
     lab = comps.label_of(np.array([S, (15.25, 6.25, 4.25), (15.25, 6.25, 5.25)]))
     assert lab[0] > 0 and lab[1] > 0 and lab[0] != lab[1] and lab[1] == lab[2]
+
+
+def test_unknown_clearance_keeps_viewpoints_near_unknown_space():
+    sm = box_map()
+    edge = (10.25, 11.75, 4.25)  # 0.25 m from the unknown space beyond y = 12
+    plan = make_plan([S, edge], [0, 1])
+    with pytest.raises(RouteError, match="no viewpoint can be reached"):
+        route_tour(sm, plan, [0, 1], RouteConfig())  # its only viewpoint is dropped
+    route = route_tour(sm, plan, [0, 1], RouteConfig(unknown_clearance=0.0))
+    assert [w["vertex"] for w in route.photos()] == [1]
+    assert route.summary["min_unknown_clearance_m"] == pytest.approx(0.25)
+    assert check_route(route, sm, 0.5, unknown_clearance=0.0).ok
+    rep = check_route(route, sm, 0.5)  # the default rule keeps 0.5 m from unknown too
+    assert not rep.ok and "0.5 m from occupied and unknown" in rep.message()
