@@ -380,3 +380,92 @@ def test_bad_configs_and_maps() -> None:
     nobridge = make_map({(0, 0, 0): CLASS_OBSTACLE}, half=2)
     with pytest.raises(PlanError, match="no bridge voxel"):
         find_candidates(nobridge, ViewConfig())
+
+
+def _hits_any_cube(p: np.ndarray, q: np.ndarray, cubes: np.ndarray) -> bool:
+    """Closed slab test: does segment p->q (voxel units) touch any unit cube with corner ``cubes``?"""
+    d = q - p
+    t0 = np.zeros(len(cubes))
+    t1 = np.ones(len(cubes))
+    ok = np.ones(len(cubes), dtype=bool)
+    for a in range(3):
+        lo, hi = cubes[:, a].astype(float), cubes[:, a] + 1.0
+        if abs(d[a]) < 1e-12:
+            ok &= (lo <= p[a]) & (p[a] <= hi)
+            continue
+        ta, tb = (lo - p[a]) / d[a], (hi - p[a]) / d[a]
+        t0 = np.maximum(t0, np.minimum(ta, tb))
+        t1 = np.minimum(t1, np.maximum(ta, tb))
+    return bool((ok & (t0 <= t1 + 1e-12)).any())
+
+
+def test_random_scene_matches_brute_force() -> None:
+    """Every visible voxel found, nothing else: brute force over offsets, clearance by box
+    distance to every not-known-free voxel, sight lines by slab tests against every blocked cube."""
+    rng = np.random.default_rng(7)
+    half = 10
+    bridge = [(0, 0, 0), (1, 0, 0), (1, 1, 0)]
+    occ: dict[tuple[int, int, int], int] = {b: CLASS_BRIDGE for b in bridge}
+    cells = [tuple(int(v) for v in rng.integers(-7, 8, 3)) for _ in range(60)]
+    obstacles = [c for c in cells[:30] if c not in occ]
+    holes = [c for c in cells[30:] if c not in occ and c not in obstacles]
+    occ |= {c: CLASS_OBSTACLE for c in obstacles}
+    sm = make_map(occ, half=half)
+    keep = ~np.array([tuple(k) in set(holes) for k in sm.keys.tolist()])
+    assert sm.classes is not None
+    sm = SiteMap(
+        sm.res,
+        sm.keys[keep],
+        sm.logodds[keep],
+        classes=sm.classes[keep],
+        segmented=True,
+        takeoff=sm.takeoff,
+    )
+    cfg = ViewConfig(view_min=1.0, view_max=3.5, cone_deg=30, max_candidates=0)
+    c = find_candidates(sm, cfg)
+    got = {
+        (int(cl), tuple(int(v) for v in np.floor(p / RES)))
+        for cl, p in zip(c.cluster, c.position, strict=True)
+    }
+
+    known = {tuple(k) for k in sm.keys.tolist()}
+    free = {tuple(k) for k, lo in zip(sm.keys.tolist(), sm.logodds.tolist(), strict=True) if lo < 0}
+    ax = range(-half - 1, half + 2)
+    blocked = np.array([(i, j, k) for i in ax for j in ax for k in ax if (i, j, k) not in free])
+
+    def clear(v: tuple[int, int, int]) -> bool:
+        gap = np.maximum(np.abs(blocked - np.array(v)) - 0.5, 0.0) * RES
+        return bool(np.sqrt((gap**2).sum(axis=1)).min() >= RES - 1e-9)
+
+    centers = sorted(bridge)  # clusters are numbered in key order
+    expected: dict[tuple[int, tuple[int, int, int]], float] = {}
+    rejected = {"clearance": 0, "sight": 0}
+    for ci, b in enumerate(centers):
+        for face, n in NORMALS.items():
+            nb = (b[0] + n[0], b[1] + n[1], b[2] + n[2])
+            if nb in known and nb not in free:
+                continue  # not exposed
+            for o in expected_offsets(face, 1.0, 3.5, 30, (-90.0, 0.0)):
+                v = (b[0] + o[0], b[1] + o[1], b[2] + o[2])
+                if v not in free:
+                    continue
+                if not clear(v):
+                    rejected["clearance"] += 1
+                    continue
+                p = np.array(v, float) + 0.5
+                q = np.array(b, float) + 0.5 + 0.5 * np.array(n, float)
+                others = blocked[~np.all(blocked == np.array(b), axis=1)]
+                if _hits_any_cube(p, q, others):
+                    rejected["sight"] += 1
+                    continue
+                vec = (p - q) * RES
+                ang = math.degrees(
+                    math.acos(min(1.0, float(vec @ np.array(n, float)) / np.linalg.norm(vec)))
+                )
+                key = (ci, v)
+                expected[key] = min(expected.get(key, 180.0), ang)
+    assert len(expected) > 100 and rejected["clearance"] > 20 and rejected["sight"] > 20
+    assert got == set(expected)
+    for cl, p, ang in zip(c.cluster, c.position, c.angle, strict=True):
+        key = (int(cl), tuple(int(v) for v in np.floor(p / RES)))
+        assert ang == pytest.approx(expected[key], abs=1e-6)  # the best face is reported
