@@ -3,9 +3,9 @@
 Imported only by :mod:`gatsbi_cli.gtsp.solver`. Conventions: sets are 0..m-1, vertices 0..n-1;
 a tour is ``seq`` (m,) int64 set order plus ``vsel`` (m,) int64 chosen vertex *per set*;
 ``pos`` (m,) int64 is the inverse of ``seq``. Distances go through ``dist(D, i, j)`` where
-``D`` is either a dense (n, n) int64 matrix or the tuple ``(wt, unused, X, ovflag, ovkeys,
-ovvals, n)``: TSPLIB formula ``wt`` on coordinates ``X`` with sparse overrides (sorted keys
-``i * n + j``). Each kernel is compiled once per kind of ``D``.
+``D`` is either a dense (n, n) int64 matrix or a packed float64 coordinate array (TSPLIB
+formula on coordinates plus sparse overrides, see :func:`formula_dist`). Each kernel is compiled
+once per kind of ``D``; one plain array (no tuple of arrays) keeps calls cheap.
 Random numbers: xorshift64* in a (1,) uint64 state, so results depend on the seed only.
 """
 
@@ -53,66 +53,61 @@ def dist(D, i, j):  # type: ignore[no-untyped-def]
     raise NotImplementedError("dist is only callable from compiled code")
 
 
-@njit(cache=True)
-def _lookup(keys, vals, key):  # type: ignore[no-untyped-def]
-    """vals[k] where keys[k] == key (keys sorted), else -1."""
-    lo = 0
-    hi = keys.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if keys[mid] < key:
-            lo = mid + 1
+def formula_dist(D, i, j):  # type: ignore[no-untyped-def]
+    """TSPLIB distance from the packed coordinate array D (see pack_coords in solver.py).
+
+    D rows 0..n-1: x, y, z, has-override flag; rows n..n+K-1: i, j, cost, i*n+j (sorted);
+    last row: weight code, n, K. Inlined where used, with no calls inside: a numba call with an
+    array argument costs more than the distance itself.
+    """
+    res = np.int64(-1)
+    last = D.shape[0] - 1
+    if D[i, 3] != 0.0:
+        n = D[last, 1]
+        lo = int(n)
+        hi = last
+        key = i * n + j
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if D[mid, 3] < key:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo < last and D[lo, 3] == key:
+            res = np.int64(D[lo, 2])
+    if res < 0:
+        wt = D[last, 0]
+        dx = D[i, 0] - D[j, 0]
+        dy = D[i, 1] - D[j, 1]
+        if wt == 4.0:  # GEO (radians already)
+            q1 = math.cos(D[i, 1] - D[j, 1])
+            q2 = math.cos(dx)
+            q3 = math.cos(D[i, 0] + D[j, 0])
+            a = min(1.0, max(-1.0, 0.5 * ((1.0 + q1) * q2 - (1.0 - q1) * q3)))
+            res = np.int64(6378.388 * math.acos(a) + 1.0)
+        elif wt == 3.0:  # ATT
+            r = math.sqrt((dx * dx + dy * dy) / 10.0)
+            t = math.floor(r + 0.5)
+            res = np.int64(t + 1) if t < r else np.int64(t)
         else:
-            hi = mid
-    if lo < keys.shape[0] and keys[lo] == key:
-        return vals[lo]
-    return np.int64(-1)
+            dz = D[i, 2] - D[j, 2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)  # z is 0 for 2-D types
+            res = np.int64(math.ceil(r)) if wt == 2.0 else np.int64(math.floor(r + 0.5))
+    return res
 
 
-@njit(cache=True, inline="always")
-def _formula_dist(D, i, j):  # type: ignore[no-untyped-def]
-    if D[3][i] != 0:
-        c = _lookup(D[4], D[5], i * D[6] + j)
-        if c >= 0:
-            return c
-    X = D[2]
-    wt = D[0]
-    if wt == 4:  # GEO (radians already)
-        q1 = math.cos(X[i, 1] - X[j, 1])
-        q2 = math.cos(X[i, 0] - X[j, 0])
-        q3 = math.cos(X[i, 0] + X[j, 0])
-        a = 0.5 * ((1.0 + q1) * q2 - (1.0 - q1) * q3)
-        a = min(1.0, max(-1.0, a))
-        return np.int64(6378.388 * math.acos(a) + 1.0)
-    dx = X[i, 0] - X[j, 0]
-    dy = X[i, 1] - X[j, 1]
-    d2 = dx * dx + dy * dy
-    if wt == 5:
-        dz = X[i, 2] - X[j, 2]
-        d2 += dz * dz
-    if wt == 3:  # ATT
-        r = math.sqrt(d2 / 10.0)
-        t = math.floor(r + 0.5)
-        return np.int64(t + 1.0) if t < r else np.int64(t)
-    r = math.sqrt(d2)
-    if wt == 2:
-        return np.int64(math.ceil(r))
-    return np.int64(math.floor(r + 0.5))
+_formula_jit = njit(cache=True, inline="always")(formula_dist)
 
 
 @overload(dist, inline="always", jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
 def _dist_overload(D, i, j):  # type: ignore[no-untyped-def]
-    if isinstance(D, types.Array):
+    if isinstance(D, types.Array) and isinstance(D.dtype, types.Integer):
 
         def impl_matrix(D, i, j):  # type: ignore[no-untyped-def]
             return D[i, j]
 
         return impl_matrix
-
-    def impl_formula(D, i, j):  # type: ignore[no-untyped-def]
-        return _formula_dist(D, i, j)
-
-    return impl_formula
+    return formula_dist
 
 
 @njit(cache=True)
@@ -130,7 +125,7 @@ def dense_matrix(D, n):  # type: ignore[no-untyped-def]
     out = np.empty((n, n), dtype=np.int64)
     for i in range(n):
         for j in range(n):
-            out[i, j] = 0 if i == j else _formula_dist(D, i, j)
+            out[i, j] = 0 if i == j else _formula_jit(D, i, j)
     return out
 
 

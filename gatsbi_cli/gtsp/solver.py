@@ -14,10 +14,12 @@ independent searches (seeds seed, seed+1, ...) in processes and keeps the best.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,9 +54,9 @@ class ModeConfig:
 
 
 MODES: dict[str, ModeConfig] = {
-    "fast": ModeConfig(1, 1, 6.0, 300, 3000, 0.004, 0.001, 0.00002),
-    "default": ModeConfig(3, 2, 25.0, 2000, 12000, 0.006, 0.0015, 0.00001),
-    "slow": ModeConfig(6, 4, 60.0, 5000, 40000, 0.006, 0.0015, 0.000005),
+    "fast": ModeConfig(1, 1, 10.0, 400, 3000, 0.01, 0.003, 0.00002),
+    "default": ModeConfig(2, 1, 35.0, 2500, 10000, 0.01, 0.003, 0.00001),
+    "slow": ModeConfig(4, 2, 80.0, 5000, 30000, 0.01, 0.003, 0.000005),
 }
 
 CHUNK = 64
@@ -66,6 +68,16 @@ def _kernels() -> Any:
     from gatsbi_cli.gtsp import _kernels
 
     return _kernels
+
+
+@contextlib.contextmanager
+def _quiet_numba() -> Iterator[None]:
+    """Hide numba's pedantic IR warnings (emitted while compiling the inlined distance)."""
+    from numba.core.errors import NumbaIRAssumptionWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
+        yield
 
 
 @dataclass
@@ -81,10 +93,27 @@ class Prepared:
     n: int
 
 
-def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
+def pack_coords(inst: GtspInstance) -> np.ndarray:
+    """Packed (n + K + 1, 4) float64 array for :func:`_kernels.formula_dist`.
+
+    Rows 0..n-1: x, y, z (0 for 2-D), override flag; rows n..n+K-1: i, j, cost, i*n+j sorted
+    by key; last row: weight code, n, K, 0.
+    """
     n = inst.n
-    no_flag = np.zeros(n, dtype=np.uint8)
-    no_keys = np.zeros(0, dtype=np.int64)
+    coords = inst.solver_coords()
+    assert coords is not None
+    items = sorted((a * n + b, a, b, c) for (a, b), c in inst.overrides.items())
+    xw = np.zeros((n + len(items) + 1, 4), dtype=np.float64)
+    xw[:n, : coords.shape[1]] = coords
+    for r, (key, a, b, c) in enumerate(items):
+        xw[n + r] = (a, b, c, key)
+        xw[a, 3] = 1.0
+    xw[-1] = (WEIGHT_CODES[inst.weight_type], n, len(items), 0)
+    return xw
+
+
+def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
+    """Dense int64 matrix (EXPLICIT, or coordinates up to dense_max vertices) or packed coords."""
     if inst.matrix is not None:
         mat = np.ascontiguousarray(inst.matrix, dtype=np.int64)
         if inst.overrides:
@@ -92,30 +121,10 @@ def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
             for (a, b), c in inst.overrides.items():
                 mat[a, b] = c
         return mat
-    coords = inst.solver_coords()
-    assert coords is not None
-    x = np.ascontiguousarray(coords, dtype=np.float64)
-    flag = no_flag.copy()
-    keys = no_keys
-    vals = no_keys
-    if inst.overrides:
-        items = sorted((a * n + b, c) for (a, b), c in inst.overrides.items())
-        keys = np.array([k for k, _ in items], dtype=np.int64)
-        vals = np.array([c for _, c in items], dtype=np.int64)
-        flag[keys // n] = 1
-    D = (
-        np.int64(WEIGHT_CODES[inst.weight_type]),
-        np.zeros((1, 1), dtype=np.int64),
-        x,
-        flag,
-        keys,
-        vals,
-        np.int64(n),
-    )
-    if n <= dense_max:
-        mat = _kernels().dense_matrix(D, n)
-        return mat
-    return D
+    xw = pack_coords(inst)
+    if inst.n <= dense_max:
+        return _kernels().dense_matrix(xw, inst.n)
+    return xw
 
 
 def _coordinate_neighbours(inst: GtspInstance, set_of: np.ndarray, K: int) -> np.ndarray:
@@ -166,7 +175,7 @@ def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Prepared:
     K = NEIGHBOURS
     if inst.m <= 1:
         nbr = np.zeros((inst.m, 0), dtype=np.int64)
-    elif isinstance(D, np.ndarray):
+    elif D.dtype == np.int64:
         nbr = _kernels().set_neighbours_dense(D, set_ptr, set_vert, inst.m, K)
     else:
         nbr = _coordinate_neighbours(inst, inst.set_of, K)
@@ -218,10 +227,11 @@ def ensure_compiled(kind: str = "matrix") -> float:
             GtspInstance("warmup", 12, sets, "EXPLICIT", matrix=mat, symmetric=False),
         ]
         dense_max = DENSE_MAX
-    for inst in insts:
-        p = prepare(inst, dense_max)
-        for init in (None, [int(s[0]) for s in sets]):
-            _search(p, MODES["fast"], 1, None, init, max_trials=70)
+    with _quiet_numba():
+        for inst in insts:
+            p = prepare(inst, dense_max)
+            for init in (None, [int(s[0]) for s in sets]):
+                _search(p, MODES["fast"], 1, None, init, max_trials=70)
     _COMPILED[kind] = time.perf_counter() - t
     return _COMPILED[kind]
 

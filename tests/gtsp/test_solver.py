@@ -224,3 +224,35 @@ def test_cli_bad_option_values(shared_dir: Path) -> None:
     assert run_cli(["solve", p, "--time-limit", "0"])[0] == 2
     assert run_cli(["solve", p, "--mode", "turbo"])[0] == 2
     assert run_cli(["solve", p, "--jobs", "0"])[0] == 2
+
+
+def test_large_coordinate_instance_needs_no_dense_matrix() -> None:
+    from gatsbi_cli.gtsp.solver import prepare
+
+    rng = np.random.default_rng(2)
+    n = 50_000
+    xyz = rng.uniform(0, 1e5, (n, 3))
+    sets = list(np.array_split(rng.permutation(n), 12_500))
+    inst = GtspInstance("big", n, sets, "EUC_3D", coords=xyz)
+    p = prepare(inst.with_overrides({(0, 1): None}))
+    assert p.D.dtype == np.float64 and p.D.shape == (n + 2 + 1, 4)  # packed coords, 2 overrides
+    assert p.nbr.shape == (12_500, 10)
+    # neighbour sets are really near: the nearest set of set 0 holds a vertex close to set 0
+    near = inst.sets[int(p.nbr[0, 0])]
+    dmin = np.linalg.norm(xyz[sets[0]][:, None] - xyz[near][None], axis=2).min()
+    assert dmin < 5e3
+
+
+@pytest.mark.skipif(
+    not os.environ.get("GATSBI_FULL_TESTS"),
+    reason="compiles the on-the-fly-distance kernels (minutes cold); set GATSBI_FULL_TESTS=1",
+)
+def test_formula_path_matches_dense_path() -> None:
+    from gatsbi_cli.gtsp.solver import MODES, _search, prepare
+
+    inst = random_instance(31, 25, "euc").with_overrides({(0, 1): 5})
+    dense = prepare(inst)
+    formula = prepare(inst, dense_max=0)
+    a = _search(dense, MODES["fast"], 3, None, None)
+    b = _search(formula, MODES["fast"], 3, None, None)
+    assert a[0] == b[0] and np.array_equal(a[2], b[2])
