@@ -141,42 +141,6 @@ def _grow(a: np.ndarray, n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _farthest(
-    touched: np.ndarray, n: int, k: int, ny: int, nz: int, dmin: np.ndarray, picked: np.ndarray
-) -> np.ndarray:
-    """``k`` indices into ``touched[:n]`` by farthest-point sampling from index 0 (ties: earliest)."""
-    out = np.empty(k, dtype=np.int64)
-    for i in range(n):
-        dmin[i] = np.inf
-        picked[i] = False
-    cur = 0
-    for r in range(k):
-        picked[cur] = True
-        out[r] = cur
-        lc = touched[cur]
-        cx = lc // (ny * nz)
-        cy = (lc // nz) % ny
-        cz = lc % nz
-        bestd = -1.0
-        nxt = -1
-        for i in range(n):
-            lu = touched[i]
-            dx = lu // (ny * nz) - cx
-            dy = (lu // nz) % ny - cy
-            dz = lu % nz - cz
-            dd = float(dx * dx + dy * dy + dz * dz)
-            if dd < dmin[i]:
-                dmin[i] = dd
-            if not picked[i] and dmin[i] > bestd:
-                bestd = dmin[i]
-                nxt = i
-        if nxt < 0:
-            return out[: r + 1]
-        cur = nxt
-    return out
-
-
-@njit(cache=True)
 def search_clusters(
     state: np.ndarray,
     passable: np.ndarray,
@@ -186,30 +150,23 @@ def search_clusters(
     tab_off: np.ndarray,
     tab_dir: np.ndarray,
     row_order: np.ndarray,
-    cap: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Viewpoints of every cluster: visible candidate voxels with their best face, thinned.
+    """Viewpoints of every cluster: the visible candidate voxels, each with its best face.
 
     Faces are sorted by (cluster, direction); those of cluster ``c`` and direction ``d`` are rows
     ``face_ptr[6c + d] : face_ptr[6c + d + 1]`` of ``face_vox (F, 3)``. Table rows are visited in
     ``row_order`` (best view first: smallest angle off the normal, then distance), so the first
-    face that sees a voxel is its best one and a visible voxel is never traced again. ``cap <= 0``
-    keeps every visible voxel (best view first); otherwise ``cap`` of them by farthest-point
-    sampling from the best view (ties: the better view).
+    face that sees a voxel is its best one and a visible voxel is never traced again. Output per
+    cluster is in that order (best view first); :func:`farthest_points` thins it.
 
     Returns ``cluster (V,)``, ``lin (V,)`` flat voxel index, ``face (V,)`` face row, ``row (V,)``
     table row, ``reach (C,) int8`` (furthest stage any candidate reached; -1 no table row),
-    ``n_vis (C,)`` visible voxels per cluster before thinning and ``n_los (C,)`` lines traced.
+    ``n_vis (C,)`` visible voxels per cluster and ``n_los (C,)`` lines traced.
     """
     nx, ny, nz = state.shape
     nvox = nx * ny * nz
     n_clusters = (face_ptr.shape[0] - 1) // 6
     seen = np.zeros(nvox, dtype=np.bool_)
-    touched = np.zeros(1024, dtype=np.int64)
-    t_face = np.zeros(1024, dtype=np.int64)
-    t_row = np.zeros(1024, dtype=np.int64)
-    dmin = np.zeros(1024, dtype=np.float64)
-    picked = np.zeros(1024, dtype=np.bool_)
     reach = np.full(n_clusters, -1, dtype=np.int8)
     n_vis = np.zeros(n_clusters, dtype=np.int64)
     n_los = np.zeros(n_clusters, dtype=np.int64)
@@ -248,38 +205,24 @@ def search_clusters(
                 checks += 1
                 if line_of_sight(passable, ny, nz, vp, tgt, d):
                     seen[lin] = True
-                    if n_touch >= touched.shape[0]:
-                        touched = _grow(touched, n_touch)
-                        t_face = _grow(t_face, n_touch)
-                        t_row = _grow(t_row, n_touch)
-                        dmin = _grow(dmin, n_touch)
-                        picked = _grow(picked, n_touch)
-                    touched[n_touch] = lin
-                    t_face[n_touch] = g
-                    t_row[n_touch] = t
+                    if n_out >= o_cl.shape[0]:
+                        o_cl = _grow(o_cl, n_out)
+                        o_lin = _grow(o_lin, n_out)
+                        o_f = _grow(o_f, n_out)
+                        o_t = _grow(o_t, n_out)
+                    o_cl[n_out] = c
+                    o_lin[n_out] = lin
+                    o_f[n_out] = g
+                    o_t[n_out] = t
+                    n_out += 1
                     n_touch += 1
         if n_touch > 0:
             r = np.int8(VP_VISIBLE)
         reach[c] = r
         n_vis[c] = n_touch
         n_los[c] = checks
-        k = n_touch if cap <= 0 or cap > n_touch else cap
-        if n_out + k > o_cl.shape[0]:
-            o_cl = _grow(o_cl, n_out + k)
-            o_lin = _grow(o_lin, n_out + k)
-            o_f = _grow(o_f, n_out + k)
-            o_t = _grow(o_t, n_out + k)
-        pick = (
-            np.arange(k) if k == n_touch else _farthest(touched, n_touch, k, ny, nz, dmin, picked)
-        )
-        for i in pick:
-            o_cl[n_out] = c
-            o_lin[n_out] = touched[i]
-            o_f[n_out] = t_face[i]
-            o_t[n_out] = t_row[i]
-            n_out += 1
-        for i in range(n_touch):
-            seen[touched[i]] = False
+        for i in range(n_out - n_touch, n_out):
+            seen[o_lin[i]] = False
     return (
         o_cl[:n_out].copy(),
         o_lin[:n_out].copy(),
@@ -289,3 +232,51 @@ def search_clusters(
         n_vis,
         n_los,
     )
+
+
+@njit(cache=True)
+def farthest_points(pos: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
+    """Per group ``starts[g]:starts[g+1]`` of ``pos (M, 3)``, the rows kept by farthest-point
+    sampling of ``k`` from the group's first row (ties: the earlier row), in pick order.
+
+    Returns ``(K,) int64`` row indices, groups in order.
+    """
+    m = pos.shape[0]
+    out = np.empty(m, dtype=np.int64)
+    n_out = 0
+    dmin = np.empty(m, dtype=np.float64)
+    picked = np.zeros(m, dtype=np.bool_)
+    for g in range(starts.shape[0] - 1):
+        a = starts[g]
+        b = starts[g + 1]
+        if b - a <= k:
+            for i in range(a, b):
+                out[n_out] = i
+                n_out += 1
+            continue
+        for i in range(a, b):
+            dmin[i] = np.inf
+        cur = a
+        for _ in range(k):
+            picked[cur] = True
+            out[n_out] = cur
+            n_out += 1
+            px = pos[cur, 0]
+            py = pos[cur, 1]
+            pz = pos[cur, 2]
+            bestd = -1.0
+            nxt = -1
+            for i in range(a, b):
+                dx = pos[i, 0] - px
+                dy = pos[i, 1] - py
+                dz = pos[i, 2] - pz
+                dd = dx * dx + dy * dy + dz * dz
+                if dd < dmin[i]:
+                    dmin[i] = dd
+                if not picked[i] and dmin[i] > bestd:
+                    bestd = dmin[i]
+                    nxt = i
+            if nxt < 0:
+                break
+            cur = nxt
+    return out[:n_out].copy()

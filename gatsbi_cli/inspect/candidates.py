@@ -33,7 +33,6 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import PlanError, UsageError
 from gatsbi_cli.inspect.view import (
-    AUTO_MAX_CANDIDATES,
     FACE_NAMES,
     FACE_NORMALS,
     OffsetTable,
@@ -274,10 +273,10 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
     # best view first: smallest angle off the normal, then distance, then direction/row
     row_order = np.lexsort((np.arange(len(tab_off)), tab_dist, tab_angle)).astype(np.int64)
     auto = cfg.max_candidates is None
-    kcap = AUTO_MAX_CANDIDATES if auto else int(cfg.max_candidates or 0)
     passable = dv.state == STATE_FREE
     if cfg.unknown_is_free:
         passable |= dv.state == STATE_UNKNOWN
+    # every visible voxel per cluster, best view first; thinning follows once the cap is known
     cl, lin, f_of, t_of, reach, n_vis, n_los = K.search_clusters(
         dv.state,
         np.ascontiguousarray(passable).reshape(-1),
@@ -287,20 +286,18 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
         np.ascontiguousarray(tab_off),
         tab_dir,
         row_order,
-        kcap,
     )
     timings["line_of_sight_s"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
-    has = np.zeros(n_clusters, dtype=bool)
-    has[cl] = True
-    cap = auto_max_candidates(int(has.sum())) if auto else kcap
-    sel = np.arange(len(cl))
-    if auto:
-        # farthest-point picks are greedy: the first ``cap`` of the 30 are the 30-cap picks
-        first = np.searchsorted(cl, cl, side="left")
-        sel = sel[(sel - first) < cap]
+    has = n_vis > 0
+    cap = auto_max_candidates(int(has.sum())) if auto else int(cfg.max_candidates or 0)
     vp = np.column_stack(np.unravel_index(lin, dv.shape)).astype(np.int64).reshape(-1, 3)
+    if cap > 0:
+        starts = np.searchsorted(cl, np.arange(n_clusters + 1)).astype(np.int64)
+        sel = K.farthest_points(vp.astype(np.float64), starts, int(cap))
+    else:
+        sel = np.arange(len(cl))
     timings["select_s"] = time.perf_counter() - t3
 
     reason: list[str] = []
