@@ -10,18 +10,26 @@ import click
 from gatsbi_cli.cli.common import echo_json, note, parse_box, parse_floats
 
 
-def _box_with_yaw(text: str, option: str) -> tuple[Any, Any, float]:
-    """``x0,y0,z0:x1,y1,z1[@YAW]`` -> (lo, hi, yaw_deg)."""
-    body, _, yaw = text.partition("@")
+def _box_with_yaw(text: str, option: str) -> tuple[Any, Any, float | None]:
+    """``x0,y0,z0:x1,y1,z1`` with an optional yaw in degrees as ``@YAW`` or ``:YAW`` (the form
+    'gatsbi run' takes) -> (lo, hi, yaw_deg or None)."""
+    body, at, yaw = text.partition("@")
+    if not at:
+        parts = text.split(":")
+        if len(parts) == 3:
+            body, yaw = ":".join(parts[:2]), parts[2]
     lo, hi = parse_box(body, option)
-    return lo, hi, (parse_floats(yaw, 1, option, "0,0,0:10,4,3@30")[0] if yaw else 0.0)
+    return lo, hi, (parse_floats(yaw, 1, option, "0,0,0:10,4,3@30")[0] if yaw else None)
 
 
 @click.command("segment")
 @click.argument("map_path", metavar="MAP", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, help="Segmented map (.gmap); may be MAP itself.")
 @click.option(
-    "--box", "boxes", multiple=True, help="Bridge box x0,y0,z0:x1,y1,z1 (m, map frame); repeatable."
+    "--box",
+    "boxes",
+    multiple=True,
+    help="Bridge box x0,y0,z0:x1,y1,z1[@YAW] (m, map frame; yaw also as :YAW or --box-yaw); repeatable.",
 )
 @click.option(
     "--box-yaw",
@@ -34,7 +42,7 @@ def _box_with_yaw(text: str, option: str) -> tuple[Any, Any, float]:
     "--exclude-box",
     "exclude",
     multiple=True,
-    help="Voxels in x0,y0,z0:x1,y1,z1[@YAW] are never bridge; repeatable.",
+    help="Voxels in x0,y0,z0:x1,y1,z1[@YAW] are never bridge (yaw also as :YAW); repeatable.",
 )
 @click.option(
     "--inspected-box",
@@ -74,18 +82,18 @@ def cmd(
     from gatsbi_cli.segment import SegmentConfig, segment_map
     from gatsbi_cli.sitemap import SiteMap
 
-    parsed = [parse_box(b, "--box") for b in boxes]
+    parsed = [_box_with_yaw(b, "--box") for b in boxes]
     if box_yaws and not parsed:
         raise UsageError("--box-yaw needs a --box")
     if len(box_yaws) not in (0, 1, len(parsed)):
         raise UsageError(
             f"give --box-yaw once for all boxes or once per --box ({len(parsed)} boxes, {len(box_yaws)} yaws)"
         )
-    yaws = (
-        list(box_yaws) * len(parsed)
-        if len(box_yaws) == 1
-        else (list(box_yaws) or [0.0] * len(parsed))
-    )
+    if box_yaws and any(y is not None for _, _, y in parsed):
+        raise UsageError("give a box's yaw either inside --box (@YAW) or with --box-yaw, not both")
+    yaws = list(box_yaws) * len(parsed) if len(box_yaws) == 1 else list(box_yaws)
+    if not yaws:
+        yaws = [y or 0.0 for _, _, y in parsed]
     if not all(abs(y) <= 360 for y in yaws):
         raise UsageError(f"--box-yaw {yaws!r} must be degrees in [-360, 360]")
     out = Path(output)
@@ -95,9 +103,15 @@ def cmd(
         raise UsageError(f"-o {output!r}: directory {str(out.parent)!r} does not exist")
     try:
         cfg = SegmentConfig(
-            boxes=[(lo, hi, y) for (lo, hi), y in zip(parsed, yaws, strict=True)],
-            exclude_boxes=[_box_with_yaw(b, "--exclude-box") for b in exclude],
-            inspected_boxes=[_box_with_yaw(b, "--inspected-box") for b in inspected],
+            boxes=[(lo, hi, y) for (lo, hi, _), y in zip(parsed, yaws, strict=True)],
+            exclude_boxes=[
+                (lo, hi, y or 0.0)
+                for lo, hi, y in (_box_with_yaw(b, "--exclude-box") for b in exclude)
+            ],
+            inspected_boxes=[
+                (lo, hi, y or 0.0)
+                for lo, hi, y in (_box_with_yaw(b, "--inspected-box") for b in inspected)
+            ],
             min_hits=min_hits,
             use_bridge_grid=bridge_grid,
         )

@@ -228,3 +228,24 @@ def test_bad_segment_options(arch_map: tuple[Path, dict], tmp_path: Path) -> Non
         tmp_path,
     )
     one_line_error(["segment", str(tmp_path / "none.gmap"), *o], 1, "does not exist", tmp_path)
+
+
+def test_yawed_box_spellings_agree(arch_map: tuple[Path, dict], tmp_path: Path) -> None:
+    """--box B --box-yaw 30, --box B@30 and --box B:30 (the 'gatsbi run' form) are one box."""
+    src = str(arch_map[0])
+    box = "-28.1,24.5,1:15.9,36.6,15"
+    classes = []
+    for i, extra in enumerate(
+        ([f"--box={box}", "--box-yaw", "30"], [f"--box={box}@30"], [f"--box={box}:30"])
+    ):
+        code, _, err = run_cli(
+            ["segment", src, "--no-bridge-grid", *extra, "-o", str(tmp_path / f"{i}.gmap")]
+        )
+        assert code == 0, err
+        classes.append(SiteMap.load(tmp_path / f"{i}.gmap").classes)
+    assert (classes[0] == CLASS_BRIDGE).sum() > 100
+    assert all(np.array_equal(classes[0], c) for c in classes[1:])
+    code, _, err = run_cli(
+        ["segment", src, "--no-bridge-grid", "--box", box, "-o", str(tmp_path / "x.gmap")]
+    )
+    assert code == 0 and not np.array_equal(SiteMap.load(tmp_path / "x.gmap").classes, classes[0])
