@@ -249,3 +249,17 @@ def test_yawed_box_spellings_agree(arch_map: tuple[Path, dict], tmp_path: Path) 
         ["segment", src, "--no-bridge-grid", "--box", box, "-o", str(tmp_path / "x.gmap")]
     )
     assert code == 0 and not np.array_equal(SiteMap.load(tmp_path / "x.gmap").classes, classes[0])
+
+
+def test_cli_modules_import_no_kernels() -> None:
+    """The map/segment/export-map command modules and .bt reading stay light: no numba import."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, gatsbi_cli.cli.map, gatsbi_cli.cli.segment, gatsbi_cli.cli.export_map, "
+        "gatsbi_cli.segment, gatsbi_cli.grid.octomap_io, gatsbi_cli.grid.export; "
+        "assert 'numba' not in sys.modules, 'numba imported'"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
