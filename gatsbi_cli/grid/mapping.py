@@ -48,7 +48,6 @@ class MapConfig:
     start: float | None = None
     end: float | None = None
     extrinsic: tuple[float, float, float, float, float, float] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.res, (int, float)) and math.isfinite(self.res) and self.res > 0):
@@ -86,7 +85,6 @@ class MapConfig:
         d = asdict(self)
         d["bridge_labels"] = list(self.bridge_labels)
         d["extrinsic"] = list(self.extrinsic) if self.extrinsic is not None else None
-        d.pop("extra")
         return d
 
 
