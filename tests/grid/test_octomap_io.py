@@ -143,3 +143,22 @@ def test_cli_truncated_bt_one_line_no_output(geb: Path, tmp_path: Path) -> None:
         )
         assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.bt"]
+
+
+def test_color_and_stamped_ot_trees(tmp_path: Path) -> None:
+    """octomap_server's ColorOcTree (3 RGB bytes per node) and OcTreeStamped (4 stamp bytes)."""
+    sm = small_map(0.5)
+    raw = octomap_io.ot_bytes(sm)
+    head, body = raw[: raw.index(b"\ndata\n") + 6], raw[raw.index(b"\ndata\n") + 6 :]
+    rec = np.frombuffer(body, dtype=[("v", "<f4"), ("m", "u1")])
+    for tree_id, extra in (("ColorOcTree", 3), ("OcTreeStamped", 4)):
+        out = np.zeros(len(rec), dtype=[("v", "<f4"), ("x", "u1", (extra,)), ("m", "u1")])
+        out["v"], out["m"], out["x"] = rec["v"], rec["m"], 7
+        p = tmp_path / f"{tree_id}.ot"
+        p.write_bytes(head.replace(b"id OcTree", f"id {tree_id}".encode()) + out.tobytes())
+        back = SiteMap.load(p)
+        assert_same_voxels((back.keys, back.logodds), (sm.keys, sm.logodds), exact=True)
+    bad = tmp_path / "odd.ot"
+    bad.write_bytes(head.replace(b"id OcTree", b"id CountingOcTree") + body)
+    with pytest.raises(MapError, match="CountingOcTree"):
+        SiteMap.load(bad)
