@@ -105,6 +105,28 @@ class Candidates:
     grid: DenseVoxels | None = None  # the dense box the search ran on
 
 
+def dense_box(sm: SiteMap, lo_key: NDArray[np.int64], hi_key: NDArray[np.int64]) -> DenseVoxels:
+    """``sm.dense(lo_key=..., hi_key=...)`` (same result), filtering the sparse keys first with
+    cheap int32 comparisons: a box far smaller than the map costs one light pass."""
+    assert sm.classes is not None
+    lo = np.asarray(lo_key, dtype=np.int64)
+    hi = np.asarray(hi_key, dtype=np.int64)
+    k = sm.keys
+    m = (k[:, 0] >= lo[0]) & (k[:, 0] <= hi[0])
+    m &= (k[:, 1] >= lo[1]) & (k[:, 1] <= hi[1])
+    m &= (k[:, 2] >= lo[2]) & (k[:, 2] <= hi[2])
+    idx = np.flatnonzero(m)
+    shape = tuple(int(v) for v in (hi - lo + 1))
+    state = np.full(shape, -1, dtype=np.int8)
+    cls = np.zeros(shape, dtype=np.int8)
+    i = k[idx].astype(np.int64) - lo
+    state[i[:, 0], i[:, 1], i[:, 2]] = np.where(sm.logodds[idx] >= sm.threshold, 1, 0).astype(
+        np.int8
+    )
+    cls[i[:, 0], i[:, 1], i[:, 2]] = sm.classes[idx]
+    return DenseVoxels(sm.res, lo, state, cls)
+
+
 def clearance_struct(clearance: float, res: float) -> NDArray[np.int64]:
     """Voxel offsets ``(S, 3)`` whose cube comes closer than ``clearance`` to a voxel's centre.
 
@@ -231,7 +253,7 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
             f"centre at map resolution {res!r}; widen the band or the cone"
         )
     margin = int(math.ceil((cfg.view_max + clearance) / res)) + 2
-    dv = sm.dense(lo_key=bkeys.min(axis=0) - margin, hi_key=bkeys.max(axis=0) + margin)
+    dv = dense_box(sm, bkeys.min(axis=0) - margin, bkeys.max(axis=0) + margin)
     timings["grid_s"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
@@ -375,7 +397,7 @@ def start_position(
         sl = (slice(a[0], b[0]), slice(a[1], b[1]), slice(a[2], b[2]))
         col = DenseVoxels(grid.res, lo_key, grid.state[sl], grid.cls[sl])
     else:
-        col = sm.dense(lo_key=lo_key, hi_key=hi_key)
+        col = dense_box(sm, lo_key, hi_key)
     zs = np.concatenate([[z0], (np.arange(k0[2], top + 1) + 0.5) * res])
     zs = zs[zs >= z0]
     if cfg.max_alt is not None:

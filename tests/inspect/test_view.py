@@ -342,6 +342,18 @@ def test_start_vertex_lifted_to_lowest_clear_height() -> None:
         plan_viewpoints(make_map(occ, takeoff=(50.0, 50.0, 0.0)), ViewConfig())
 
 
+def test_dense_box_equals_sitemap_dense() -> None:
+    from gatsbi_cli.inspect.candidates import dense_box
+
+    occ = {(0, 0, 0): CLASS_BRIDGE, (2, 1, -1): CLASS_OBSTACLE, (3, 3, 3): CLASS_INSPECTED}
+    sm = make_map(occ, half=4)
+    for lo, hi in [((-2, -1, -3), (3, 2, 5)), ((-9, -9, -9), (9, 9, 9)), ((3, 3, 3), (3, 3, 3))]:
+        a = dense_box(sm, np.array(lo), np.array(hi))
+        b = sm.dense(lo_key=np.array(lo), hi_key=np.array(hi))
+        assert np.array_equal(a.state, b.state) and np.array_equal(a.cls, b.cls)
+        assert np.array_equal(a.origin_key, b.origin_key)
+
+
 def test_bad_configs_and_maps() -> None:
     with pytest.raises(UsageError, match="MIN < MAX"):
         ViewConfig(view_min=10, view_max=2)
