@@ -223,7 +223,8 @@ def report_table(doc: dict[str, Any]) -> str:
         rows.append(
             (
                 "simulated coverage",
-                f"{_fmt(100 * cov['fraction'])} % of {cov['inspectable']} inspectable voxels",
+                f"{_fmt(100 * cov['fraction'])} % of {cov['inspectable']} inspectable cells, "
+                f"{_fmt(100 * cov.get('voxel_fraction', 0.0))} % of their {cov.get('voxels')} bridge voxels",
             )
         )
         if cov.get("min_clearance_m") is not None:

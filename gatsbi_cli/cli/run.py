@@ -129,9 +129,9 @@ def parse_yawed_box(text: str, option: str) -> tuple[Any, Any, float]:
 @click.option(
     "--inspect-res",
     type=float,
-    default=1.0,
+    default=2.0,
     show_default=True,
-    help="Inspection cell size, metres (0 = map resolution).",
+    help="Inspection cell size, metres (0 = map resolution); 2 m keeps a 50 m bridge within a minute, 1 m is 4x the cells.",
 )
 @click.option(
     "--max-candidates", type=int, default=None, help="Viewpoints kept per cell [default: auto]."
@@ -164,9 +164,23 @@ def parse_yawed_box(text: str, option: str) -> tuple[Any, Any, float]:
 @click.option(
     "--planner-time",
     type=float,
-    default=0.5,
+    default=0.2,
     show_default=True,
-    help="RRT-Connect time per leg, seconds.",
+    help="RRT-Connect time per leg, seconds (a failed leg is retried once with 4x).",
+)
+@click.option(
+    "--resolve-time",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Time limit of each warm GTSP re-solve in the lazy edge loop, seconds.",
+)
+@click.option(
+    "--max-resolves",
+    type=int,
+    default=10,
+    show_default=True,
+    help="Cap on re-solves of the lazy edge loop.",
 )
 # mission
 @click.option(
@@ -281,7 +295,8 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
             planner_time=o["planner_time"],
             seed=o["seed"],
             solve_mode=o["mode"],
-            solve_time=o["time_limit"],
+            solve_time=o["resolve_time"],
+            max_iterations=o["max_resolves"],
         ),
         mission=MissionConfig(
             firmware=o["firmware"],

@@ -221,10 +221,19 @@ def evaluate(
     # the same surface point may sit on a voxel/cell boundary: give it to both sides
     eps = 0.02
     seen = np.zeros(len(pts), dtype=np.bool_)
-    for cam, yaw, pitch in photos:
-        seen |= visible_mask(
-            scene, np.asarray(cam, dtype=np.float64), float(yaw), float(pitch), pts, nrm, model
-        )
+    if len(pts) and photos:
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(pts)
+        for cam, yaw, pitch in photos:
+            c = np.asarray(cam, dtype=np.float64)
+            near = np.asarray(
+                tree.query_ball_point(c, model.far), dtype=np.int64
+            )  # only points in range
+            if len(near):
+                seen[near] |= visible_mask(
+                    scene, c, float(yaw), float(pitch), pts[near], nrm[near], model
+                )
 
     def score(keys: NDArray[np.int64], size: float) -> tuple[int, int, NDArray[np.bool_]]:
         if len(keys) == 0:

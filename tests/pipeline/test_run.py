@@ -138,7 +138,8 @@ def test_simulated_coverage_and_clearance(sim_run: dict[str, Any]) -> None:
     assert sim_run["code"] == 0
     cov = json.loads((sim_run["out"] / "report.json").read_text())["coverage"]
     assert cov["inspectable"] > 10
-    assert cov["fraction"] >= 0.95, cov
+    assert cov["fraction"] >= 0.95, cov  # inspectable cells (the plan's clusters)
+    assert cov["voxel_fraction"] >= 0.95, cov  # the map's bridge voxels inside them
     assert cov["min_clearance_m"] >= 1.0, cov
 
 
