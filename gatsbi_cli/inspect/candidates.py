@@ -427,15 +427,6 @@ def start_position(
     return pts[int(good[0])], t
 
 
-def summary_of(cand: Candidates) -> dict[str, Any]:
-    """Counts by reason, for reports."""
-    by: dict[str, int] = {}
-    for r in cand.reason:
-        if r:
-            by[r] = by.get(r, 0) + 1
-    return by
-
-
 __all__ = [
     "FACE_NAMES",
     "REASONS",
