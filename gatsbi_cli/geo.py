@@ -51,13 +51,10 @@ class GeoHome:
     def from_json(cls, d: dict[str, Any] | None) -> GeoHome | None:
         if d is None:
             return None
+        x, y, z = (float(v) for v in d.get("p_map", (0.0, 0.0, 0.0)))
         return cls(
-            float(d["lat"]),
-            float(d["lon"]),
-            float(d["alt"]),
-            tuple(float(v) for v in d.get("p_map", (0, 0, 0))),
-            str(d.get("source", "")),
-        )  # type: ignore[arg-type]
+            float(d["lat"]), float(d["lon"]), float(d["alt"]), (x, y, z), str(d.get("source", ""))
+        )
 
     def map_to_geodetic(self, p_map: NDArray[np.float64]) -> NDArray[np.float64]:
         """Map-frame points ``(N, 3)`` -> ``(N, 3)`` of lat, lon (degrees), alt (metres)."""
