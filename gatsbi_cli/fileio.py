@@ -39,6 +39,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
         raise GatsbiError(f"output directory {str(directory)!r} does not exist; create it first")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, mode) as fh:
             yield fh
         os.replace(tmp, target)
@@ -46,6 +47,13 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    # mkstemp creates 0600 files; outputs should get the usual permissions.
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_json_artifact(

@@ -126,3 +126,15 @@ def test_option_parsers() -> None:
     assert parse_box("0,0,0:1,2,3") == ((0, 0, 0), (1, 2, 3))
     with pytest.raises(UsageError, match="inverted or empty"):
         parse_box("0,0,0:1,0,3")
+
+
+def test_atomic_write_respects_umask(tmp_path: Path) -> None:
+    import os
+
+    old = os.umask(0o022)
+    try:
+        with atomic_write(tmp_path / "o.txt") as fh:
+            fh.write("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "o.txt").stat().st_mode & 0o777 == 0o644
