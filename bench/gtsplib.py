@@ -204,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     gaps: dict[str, list[float]] = {c: [] for c in cols}
     times: dict[str, list[float]] = {c: [] for c in cols}
+    cpus: dict[str, list[float]] = {}
     for name in names:
         inst = read_gtsplib(a.dir / f"{name}.gtsp")
         best = bk[name][0]
@@ -214,14 +215,25 @@ def main(argv: list[str] | None = None) -> int:
                 if c.startswith("gatsbi-"):
                     r = solve(inst, mode=c[7:], time_limit=a.time_limit, seed=a.seed, jobs=a.jobs)
                     tour, secs = r.tour, r.time_s
+                    cpu = float(r.stats.get("cpu_s", float("nan")))
                 else:
                     tour, secs = runners[c](inst, peer_limit, a.seed)
+                    cpu = float("nan")
                 cost = check_tour(inst, tour)
                 gap = 100.0 * (cost - best) / best
                 gaps[c].append(gap)
                 times[c].append(secs)
-                row[c] = {"cost": cost, "gap_pct": round(gap, 4), "time_s": round(secs, 3)}
-                cells.append(f"{cost:>10} {gap:6.3f}% {secs:5.1f}s")
+                row[c] = {
+                    "cost": cost,
+                    "gap_pct": round(gap, 4),
+                    "time_s": round(secs, 3),
+                    "cpu_s_per_job": round(cpu, 3),
+                }
+                cpus.setdefault(c, []).append(cpu)
+                cells.append(
+                    f"{cost:>10} {gap:6.3f}% {secs:5.1f}s"
+                    + (f" ({cpu:4.1f} cpu)" if cpu == cpu else "")
+                )
             except Exception as exc:  # noqa: BLE001 - a peer failing must not stop the table
                 row[c] = {"error": str(exc)}
                 cells.append(f"{'error: ' + str(exc)[:15]:>22}")
@@ -236,6 +248,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"optimal {sum(g <= 0 for g in gaps[c])}/{len(gaps[c])}, "
                 f"mean time {statistics.mean(times[c]):.2f} s, max {max(times[c]):.1f} s"
             )
+            cc = [x for x in cpus.get(c, []) if x == x]
+            if cc:
+                s += f"; CPU per search mean {statistics.mean(cc):.2f} s, max {max(cc):.1f} s"
             summary.append(s)
             print(s)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")

@@ -54,8 +54,8 @@ class ModeConfig:
 
 
 MODES: dict[str, ModeConfig] = {
-    "fast": ModeConfig(1, 1, 10.0, 400, 3000, 0.01, 0.003, 0.00002),
-    "default": ModeConfig(2, 1, 35.0, 2500, 10000, 0.01, 0.003, 0.00001),
+    "fast": ModeConfig(1, 1, 15.0, 400, 3000, 0.01, 0.003, 0.00002),
+    "default": ModeConfig(2, 1, 20.0, 2000, 6000, 0.01, 0.003, 0.00001),
     "slow": ModeConfig(4, 2, 80.0, 5000, 30000, 0.01, 0.003, 0.000005),
 }
 
@@ -255,6 +255,7 @@ def _search(
     k = _kernels()
     m = p.m
     t_start = time.perf_counter()
+    cpu_start = time.process_time()
     deadline = None if time_limit is None else t_start + time_limit
     st = np.array(
         [np.uint64(0x9E3779B97F4A7C15) ^ np.uint64(seed * 2654435761 + 1)], dtype=np.uint64
@@ -352,6 +353,7 @@ def _search(
             raise
     assert best is not None
     stats["search_s"] = time.perf_counter() - t_start
+    stats["cpu_s"] = time.process_time() - cpu_start
     return best[0], best[1], best[2], stats
 
 
@@ -471,6 +473,7 @@ def _solve_parallel(
         compile_s=compile_s,
         costs_by_seed={r.seed: r.cost for r in results},
         trials=sum(int(r.stats.get("trials", 0)) for r in results),
+        cpu_s=max(float(r.stats.get("cpu_s", 0.0)) for r in results),
         interrupted=interrupted or any(r.stats.get("interrupted") for r in results),
     )
     return SolveResult(best.cost, best.tour, time.perf_counter() - t, best.seed, mode, stats)
