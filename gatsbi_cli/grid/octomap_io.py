@@ -347,26 +347,33 @@ def _build(keys_u: NDArray[np.int64], vals: NDArray[np.float32], prune_on: NDArr
         parent = lvl >> 1
         idx = ((lvl[:, 0] & 1) | ((lvl[:, 1] & 1) << 1) | ((lvl[:, 2] & 1) << 2)).astype(np.int64)
         packed = parent[:, 0] | (parent[:, 1] << 16) | (parent[:, 2] << 32)
-        uniq, inv = np.unique(packed, return_inverse=True)
+        # group siblings by parent with one sort; reductions per group by reduceat / bincount
+        order = np.argsort(packed, kind="stable")
+        sp = packed[order]
+        head = np.ones(len(sp), dtype=bool)
+        head[1:] = sp[1:] != sp[:-1]
+        starts = np.flatnonzero(head)
+        uniq = sp[starts]
         m = len(uniq)
-        pmask = np.zeros(m, dtype=np.int64)
-        np.add.at(pmask, inv, np.int64(1) << idx)
-        count = np.bincount(inv, minlength=m)
-        vmax = np.full(m, -np.inf, dtype=np.float32)
-        np.maximum.at(vmax, inv, val)
+        inv = np.empty(len(sp), dtype=np.int64)
+        inv[order] = np.cumsum(head) - 1
+        count = np.diff(np.append(starts, len(sp)))
+        pmask = np.bincount(
+            inv, weights=(np.int64(1) << idx).astype(np.float64), minlength=m
+        ).astype(np.int64)
+        vmax = np.maximum.reduceat(val[order], starts) if m else np.zeros(0, np.float32)
         if code_of_leaf_occ is not None:
             ccode = np.where(leaf, code_of_leaf_occ, CODE_INNER).astype(np.int64)
         else:
             ccode = np.where(leaf, np.where(val >= 0, CODE_OCC, CODE_FREE), CODE_INNER).astype(
                 np.int64
             )
-        pcodes = np.zeros(m, dtype=np.int64)
-        np.add.at(pcodes, inv, ccode << (2 * idx))
-        pmin = np.full(m, np.inf)
-        pmx = np.full(m, -np.inf)
-        pvf = pv.astype(np.float64)
-        np.minimum.at(pmin, inv, pvf)
-        np.maximum.at(pmx, inv, pvf)
+        pcodes = np.bincount(
+            inv, weights=(ccode << (2 * idx)).astype(np.float64), minlength=m
+        ).astype(np.int64)
+        pvf = pv.astype(np.float64)[order]
+        pmin = np.minimum.reduceat(pvf, starts) if m else np.zeros(0)
+        pmx = np.maximum.reduceat(pvf, starts) if m else np.zeros(0)
         all_leaf = np.bincount(inv, weights=leaf.astype(np.float64), minlength=m) == count
         prune = (count == 8) & all_leaf & (pmin == pmx)
         if d == 1:
@@ -380,8 +387,7 @@ def _build(keys_u: NDArray[np.int64], vals: NDArray[np.float32], prune_on: NDArr
         # parents become this loop's next level: pruned ones are leaves holding the common value
         lvl = np.stack([uniq & 0xFFFF, (uniq >> 16) & 0xFFFF, uniq >> 32], axis=1)
         val = vmax
-        first = np.zeros(m, dtype=np.int64)
-        first[inv[::-1]] = np.arange(len(inv))[::-1]
+        first = order[starts]  # one child per parent (all equal where it matters: pruned ones)
         pv = pv[first]
         leaf = prune
         mask = np.where(prune, 0, pmask).astype(np.uint8)
