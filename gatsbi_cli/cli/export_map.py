@@ -56,6 +56,8 @@ def cmd(map_path: str, output: str, fmt: str | None, grid: str, select: str, as_
         raise UsageError("-o - is not supported for binary map files; give a path")
     if str(out.parent) and not out.parent.is_dir():
         raise UsageError(f"-o {output!r}: directory {str(out.parent)!r} does not exist")
+    if out.exists() and Path(map_path).exists() and out.resolve() == Path(map_path).resolve():
+        raise UsageError(f"-o {output!r} is the input map; export to another file")
     sm = SiteMap.load(map_path)
     if fmt in ("bt", "ot"):
         (octomap_io.write_bt if fmt == "bt" else octomap_io.write_ot)(sm, out, grid)

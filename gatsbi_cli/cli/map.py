@@ -164,6 +164,11 @@ def cmd(
     out = Path(output) if output else Path(Path(log[0]).name).with_suffix(".gmap")
     if str(out) == "-":
         raise UsageError("-o - is not supported: the map is a binary file; give a path")
+    for src in log:
+        if Path(src).exists() and out.exists() and out.resolve() == Path(src).resolve():
+            raise UsageError(
+                f"-o {str(out)!r} is the input log; choose another name, e.g. site.gmap"
+            )
     if not out.parent.is_dir() and str(out.parent):
         raise UsageError(f"-o {str(out)!r}: directory {str(out.parent)!r} does not exist")
     st = MapStats()

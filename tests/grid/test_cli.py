@@ -263,3 +263,23 @@ def test_cli_modules_import_no_kernels() -> None:
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_outputs_never_overwrite_inputs(arch_map: tuple[Path, dict], tmp_path: Path) -> None:
+    import shutil
+
+    log = tmp_path / "copy.bag"
+    shutil.copy(need(ARCH), log)
+    before = log.read_bytes()
+    one_line_error(
+        ["map", str(log), "--cloud-topic", "/lidar/points", "-o", str(log)],
+        2,
+        "is the input log",
+        tmp_path,
+    )
+    assert log.read_bytes() == before
+    m = tmp_path / "m.gmap"
+    shutil.copy(arch_map[0], m)
+    one_line_error(
+        ["export-map", str(m), "--format", "ply", "-o", str(m)], 2, "is the input map", tmp_path
+    )
