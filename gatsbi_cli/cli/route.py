@@ -143,8 +143,13 @@ def cmd(
     except RouteError:
         raise
     s = route.summary
-    for d in s["dropped"]:
+    shown = [] if level >= 1 else s["dropped"][:5]  # with -v the stage notes named them all
+    for d in shown:
         note(f"dropped viewpoint {d['vertex'] + 1}: {d['reason']}")
+    if level < 1 and len(shown) < len(s["dropped"]):
+        note(
+            f"... and {len(s['dropped']) - len(shown)} more dropped viewpoints (all with -v, or in the route file's summary)"
+        )
     route.save(output)
     summary = {"output": output, **{k: v for k, v in s.items() if k != "legs"}}
     if as_json:

@@ -233,9 +233,17 @@ def _plan_leg(
         if ss.haveExactSolutionPath():
             path = ss.getSolutionPath()
             if simplify:
+                # OMPL's full simplification (shortcuts, B-spline smoothing) may leave a path
+                # that "slightly touches an invalid region"; then keep the planner's own path
+                # with only validity-preserving vertex reduction
+                raw = og.PathGeometric(path)
                 ps = og.PathSimplifier(si)
                 ps.simplifyMax(path)
-                del ps
+                if not path.check():
+                    path = raw
+                    ps.reduceVertices(path)
+                    ps.collapseCloseVertices(path)
+                del ps, raw
             states = path.getStates()
             points = np.array([[st[0], st[1], st[2]] for st in states], dtype=np.float64)
             del states

@@ -497,6 +497,12 @@ def route_tour(
                     leg = _Leg(res.points, res.length, straight, "rrt")
                     break
                 leg.reason = "RRT-Connect path failed the exact clearance check"
+                bad_s = fld.slack(chk)
+                w_ = int(np.argmin(bad_s))
+                say(
+                    f"leg {i + 1}-{j + 1}: planned path fails the exact check at {_fmt(chk[w_])} "
+                    f"(slack {bad_s[w_]:.3f} m, sample {w_} of {len(chk)})"
+                )
             stats["rrt" if leg.points is not None else "none"] += 1
             leg.time_s = time.perf_counter() - t1
             out.append(leg)
