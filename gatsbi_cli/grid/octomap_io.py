@@ -240,8 +240,39 @@ def _parse_ot(
     return leaves, inner
 
 
-def read_tree(path: str | os.PathLike[str]) -> OctoTree:
-    """Read an OctoMap ``.bt`` or ``.ot`` file (kind from its first line) at tree level."""
+def _parse_compiled(
+    data: NDArray[np.uint8], kind: str, extra: int, size: int, path: Path
+) -> tuple[NDArray[np.int64], NDArray[np.int8], NDArray[np.float32], int]:
+    """The numba parsers (``_io_kernels``) for large bodies: (keys, depth, value or code, inner)."""
+    from gatsbi_cli.grid import _io_kernels as k
+
+    keys = np.empty((size, 3), dtype=np.int64)
+    depth = np.empty(size, dtype=np.int8)
+    if kind == "bt":
+        code = np.empty(size, dtype=np.int8)
+        status, nl, inner = k.parse_bt(data, keys, depth, code)
+        vals = code.astype(np.float32)
+    else:
+        vals = np.empty(size, dtype=np.float32)
+        status, nl, inner = k.parse_ot(data, extra, keys, depth, vals)
+    if status == -1:
+        raise MapError(
+            f"{str(path)!r} is truncated: the tree data ends after {len(data)} bytes, inside node {inner + 1}"
+        )
+    if status == -2:
+        raise MapError(f"{str(path)!r} is corrupt: a voxel-level node claims children")
+    if status == -3:
+        raise MapError(
+            f"{str(path)!r}: the data holds more nodes than the header's size {size}; the file is corrupt"
+        )
+    return keys[:nl], depth[:nl], vals[:nl], int(inner)
+
+
+def read_tree(path: str | os.PathLike[str], compiled_above: int = 1 << 20) -> OctoTree:
+    """Read an OctoMap ``.bt`` or ``.ot`` file (kind from its first line) at tree level.
+
+    Bodies larger than ``compiled_above`` bytes are parsed by the numba kernels (about a
+    hundred times faster than the pure-Python walk used for small files)."""
     p = Path(path)
     if not p.is_file():
         raise MapError(f"OctoMap file {str(path)!r} does not exist")
@@ -249,26 +280,30 @@ def read_tree(path: str | os.PathLike[str]) -> OctoTree:
     kind, tree_id, res, size, pos = _read_header(raw, p)
     data = memoryview(raw)[pos:]
     model = SensorModel()
-    if size == 0:
-        leaves_bt: list[Any] = []
-        inner = 0
-    elif kind == "bt":
-        leaves_bt, inner = _parse_bt(data, p)
+    if kind == "ot" and size and tree_id not in OT_EXTRA:
+        raise MapError(
+            f"{str(path)!r} holds an OctoMap {tree_id!r}; this reader knows {sorted(OT_EXTRA)}"
+        )
+    if size and len(data) > compiled_above:
+        keys, depth, vals, inner = _parse_compiled(
+            np.frombuffer(data, dtype=np.uint8), kind, OT_EXTRA.get(tree_id, 0), size, p
+        )
     else:
-        if tree_id not in OT_EXTRA:
-            raise MapError(
-                f"{str(path)!r} holds an OctoMap {tree_id!r}; this reader knows {sorted(OT_EXTRA)}"
-            )
-        leaves_bt, inner = _parse_ot(data, OT_EXTRA[tree_id], p)
-    arr = np.asarray(leaves_bt, dtype=np.float64).reshape(-1, 5)
-    keys = arr[:, :3].astype(np.int64)
-    depth = arr[:, 3].astype(np.int8)
+        if size == 0:
+            leaves_bt: list[Any] = []
+            inner = 0
+        elif kind == "bt":
+            leaves_bt, inner = _parse_bt(data, p)
+        else:
+            leaves_bt, inner = _parse_ot(data, OT_EXTRA[tree_id], p)
+        arr = np.asarray(leaves_bt, dtype=np.float64).reshape(-1, 5)
+        keys = arr[:, :3].astype(np.int64)
+        depth = arr[:, 3].astype(np.int8)
+        vals = arr[:, 4].astype(np.float32)
     if kind == "bt":
         vals = np.where(
-            arr[:, 4] == CODE_OCC, np.float32(model.clamp_max_log), np.float32(model.clamp_min_log)
+            vals == CODE_OCC, np.float32(model.clamp_max_log), np.float32(model.clamp_min_log)
         ).astype(np.float32)
-    else:
-        vals = arr[:, 4].astype(np.float32)
     read_nodes = inner + len(keys)
     if size and read_nodes != size:
         raise MapError(

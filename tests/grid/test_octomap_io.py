@@ -162,3 +162,22 @@ def test_color_and_stamped_ot_trees(tmp_path: Path) -> None:
     bad.write_bytes(head.replace(b"id OcTree", b"id CountingOcTree") + body)
     with pytest.raises(MapError, match="CountingOcTree"):
         SiteMap.load(bad)
+
+
+@pytest.mark.parametrize("kind", ["bt", "ot"])
+def test_compiled_parser_agrees_with_python(geb: Path, tmp_path: Path, kind: str) -> None:
+    """Large files go through the numba parser: same leaves as the pure-Python walk; same errors."""
+    src = geb
+    if kind == "ot":
+        src = tmp_path / "geb.ot"
+        octomap_io.write_ot(SiteMap.load(geb), src)
+    slow = octomap_io.read_tree(src, compiled_above=1 << 40)
+    fast = octomap_io.read_tree(src, compiled_above=0)
+    assert fast.leaf_counts() == slow.leaf_counts() and fast.leaf_counts()["nodes"] == 532566
+    a, b = slow.expand(), fast.expand()
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    cut = tmp_path / f"cut.{kind}"
+    raw = src.read_bytes()
+    cut.write_bytes(raw[: len(raw) * 2 // 3])
+    with pytest.raises(MapError, match="truncated"):
+        octomap_io.read_tree(cut, compiled_above=0)
