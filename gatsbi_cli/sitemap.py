@@ -232,17 +232,21 @@ class SiteMap:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the ``.gmap`` archive atomically."""
         assert self.classes is not None
+        arrays = {
+            "meta": np.array(json.dumps(self.meta_json(), allow_nan=False)),
+            "keys": self.keys,
+            "logodds": self.logodds,
+            "bridge_keys": self.bridge_keys,
+            "bridge_logodds": self.bridge_logodds,
+            "classes": self.classes,
+            "trajectory": np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 4),
+        }
         buf = io.BytesIO()
-        np.savez_compressed(
-            buf,
-            meta=np.array(json.dumps(self.meta_json(), allow_nan=False)),
-            keys=self.keys,
-            logodds=self.logodds,
-            bridge_keys=self.bridge_keys,
-            bridge_logodds=self.bridge_logodds,
-            classes=self.classes,
-            trajectory=np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 4),
-        )
+        # savez_compressed uses zlib level 6: ~6x slower than level 1 for ~14 % smaller files.
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+            for name, arr in arrays.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
         with atomic_write(path, "wb") as fh:
             fh.write(buf.getvalue())
 
