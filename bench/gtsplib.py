@@ -80,7 +80,7 @@ def noon_bean(inst: GtspInstance) -> tuple[np.ndarray, np.ndarray, int]:
 
 def run_lkh(inst: GtspInstance, time_limit: float, seed: int) -> tuple[list[int], float]:
     """LKH-3 on the ATSP transformation; returns (0-based GTSP tour, seconds)."""
-    import _elkai  # type: ignore[import-not-found]
+    from elkai import _elkai  # type: ignore[attr-defined]
 
     t = time.perf_counter()
     atsp, succ, _ = noon_bean(inst)

@@ -55,7 +55,7 @@ class ModeConfig:
 
 MODES: dict[str, ModeConfig] = {
     "fast": ModeConfig(1, 1, 15.0, 400, 3000, 0.01, 0.003, 0.00002),
-    "default": ModeConfig(2, 1, 20.0, 2000, 6000, 0.01, 0.003, 0.00001),
+    "default": ModeConfig(2, 1, 20.0, 4000, 6000, 0.01, 0.003, 0.00001),
     "slow": ModeConfig(4, 2, 80.0, 5000, 30000, 0.01, 0.003, 0.000005),
 }
 
