@@ -7,6 +7,7 @@ subprocess (wall time including interpreter start and imports). Target: <= 10 s 
 
     python bench/route.py                       # both sample flights
     python bench/route.py --only arch --repeat 3
+    python bench/route.py --plan-opts "--view 2:10"   # the plan's defaults (large instance)
 """
 
 from __future__ import annotations
@@ -24,10 +25,7 @@ SAMPLES = {
         "arch.bag",
         ["--cloud-topic", "/lidar/points", "--bridge-topic", "/lidar/bridge_points"],
     ),
-    "box_girder": (
-        "box_girder.mcap",
-        ["--cloud-topic", "/lidar/points", "--bridge-topic", "/lidar/bridge_points"],
-    ),
+    "box_girder": ("box_girder.mcap", ["--bridge-label-field", "label", "--bridge-label", "1"]),
 }
 
 
@@ -40,7 +38,9 @@ def gatsbi(*args: str) -> subprocess.CompletedProcess[str]:
     return r
 
 
-def prepare(name: str, work: Path, fresh: bool, view: str, solve_mode: str) -> dict[str, Path]:
+def prepare(
+    name: str, work: Path, fresh: bool, plan_opts: list[str], solve_mode: str
+) -> dict[str, Path]:
     log, map_opts = SAMPLES[name]
     d = work / name
     d.mkdir(parents=True, exist_ok=True)
@@ -48,7 +48,7 @@ def prepare(name: str, work: Path, fresh: bool, view: str, solve_mode: str) -> d
     steps = [
         ("gmap", ["map", str(ROOT / "sample_data" / log), *map_opts, "-o", str(files["gmap"])]),
         ("gmap", ["segment", str(files["gmap"]), "-o", str(files["gmap"])]),
-        ("gtsp", ["plan", str(files["gmap"]), "--view", view, "-o", str(files["gtsp"])]),
+        ("gtsp", ["plan", str(files["gmap"]), *plan_opts, "-o", str(files["gtsp"])]),
         ("tour", ["solve", str(files["gtsp"]), "--mode", solve_mode, "-o", str(files["tour"])]),
     ]
     if fresh or not files["tour"].is_file():
@@ -124,7 +124,11 @@ def main() -> None:
     ap.add_argument("--fresh", action="store_true", help="rebuild map/plan/tour")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--view", default="2:10")
+    ap.add_argument(
+        "--plan-opts",
+        default="--view 2:10 --inspect-res 2",
+        help="options of 'gatsbi plan' (default: 2 m inspection cells, so 'gatsbi solve' stays short)",
+    )
     ap.add_argument("--solve-mode", default="fast")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
@@ -133,7 +137,7 @@ def main() -> None:
         if not (ROOT / "sample_data" / SAMPLES[name][0]).is_file():
             print(f"skip {name}: sample_data/{SAMPLES[name][0]} absent", file=sys.stderr)
             continue
-        files = prepare(name, a.work, a.fresh, a.view, a.solve_mode)
+        files = prepare(name, a.work, a.fresh, a.plan_opts.split(), a.solve_mode)
         rows.append(bench_one(name, files, a.repeat, a.seed))
     if a.json:
         print(json.dumps(rows, indent=1))

@@ -302,3 +302,21 @@ def test_unknown_clearance_keeps_viewpoints_near_unknown_space():
     assert check_route(route, sm, 0.5, unknown_clearance=0.0).ok
     rep = check_route(route, sm, 0.5)  # the default rule keeps 0.5 m from unknown too
     assert not rep.ok and "0.5 m from occupied and unknown" in rep.message()
+
+
+def test_cli_refuses_to_write_an_unsafe_route(tmp_path: Path, monkeypatch):
+    from gatsbi_cli.motion import safety
+
+    _write_scene(tmp_path, [S, Q], [0, 1], [0, 1])
+    real = safety.check_route
+
+    def strict(route, sm, clearance, *args, **kwargs):  # demand more than the planner kept
+        return real(route, sm, 5.0, *args, **kwargs)
+
+    monkeypatch.setattr(safety, "check_route", strict)
+    out = tmp_path / "site.route"
+    code, _, err = run_cli(
+        ["route", str(tmp_path / "site.tour"), "--map", str(tmp_path / "site.gmap"), "-o", str(out)]
+    )
+    assert code == 1 and "fails the independent safety check" in err and "comes within" in err
+    assert not out.exists()
