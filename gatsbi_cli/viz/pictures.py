@@ -160,11 +160,11 @@ def _draw(
             label="bridge voxel",
             zorder=2,
         )
-    layers = (
+    layers = (  # drawn in this order: the rarer states on top
         ("inspected before", sc.inspected_before, ms),
+        ("photographed", sc.photographed, mi),
         ("inspectable", sc.inspectable, mi),
         ("uninspectable", sc.uninspectable, mi),
-        ("photographed", sc.photographed, mi),
     )
     for name, pts, size in layers:
         if len(pts):
@@ -250,6 +250,6 @@ def render(sc: Scene, outdir: str | os.PathLike[str], stem: str = "") -> list[Pa
         fig.tight_layout()
         path = Path(outdir) / f"{stem}{name}.png"
         with atomic_write(path, "wb") as fh:
-            fig.savefig(fh, format="png")
+            fig.savefig(fh, format="png", bbox_inches="tight")
         out.append(path)
     return out
