@@ -84,6 +84,13 @@ from gatsbi_cli.cli.common import echo_json, note, verbosity
     show_default=True,
     help="Search budget of each re-solve.",
 )
+@click.option(
+    "--solve-budget",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Share of the solve mode's trial budget per warm re-solve (smaller: faster, longer tours).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the route summary as JSON on stdout.")
 def cmd(
     tour: str,
@@ -98,6 +105,7 @@ def cmd(
     unknown_clearance: float | None,
     unknown_free: bool,
     solve_mode: str,
+    solve_budget: float,
     as_json: bool,
 ) -> None:
     """Turn the GTSP TOUR (from 'gatsbi solve') into a collision-free route: every leg straight
@@ -120,6 +128,7 @@ def cmd(
         unknown_is_obstacle=not unknown_free,
         unknown_clearance=unknown_clearance,
         solve_mode=solve_mode,
+        solve_budget=solve_budget,
     )
     tf = read_tour(tour)
     inst_path = instance if instance is not None else tf.instance_path
