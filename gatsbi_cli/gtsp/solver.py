@@ -278,7 +278,8 @@ def _search(
         return deadline is not None and time.perf_counter() > deadline
 
     try:
-        for r in range(cfg.cold_runs):
+        # a warm start (route-stage re-solve) refines the given tour: no fresh cold restarts
+        for r in range(1 if init is not None else cfg.cold_runs):
             if r == 0 and init is not None:
                 vsel0 = np.zeros(m, np.int64)
                 seq0 = np.zeros(m, np.int64)
@@ -390,7 +391,8 @@ def solve(
     mode: fast | default | slow (trial budgets); time_limit: seconds cap per search (None: none);
     seed: RNG seed (same seed, same tour, unless the time limit or Ctrl-C cut the search);
     jobs: independent searches in processes (seeds seed..seed+jobs-1), best kept;
-    init_tour: a previous tour (0-based vertices, one per set) to start warm from.
+    init_tour: a previous tour (0-based vertices, one per set) to start warm from; the search
+    then polishes it and runs the mode's warm runs only (no fresh cold restarts).
     """
     if mode not in MODES:
         raise UsageError(f"mode {mode!r} unknown; use one of {', '.join(MODES)}")
