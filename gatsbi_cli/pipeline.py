@@ -202,6 +202,8 @@ def run_pipeline(
 
     rd = as_route_data(route)
     tg = plan.meta.get("takeoff_ground")
+    if rd.takeoff_ground is None and tg:
+        rd.takeoff_ground = (float(tg[0]), float(tg[1]), float(tg[2]))
     mcfg = dataclasses.replace(
         cfg.mission, launch=tuple(tg) if tg and cfg.mission.launch is None else cfg.mission.launch
     )

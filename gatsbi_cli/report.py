@@ -308,6 +308,9 @@ def render_outdir(
     if "plan" in found or (d / (ARTIFACTS["plan"] + ".json")).is_file():
         plan_meta = read_json_artifact(d / (ARTIFACTS["plan"] + ".json"), "gatsbi-plan", 1)
     route = load_route(found["route"]) if "route" in found else None
+    tg = (plan_meta or {}).get("takeoff_ground")
+    if route is not None and route.takeoff_ground is None and tg:
+        route.takeoff_ground = (float(tg[0]), float(tg[1]), float(tg[2]))
     mission = old.get("mission")
     if "mission" in found:
         from gatsbi_cli.mission.reader import read_mission
