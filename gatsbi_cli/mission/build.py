@@ -3,8 +3,10 @@
 Item sequence: ``NAV_TAKEOFF`` to the take-off waypoint's altitude, ``DO_CHANGE_SPEED`` when a
 speed is set, then per route waypoint: a plain ``NAV_WAYPOINT`` for path points; for a photo
 point the gimbal pitch command (issued *before* the waypoint so the gimbal moves during the leg,
-not while the camera fires), ``NAV_WAYPOINT`` with the heading in param 4 and the hold time in
-param 1 (the vehicle settles), then one photo. The route's final ``land`` waypoint (above the
+not while the camera fires; for ArduPilot also ``CONDITION_YAW`` to the heading, since ArduCopter
+ignores a waypoint's yaw), ``NAV_WAYPOINT`` with the heading in param 4 and the hold time in
+param 1 (the vehicle settles), then one photo. PX4 and ArduPilot both run DO_ items once the NAV
+item before them has completed. The route's final ``land`` waypoint (above the
 launch point) is a plain waypoint followed by ``NAV_RETURN_TO_LAUNCH`` (or ``NAV_LAND``).
 
 Geodesy only through :meth:`GeoHome.map_to_geodetic` (pymap3d). The launch point (planned home)
@@ -24,6 +26,7 @@ from numpy.typing import NDArray
 from gatsbi_cli.errors import MissionError
 from gatsbi_cli.geo import GeoHome, yaw_enu_to_mavlink
 from gatsbi_cli.mission.model import (
+    CMD_CONDITION_YAW,
     CMD_DO_CHANGE_SPEED,
     CMD_DO_DIGICAM_CONTROL,
     CMD_DO_GIMBAL_MANAGER_PITCHYAW,
@@ -216,6 +219,12 @@ def build_mission(route: Any, cfg: MissionConfig | None = None) -> Mission:
             pitch = float(rd.pitch[i])
             heading = yaw_enu_to_mavlink(float(rd.yaw[i]))
             items.append(_gimbal_item(cfg, pitch))
+            if cfg.firmware == "ardupilot":
+                # ArduCopter ignores the waypoint's yaw (param 4): hold the heading with CONDITION_YAW
+                # (absolute, default rate, shortest turn), which runs while the leg is flown
+                items.append(
+                    MissionItem(CMD_CONDITION_YAW, FRAME_MISSION, [heading, 0, 0, 0, 0, 0, 0])
+                )
             items.append(nav(i, CMD_NAV_WAYPOINT, cfg.hold_s, cfg.acceptance_radius, heading))
             p = rd.positions[i]
             photos.append(

@@ -93,7 +93,10 @@ def test_mavsdk_imports_our_plan_ardupilot_prepends_home(tmp_path: Path) -> None
     assert home.command == 16 and home.z == pytest.approx(40.0)
     assert abs(home.x - round(HOME["lat"] * 1e7)) <= 1
     cmds = [it.command for it in items[1:]]
-    assert cmds == [1000 if c == 205 else 203 if c == 2000 else c for c in EXPECTED_COMMANDS]
+    want: list[int] = []
+    for c in EXPECTED_COMMANDS:
+        want += [1000, 115] if c == 205 else [203] if c == 2000 else [c]
+    assert cmds == want
     assert len(data.rally_items) == 1
 
 

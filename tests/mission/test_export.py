@@ -112,6 +112,14 @@ def test_options_change_items(route_file: Path, tmp_path: Path) -> None:
     assert m["firmwareType"] == 3 and m["cruiseSpeed"] == 2.5 and m["hoverSpeed"] == 1.5
     cmds = [it["command"] for it in m["items"]]
     assert cmds[:3] == [22, 178, 16] and cmds[-1] == 21
+    # ArduPilot: CONDITION_YAW to the heading right before each photo waypoint
+    yaws = [m["items"][i + 1]["params"][0] for i, c in enumerate(cmds) if c == 1000]
+    assert [m["items"][i + 1]["command"] for i, c in enumerate(cmds) if c == 1000] == [
+        115,
+        115,
+        115,
+    ]
+    assert yaws == pytest.approx([0.0, 90.0, 270.0])
     assert 205 not in cmds and cmds.count(1000) == 3 and cmds.count(203) == 3 and 2000 not in cmds
     assert m["items"][1]["params"][:3] == [1, 2.5, -1]
     assert all(it["params"][4] == 1 for it in m["items"] if it["command"] == 203)
