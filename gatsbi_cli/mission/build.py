@@ -266,7 +266,9 @@ def build_mission(route: Any, cfg: MissionConfig | None = None) -> Mission:
     rally: list[tuple[float, float, float]] = []
     if cfg.rally:
         r = lla[0]
-        rally = [(float(r[0]), float(r[1]), float(alts[0]))]
+        rally = [
+            (float(r[0]), float(r[1]), float(rel[0]))
+        ]  # QGC rally altitudes are relative to home
 
     return Mission(
         home_lla=home_lla,

@@ -132,6 +132,9 @@ def test_options_change_items(route_file: Path, tmp_path: Path) -> None:
     assert all(p["params"][0] == 3 and p["params"][1] == 0.3 for p in photo_wps)
     assert doc["geoFence"]["polygons"] == []
     assert len(doc["rallyPoints"]["points"]) == 1
+    assert doc["rallyPoints"]["points"][0][2] == pytest.approx(
+        2.0
+    )  # relative to home even with --alt-frame amsl
     assert doc["rallyPoints"]["points"][0][:2] == pytest.approx(
         [HOME["lat"], HOME["lon"]], abs=1e-9
     )
