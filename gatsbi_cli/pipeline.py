@@ -138,8 +138,13 @@ def run_pipeline(
     cfg: RunConfig,
     say: Callable[[str], None] | None = None,
     progress: Any = None,
+    detail: Callable[[str], None] | None = None,
 ) -> RunResult:
-    """Run every stage on ``log`` and write the artifacts into ``outdir`` (created if missing)."""
+    """Run every stage on ``log`` and write the artifacts into ``outdir`` (created if missing).
+
+    ``say`` gets one line per stage, ``detail`` the stages' own notes (lazy rounds, dropped
+    viewpoints), ``progress`` wraps the mapping scan iterator.
+    """
     say = say or (lambda _m: None)
     st = _import_stages()
     out = Path(outdir)
@@ -192,7 +197,7 @@ def run_pipeline(
     )
     clock.done("solve", f"tour cost {res.cost} cm")
 
-    route = st["motion"].route_tour(sm, plan, res.tour, cfg.route, progress=say)
+    route = st["motion"].route_tour(sm, plan, res.tour, cfg.route, progress=detail)
     route.save(path("route"))
     clock.done(
         "route", f"{len(route.photos())} photos, {route.summary.get('flown_length_m')} m flown"

@@ -318,7 +318,9 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
     )
     cfg.mission.validate()
     say = note if verbosity() >= 0 else (lambda _m: None)
-    res = run_pipeline(log, outdir, cfg, say=say, progress=progress)
+    res = run_pipeline(
+        log, outdir, cfg, say=say, progress=progress, detail=note if verbosity() >= 1 else None
+    )
     if o["as_json"]:
         echo_json(res.report)
     else:
