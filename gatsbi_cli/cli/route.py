@@ -87,7 +87,7 @@ from gatsbi_cli.cli.common import echo_json, note, verbosity
 @click.option(
     "--solve-budget",
     type=float,
-    default=0.05,
+    default=0.005,
     show_default=True,
     help="Share of the solve mode's trial budget per warm re-solve (smaller: faster, longer tours).",
 )

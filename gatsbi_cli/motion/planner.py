@@ -30,8 +30,9 @@ _OMPL_LOG: dict[str, int | None] = {"level": None}
 #: RRT-Connect's work budget: ``time_limit`` seconds buy this many planner iterations (a
 #: deterministic budget, so the same seed gives the same path on a busy machine too) ...
 ITERATIONS_PER_SECOND = 20_000
-#: ... and a wall-clock cap of this many times ``time_limit`` guards against a stalled machine.
-WALL_FACTOR = 4.0
+#: ... and a wall-clock cap of this many times ``time_limit`` guards against a stalled machine
+#: (only then can the result depend on the machine's speed; ``LegPlan.wall_capped`` says so).
+WALL_FACTOR = 10.0
 
 
 def ompl_version() -> str:
@@ -153,6 +154,7 @@ class LegPlan:
     time_s: float
     status: str
     iterations: int
+    wall_capped: bool = False
 
 
 def plan_leg(
@@ -196,9 +198,16 @@ def _plan_leg(
     max_iter = max(1, int(time_limit * ITERATIONS_PER_SECOND))
     deadline = time.perf_counter() + WALL_FACTOR * time_limit
 
+    capped = [False]
+
     def stop() -> bool:
         iterations[0] += 1
-        return iterations[0] > max_iter or time.perf_counter() > deadline
+        if iterations[0] > max_iter:
+            return True
+        if time.perf_counter() > deadline:
+            capped[0] = True
+            return True
+        return False
 
     points: NDArray[np.float64] | None = None
     length = math.inf
@@ -256,4 +265,6 @@ def _plan_leg(
         ss.clear()
         del planner, ss, s0, s1, si, bounds, space, validity
         ou.noOutputHandler()
-    return LegPlan(points, length, time.perf_counter() - t0, status, calls)
+    return LegPlan(
+        points, length, time.perf_counter() - t0, status, calls, capped[0] and points is None
+    )

@@ -70,7 +70,7 @@ class RouteConfig:
     max_alt: float | None = None
     solve_mode: str = "fast"
     solve_time: float | None = None
-    solve_budget: float = 0.05
+    solve_budget: float = 0.005
     margin: float = 10.0
     rrt_range: float | None = None
 
@@ -439,7 +439,7 @@ def route_tour(
     # ---- lazy evaluation ---------------------------------------------------------------------
     legs: dict[tuple[int, int], _Leg] = {}
     overrides: dict[tuple[int, int], int | None] = {}
-    stats = {"straight": 0, "rrt": 0, "none": 0, "over_dd": 0, "iterations": 0}
+    stats = {"straight": 0, "rrt": 0, "none": 0, "over_dd": 0, "iterations": 0, "wall_capped": 0}
     plan_s = 0.0
     solve_s = 0.0
     resolves = 0
@@ -490,6 +490,7 @@ def route_tour(
                     rrt_range=rrt_range,
                 )
                 stats["iterations"] += res.iterations
+                stats["wall_capped"] += int(res.wall_capped)
                 if res.points is None:
                     continue
                 chk, _ = sample_polyline(res.points, step)
@@ -699,6 +700,8 @@ def route_tour(
         "legs_over_dd": stats["over_dd"],
         "legs_forbidden": stats["none"],
         "legs_detour_in_route": int(detours),
+        "rrt_iterations": stats["iterations"],
+        "rrt_wall_capped": stats["wall_capped"],
         "resolves": resolves,
         "iteration_cap_hit": capped,
         "unreachable_vertices": int(n - reach.sum()),
