@@ -199,8 +199,15 @@ def run_pipeline(
 
     route = st["motion"].route_tour(sm, plan, res.tour, cfg.route, progress=detail)
     route.save(path("route"))
+    dropped = len(route.summary.get("dropped", []) or [])
     clock.done(
-        "route", f"{len(route.photos())} photos, {route.summary.get('flown_length_m')} m flown"
+        "route",
+        f"{len(route.photos())} photos, {route.summary.get('flown_length_m')} m flown"
+        + (
+            f", {dropped} viewpoints dropped (reasons in site.route; -v lists them)"
+            if dropped
+            else ""
+        ),
     )
 
     from gatsbi_cli.mission import as_route_data, build_mission, write_mission
