@@ -27,6 +27,8 @@ BIG = np.int64(1) << np.int64(62)
 
 #: Cap on the sets removed per trial, so a trial costs O(MAX_REMOVE^2), not O(m^2), on big m.
 MAX_REMOVE = 80
+#: Above this many sets, the full layered shortest path runs on REOPT_EVERY_M / m of the trials.
+REOPT_EVERY_M = 400
 # heuristic menu sizes (solver.py mirrors them)
 N_REMOVAL = 3  # worst, segment, distance
 N_INSERT = 8  # (random, cheapest, nearest, farthest) x (no noise, noise)
@@ -895,7 +897,12 @@ def lns_chunk(  # type: ignore[no-untyped-def]
             while top > 0:
                 top -= 1
                 active[stack[top]] = False
-        for _rep in range(3 if use_ls else 1):
+        # the layered shortest path costs O(m) per trial: on big instances run it on a share
+        # of the trials only (local vertex moves keep the other trials' vertices good)
+        n_reopt = 3 if use_ls else 1
+        if m > REOPT_EVERY_M and rand01(st) * m >= REOPT_EVERY_M:
+            n_reopt = 0
+        for _rep in range(n_reopt):
             for q in range(m):
                 tmp[q] = vsel[q]
             c2 = reopt(D, seq, vsel, m, set_ptr, set_vert, dp, par)
