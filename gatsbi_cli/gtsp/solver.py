@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import signal
 import time
 import warnings
 from collections.abc import Iterator, Sequence
@@ -455,7 +456,12 @@ def _solve_parallel(
         try:
             kind, val = q.get()
         except KeyboardInterrupt:
-            interrupted = True
+            if not interrupted:  # a terminal's Ctrl-C reaches the children too; a kill may not
+                interrupted = True
+                for pr in procs:
+                    if pr.is_alive() and pr.pid is not None:
+                        with contextlib.suppress(OSError):
+                            os.kill(pr.pid, signal.SIGINT)
             continue
         pending -= 1
         if kind == "ok":
@@ -478,4 +484,6 @@ def _solve_parallel(
         cpu_s=max(float(r.stats.get("cpu_s", 0.0)) for r in results),
         interrupted=interrupted or any(r.stats.get("interrupted") for r in results),
     )
+    if stats["interrupted"]:
+        stats["stopped_by"] = "interrupt"
     return SolveResult(best.cost, best.tour, time.perf_counter() - t, best.seed, mode, stats)
