@@ -256,3 +256,23 @@ def test_formula_path_matches_dense_path() -> None:
     a = _search(dense, MODES["fast"], 3, None, None)
     b = _search(formula, MODES["fast"], 3, None, None)
     assert a[0] == b[0] and np.array_equal(a[2], b[2])
+
+
+def test_cli_interrupt_with_jobs_writes_best_tour(tmp_path: Path, shared_dir: Path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    out = tmp_path / "i.tour"
+    inst = shared_dir / "gtsplib" / "200dsj1000.gtsp"
+    args = [sys.executable, "-m", "gatsbi_cli", "solve", str(inst), "--mode", "slow", "--jobs", "2"]
+    p = subprocess.Popen([*args, "-o", str(out)], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    p.send_signal(signal.SIGINT)  # the parent alone: it must stop its searches itself
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    assert "(interrupted)" in err
+    tf = read_tour(out)
+    assert tf.cost == read_gtsplib(inst).tour_cost(tf.tour)
