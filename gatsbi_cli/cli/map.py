@@ -10,6 +10,22 @@ import click
 from gatsbi_cli.cli.common import echo_json, note, parse_floats, progress
 
 
+def _extrinsic_rad(
+    ext: tuple[float, ...],
+) -> tuple[float, float, float, float, float, float]:
+    """CLI angles are degrees (like --box-yaw and gatsbi sim); the library takes radians."""
+    import math
+
+    return (
+        ext[0],
+        ext[1],
+        ext[2],
+        math.radians(ext[3]),
+        math.radians(ext[4]),
+        math.radians(ext[5]),
+    )
+
+
 def _labels(text: str | None) -> tuple[int, ...]:
     from gatsbi_cli.errors import UsageError
 
@@ -65,7 +81,9 @@ def _labels(text: str | None) -> tuple[int, ...]:
     help="Pose topic (PoseStamped/Odometry) [default: TF or the only candidate].",
 )
 @click.option(
-    "--extrinsic", default=None, help="Body->LiDAR x,y,z,roll,pitch,yaw (m, rad), overriding TF."
+    "--extrinsic",
+    default=None,
+    help="Body->LiDAR x,y,z,roll,pitch,yaw (metres, degrees, as gatsbi sim takes it), overriding TF.",
 )
 @click.option(
     "--bridge-topic",
@@ -157,7 +175,7 @@ def cmd(
             bridge_labels=_labels(bridge_label),
             start=start,
             end=end,
-            extrinsic=(ext[0], ext[1], ext[2], ext[3], ext[4], ext[5]) if ext else None,
+            extrinsic=_extrinsic_rad(ext) if ext else None,
         )
     except MapError as exc:
         raise UsageError(str(exc)) from None

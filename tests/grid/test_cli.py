@@ -283,3 +283,17 @@ def test_outputs_never_overwrite_inputs(arch_map: tuple[Path, dict], tmp_path: P
     one_line_error(
         ["export-map", str(m), "--format", "ply", "-o", str(m)], 2, "is the input map", tmp_path
     )
+
+
+def test_extrinsic_option_takes_degrees(tmp_path: Path) -> None:
+    """--extrinsic 0.1,0,-0.12,90,0,0 (degrees, as the sample's /tf_static) maps as TF does."""
+    log = need(GIRDER)
+    via_tf, given = tmp_path / "tf.gmap", tmp_path / "ext.gmap"
+    common = ["map", str(log), "--end", "12", "--pose-topic", "/pose"]
+    code, _, err = run_cli([*common, "-o", str(via_tf)])
+    assert code == 0, err
+    code, _, err = run_cli([*common, "--extrinsic", "0.1,0,-0.12,90,0,0", "-o", str(given)])
+    assert code == 0, err
+    a, b = SiteMap.load(via_tf), SiteMap.load(given)
+    assert len(a.keys) > 1000
+    assert_same_voxels((a.keys, a.logodds), (b.keys, b.logodds), exact=False)
