@@ -64,3 +64,14 @@ def test_start_up_imports_no_heavy_library(args: list[str]) -> None:
 def test_python_dash_m_entry_point() -> None:
     proc = run_gatsbi(["--version"])
     assert proc.returncode == 0 and __version__ in proc.stdout
+
+
+def test_shell_completion_is_clicks_own() -> None:
+    import os
+
+    env = dict(os.environ, COMP_WORDS="gatsbi ex", COMP_CWORD="1", _GATSBI_COMPLETE="bash_complete")
+    proc = subprocess.run(
+        [sys.executable, "-m", "gatsbi_cli"], capture_output=True, text=True, cwd=ROOT, env=env
+    )
+    assert "plain,export-map" in proc.stdout.splitlines()
+    assert "plain,export-mission" in proc.stdout.splitlines()
