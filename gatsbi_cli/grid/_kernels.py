@@ -92,12 +92,37 @@ def _in_range(k):  # type: ignore[no-untyped-def]
     return k >= 0 and k < KEY_LIMIT
 
 
+@njit(cache=True, inline="always")
+def _owned(bx, by, bz, part):  # type: ignore[no-untyped-def]
+    """Whether block (bx, by, bz) is updated by this call: every block for ``part < 0`` (one
+    thread), else the blocks of parity ``part`` (the two-thread variant, ``_kernels_mt``)."""
+    return part < 0 or ((bx + by + bz) & 1) == part
+
+
 @njit(cache=True)
 def _ray(
-    ox, oy, oz, ex, ey, ez, res, inv_res, miss, cmin, cmax, scan, htab, bkeys, lo, bits, tags, nb
+    ox,
+    oy,
+    oz,
+    ex,
+    ey,
+    ez,
+    res,
+    inv_res,
+    miss,
+    cmin,
+    cmax,
+    scan,
+    part,
+    htab,
+    bkeys,
+    lo,
+    bits,
+    tags,
+    nb,
 ):  # type: ignore[no-untyped-def]
     """OctoMap's ``computeRayKeys(origin, end)``: mark the origin voxel and the voxels up to
-    (not including) the end voxel free, each once per scan."""
+    (not including) the end voxel free, each once per scan (only in the blocks of ``part``)."""
     kx = _key(ox, inv_res)
     ky = _key(oy, inv_res)
     kz = _key(oz, inv_res)
@@ -113,8 +138,11 @@ def _ray(
     cbx = kx >> 4
     cby = ky >> 4
     cbz = kz >> 4
-    b = _block(cbx, cby, cbz, scan, htab, bkeys, lo, bits, tags, nb)
-    _update(b, kx, ky, kz, miss, cmin, cmax, lo, bits)
+    owned = _owned(cbx, cby, cbz, part)
+    b = 0
+    if owned:
+        b = _block(cbx, cby, cbz, scan, htab, bkeys, lo, bits, tags, nb)
+        _update(b, kx, ky, kz, miss, cmin, cmax, lo, bits)
 
     dx = np.float32(ex - ox)
     dy = np.float32(ey - oy)
@@ -180,8 +208,11 @@ def _ray(
             cbx = kx >> 4
             cby = ky >> 4
             cbz = kz >> 4
-            b = _block(cbx, cby, cbz, scan, htab, bkeys, lo, bits, tags, nb)
-        _update(b, kx, ky, kz, miss, cmin, cmax, lo, bits)
+            owned = _owned(cbx, cby, cbz, part)
+            if owned:
+                b = _block(cbx, cby, cbz, scan, htab, bkeys, lo, bits, tags, nb)
+        if owned:
+            _update(b, kx, ky, kz, miss, cmin, cmax, lo, bits)
 
 
 @njit(cache=True)
@@ -196,6 +227,7 @@ def integrate_scan(
     cmin,
     cmax,
     scan,
+    part,
     resume,
     htab,
     bkeys,
@@ -213,7 +245,11 @@ def integrate_scan(
     needed) in and out; ``counts (4,) int64`` accumulates (endpoints marked, rays traced, rays clipped at
     ``maxrange``, points dropped below ``minrange``). Returns ``DONE`` or ``NEED_SPACE``
     (grow ``lo/bits/tags/bkeys`` or ``htab`` and call again with the same ``resume``).
+    ``part`` -1 updates every block; 0 or 1 only the blocks of that parity (two threads, one
+    part each, give the one-thread result bit for bit). ``resume[0] == 2`` means done.
     """
+    if resume[0] == 2:
+        return DONE
     cap = lo.shape[0]
     hcap = len(htab)
     inv_res = 1.0 / res
@@ -241,6 +277,8 @@ def integrate_scan(
             ky = _key(py, inv_res)
             kz = _key(pz, inv_res)
             if not (_in_range(kx) and _in_range(ky) and _in_range(kz)):
+                continue
+            if not _owned(kx >> 4, ky >> 4, kz >> 4, part):
                 continue
             if nb[0] + 1 > cap or 2 * (nb[0] + 1) > hcap:
                 resume[1] = i
@@ -298,6 +336,7 @@ def integrate_scan(
             cmin,
             cmax,
             scan,
+            part,
             htab,
             bkeys,
             lo,

@@ -222,7 +222,7 @@ class OccupancyGrid:
         while True:
             status = k.integrate_scan(
                 pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
-                self._cmax, self.scans, st.resume, st.htab, st.bkeys, st.lo, st.bits,
+                self._cmax, self.scans, -1, st.resume, st.htab, st.bkeys, st.lo, st.bits,
                 st.tags, st.nb, st.counts,
             )  # fmt: skip
             if status == k.DONE:
@@ -253,10 +253,11 @@ class OccupancyGrid:
                 a.resume, a.htab, a.bkeys, a.lo, a.bits, a.tags, a.nb, a.counts,
                 b.resume, b.htab, b.bkeys, b.lo, b.bits, b.tags, b.nb, b.counts,
             )  # fmt: skip
-            if status[0] == mt.DONE and status[1] == mt.DONE:
+            done = _kernels().DONE
+            if status[0] == done and status[1] == done:
                 return
             for st, s in ((a, status[0]), (b, status[1])):
-                if s != mt.DONE:
+                if s != done:
                     st.grow(int(st.resume[2]))
 
     # -- queries --------------------------------------------------------------------------
