@@ -602,20 +602,30 @@ def route_tour(
         failed = [(u, v) for u, v in _cyc_legs(tour) if legs[(min(u, v), max(u, v))].points is None]
         if not failed:
             break
-        # a leg the planner could not fly stays in the tour: give up on one of its viewpoints
+        # legs the planner could not fly stay in the tour: give up on one viewpoint of each, all
+        # at once (one re-solve per round, not one per viewpoint), preferring viewpoints that
+        # touch several failed legs, then those with more failed legs overall
         fails: dict[int, int] = {}
         for key, leg in legs.items():
             if leg.points is None:
                 for w in key:
                     fails[w] = fails.get(w, 0) + 1
-        u, v = failed[0]
-        cands = [w for w in (u, v) if w != start]
-        w = max(cands, key=lambda x: (fails.get(x, 0), x))
-        reach[w] = False
-        reasons[w] = (
-            f"no collision-free leg found to it ({legs[(min(u, v), max(u, v))].reason}, "
-            f"{cfg.planner_time:g} s and {4 * cfg.planner_time:g} s tries); raise --planner-time"
-        )
+        in_tour: dict[int, int] = {}
+        for key in failed:
+            for w in key:
+                in_tour[w] = in_tour.get(w, 0) + 1
+        chosen: set[int] = set()
+        for u, v in failed:
+            if u in chosen or v in chosen:
+                continue
+            cands = [w for w in (u, v) if w != start]
+            w = max(cands, key=lambda x: (in_tour.get(x, 0), fails.get(x, 0), x))
+            chosen.add(w)
+            reach[w] = False
+            reasons[w] = (
+                f"no collision-free leg found to it ({legs[(min(u, v), max(u, v))].reason}, "
+                f"{cfg.planner_time:g} s and {4 * cfg.planner_time:g} s tries); raise --planner-time"
+            )
 
     # ---- waypoints -----------------------------------------------------------------------------
     def photo(v: int) -> dict[str, Any]:
