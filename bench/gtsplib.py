@@ -85,9 +85,12 @@ def run_lkh(inst: GtspInstance, time_limit: float, seed: int) -> tuple[list[int]
     t = time.perf_counter()
     atsp, succ, _ = noon_bean(inst)
     n = inst.n
+    # LKH scales costs by PRECISION (default 100) for its pi-values; PRECISION = 1 measured
+    # +3.8 % instead of +0.17 % on 89pcb442. Keep the scaled costs inside LKH's int range.
+    precision = int(max(1, min(100, (2**31 - 1) // (4 * int(atsp.max())))))
     params = (
         f"RUNS = 1\nMAX_TRIALS = 1000\nTIME_LIMIT = {time_limit}\nSEED = {seed}\n"
-        "PRECISION = 1\nPROBLEM_FILE = :stdin:\n"
+        f"PRECISION = {precision}\nPROBLEM_FILE = :stdin:\n"
     )
     buf = [
         f"TYPE : ATSP\nDIMENSION : {n}\nEDGE_WEIGHT_TYPE : EXPLICIT\n"
