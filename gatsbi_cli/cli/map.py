@@ -78,7 +78,7 @@ def _labels(text: str | None) -> tuple[int, ...]:
 @click.option(
     "--pose-topic",
     default=None,
-    help="Pose topic (PoseStamped/Odometry) [default: TF or the only candidate].",
+    help="Pose topic (PoseStamped, PoseWithCovarianceStamped, Odometry, or /tf) [default: the only pose topic, else TF].",
 )
 @click.option(
     "--extrinsic",

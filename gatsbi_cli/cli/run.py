@@ -55,7 +55,11 @@ def parse_yawed_box(text: str, option: str) -> tuple[Any, Any, float]:
     default=None,
     help="PointCloud2 topic of the environment [default: the only one].",
 )
-@click.option("--pose-topic", default=None, help="Pose topic [default: auto].")
+@click.option(
+    "--pose-topic",
+    default=None,
+    help="Pose topic (PoseStamped, Odometry, or /tf) [default: the only pose topic, else TF].",
+)
 @click.option(
     "--bridge-topic",
     default=None,
