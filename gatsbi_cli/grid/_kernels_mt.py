@@ -18,78 +18,16 @@ from gatsbi_cli.grid._kernels import integrate_scan
 
 @njit(cache=True, parallel=True)
 def integrate_two(
-    points,
-    origin,
-    res,
-    maxrange,
-    minrange,
-    hit,
-    miss,
-    cmin,
-    cmax,
-    scan,
-    r0,
-    h0,
-    k0,
-    l0,
-    b0,
-    t0,
-    n0,
-    c0,
-    r1,
-    h1,
-    k1,
-    l1,
-    b1,
-    t1,
-    n1,
-    c1,
+    points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, store0, store1
 ):  # type: ignore[no-untyped-def]
-    """Both parts of one scan at once, one per thread; returns the two statuses ``(2,) int64``."""
+    """Both parts of one scan at once, one per thread; ``store0``/``store1`` are the
+    ``(resume, htab, bkeys, lo, bits, tags, nb, counts)`` of each part. Returns the two
+    statuses ``(2,) int64``."""
     status = np.zeros(2, dtype=np.int64)
     for t in prange(2):
-        if t == 0:
-            status[0] = integrate_scan(
-                points,
-                origin,
-                res,
-                maxrange,
-                minrange,
-                hit,
-                miss,
-                cmin,
-                cmax,
-                scan,
-                0,
-                r0,
-                h0,
-                k0,
-                l0,
-                b0,
-                t0,
-                n0,
-                c0,
-            )
-        else:
-            status[1] = integrate_scan(
-                points,
-                origin,
-                res,
-                maxrange,
-                minrange,
-                hit,
-                miss,
-                cmin,
-                cmax,
-                scan,
-                1,
-                r1,
-                h1,
-                k1,
-                l1,
-                b1,
-                t1,
-                n1,
-                c1,
-            )
+        st = store0 if t == 0 else store1
+        status[t] = integrate_scan(
+            points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, t,
+            st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7],
+        )  # fmt: skip
     return status

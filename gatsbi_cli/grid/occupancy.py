@@ -250,8 +250,8 @@ class OccupancyGrid:
             status = mt.integrate_two(
                 pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
                 self._cmax, self.scans,
-                a.resume, a.htab, a.bkeys, a.lo, a.bits, a.tags, a.nb, a.counts,
-                b.resume, b.htab, b.bkeys, b.lo, b.bits, b.tags, b.nb, b.counts,
+                (a.resume, a.htab, a.bkeys, a.lo, a.bits, a.tags, a.nb, a.counts),
+                (b.resume, b.htab, b.bkeys, b.lo, b.bits, b.tags, b.nb, b.counts),
             )  # fmt: skip
             done = _kernels().DONE
             if status[0] == done and status[1] == done:
