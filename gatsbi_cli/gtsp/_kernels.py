@@ -459,6 +459,30 @@ def local_search(  # type: ignore[no-untyped-def]
 # ---------------------------------------------------------------------------------------------
 # insertion on a linked-list partial tour
 # ---------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _try_gap(  # type: ignore[no-untyped-def]
+    D, s, a, b, vsel, set_ptr, set_vert, noise, st, bd, ba, bv, near
+):
+    """Try every vertex of set s between tour sets a and b: the running best (delta, after_set,
+    vertex) and nearest distance, updated."""
+    av = vsel[a]
+    bvv = vsel[b]
+    dab = dist(D, av, bvv)
+    for q in range(set_ptr[s], set_ptr[s + 1]):
+        v = set_vert[q]
+        dd = dist(D, av, v)
+        c = float(dd + dist(D, v, bvv) - dab)
+        if noise > 0.0:
+            c += abs(c) * noise * (2.0 * rand01(st) - 1.0)
+        if c < bd:
+            bd = c
+            ba = a
+            bv = v
+        if dd < near:
+            near = dd
+    return bd, ba, bv, near
+
+
 @njit(cache=True)
 def _scan_set(  # type: ignore[no-untyped-def]
     D, s, nxt, prv, vsel, in_tour, ntour, head, nbr, set_ptr, set_vert, noise, st, out
@@ -495,41 +519,16 @@ def _scan_set(  # type: ignore[no-untyped-def]
                 continue
             for side in range(2):
                 a = prv[t] if side == 0 else t
-                b = nxt[a]
-                av = vsel[a]
-                bvv = vsel[b]
-                dab = dist(D, av, bvv)
-                for q in range(set_ptr[s], set_ptr[s + 1]):
-                    v = set_vert[q]
-                    dd = dist(D, av, v)
-                    c = float(dd + dist(D, v, bvv) - dab)
-                    if noise > 0.0:
-                        c += abs(c) * noise * (2.0 * rand01(st) - 1.0)
-                    if c < bd:
-                        bd = c
-                        ba = a
-                        bv = v
-                    if dd < near:
-                        near = dd
+                bd, ba, bv, near = _try_gap(
+                    D, s, a, nxt[a], vsel, set_ptr, set_vert, noise, st, bd, ba, bv, near
+                )
     else:
         a = head
         for _ in range(ntour):
             b = nxt[a]
-            av = vsel[a]
-            bvv = vsel[b]
-            dab = dist(D, av, bvv)
-            for q in range(set_ptr[s], set_ptr[s + 1]):
-                v = set_vert[q]
-                dd = dist(D, av, v)
-                c = float(dd + dist(D, v, bvv) - dab)
-                if noise > 0.0:
-                    c += abs(c) * noise * (2.0 * rand01(st) - 1.0)
-                if c < bd:
-                    bd = c
-                    ba = a
-                    bv = v
-                if dd < near:
-                    near = dd
+            bd, ba, bv, near = _try_gap(
+                D, s, a, b, vsel, set_ptr, set_vert, noise, st, bd, ba, bv, near
+            )
             a = b
     out[0] = bd
     out[1] = ba
