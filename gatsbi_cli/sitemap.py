@@ -19,7 +19,6 @@ key minus 32768); voxel ``key`` covers ``[key * res, (key + 1) * res)`` and its 
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -244,14 +243,12 @@ class SiteMap:
             "classes": self.classes,
             "trajectory": np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 4),
         }
-        buf = io.BytesIO()
-        # savez_compressed uses zlib level 6: ~6x slower than level 1 for ~14 % smaller files.
-        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        # Members are stored, not deflated (GMAP_COMPRESSION): a 15-million-voxel map writes
+        # in a sixth of the time and loads faster, for files about seven times larger.
+        with atomic_write(path, "wb") as fh, zipfile.ZipFile(fh, "w", GMAP_COMPRESSION) as zf:
             for name, arr in arrays.items():
                 with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
                     np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
-        with atomic_write(path, "wb") as fh:
-            fh.write(buf.getvalue())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SiteMap:
@@ -291,6 +288,8 @@ class SiteMap:
         )
 
 
+#: How ``save`` writes members; ``load`` reads stored and deflated archives alike.
+GMAP_COMPRESSION = zipfile.ZIP_STORED
 #: Arrays of a ``.gmap`` archive: name -> (dtype, trailing shape, length group).
 GMAP_ARRAYS: dict[str, tuple[str, tuple[int, ...], str]] = {
     "keys": ("<i4", (3,), "K"),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, TypedDict
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +46,64 @@ def quat_to_matrix(q: NDArray[np.float64]) -> NDArray[np.float64]:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def quat_multiply(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Hamilton products ``a * b`` of quaternions ``(K, 4)`` x, y, z, w."""
+    ax, ay, az, aw = a.T
+    bx, by, bz, bw = b.T
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=1,
+    )
+
+
+def rotvec_to_quats(rv: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors ``(K, 3)`` (axis times angle, radians) -> unit quaternions ``(K, 4)``."""
+    angle = np.linalg.norm(rv, axis=1)
+    small = angle < 1e-3
+    # sin(angle / 2) / angle, by its Taylor series where the quotient loses precision
+    scale = np.where(
+        small,
+        0.5 - angle**2 / 48.0 + angle**4 / 3840.0,
+        np.sin(0.5 * angle) / np.where(small, 1.0, angle),
+    )
+    return np.concatenate([rv * scale[:, None], np.cos(0.5 * angle)[:, None]], axis=1)
+
+
+def step_rotvecs(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors ``(M - 1, 3)`` from each unit quaternion to the next, the short way."""
+    conj = q[:-1] * np.array([-1.0, -1.0, -1.0, 1.0])
+    r = quat_multiply(conj, q[1:])
+    r[r[:, 3] < 0] *= -1.0  # q and -q are one rotation: take the one with w >= 0
+    s = np.linalg.norm(r[:, :3], axis=1)
+    angle = 2.0 * np.arctan2(s, r[:, 3])
+    small = s < 1e-12
+    return r[:, :3] * np.where(small, 2.0, angle / np.where(small, 1.0, s))[:, None]
+
+
+def quats_to_matrices(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternions ``(K, 4)`` x, y, z, w -> rotation matrices ``(K, 3, 3)``."""
+    x, y, z, w = q.T
+    return np.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - z * w),
+            2 * (x * z + y * w),
+            2 * (x * y + z * w),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - x * w),
+            2 * (x * z - y * w),
+            2 * (y * z + x * w),
+            1 - 2 * (x * x + y * y),
+        ],
+        axis=1,
+    ).reshape(-1, 3, 3)
 
 
 def extrinsic_matrix(extrinsic: Sequence[float]) -> NDArray[np.float64]:
@@ -89,7 +147,7 @@ class Track:
         self.t, self.p, self.q = t[keep], p[keep], q[keep]
         if self.t.size == 0:
             raise LogError("a pose track needs at least one pose")
-        self._slerp: Any = None
+        self._slerp: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         # a hole in the poses (a dropout) is not bridged: beyond this gap there is no coverage
         steps = np.diff(self.t)
         self.max_gap = max(MIN_GAP_S, GAP_FACTOR * float(np.median(steps))) if steps.size else 0.0
@@ -129,16 +187,21 @@ class Track:
         R: NDArray[np.float64] = self._rotations(np.array([t]))[0]
         return R
 
+    def _slerp_tables(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Unit quaternions ``(M, 4)`` and the rotation vector ``(M - 1, 3)`` of each step, once."""
+        if self._slerp is None:
+            q = self.q / np.linalg.norm(self.q, axis=1, keepdims=True)
+            self._slerp = (q, step_rotvecs(q))
+        return self._slerp
+
     def _rotations(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(K, 3, 3) slerp rotations at times ``t`` inside [start, end]."""
+        """(K, 3, 3) slerp rotations at times ``t`` inside [start, end], all in one pass."""
         if self.t.size == 1:
             return np.broadcast_to(quat_to_matrix(self.q[0]), (t.size, 3, 3)).copy()
-        if self._slerp is None:
-            from scipy.spatial.transform import Rotation, Slerp
-
-            self._slerp = Slerp(self.t, Rotation.from_quat(self.q))
-        R: NDArray[np.float64] = self._slerp(t).as_matrix().reshape(-1, 3, 3)
-        return R
+        q, rv = self._slerp_tables()
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        a = (t - self.t[i]) / (self.t[i + 1] - self.t[i])
+        return quats_to_matrices(quat_multiply(q[i], rotvec_to_quats(rv[i] * a[:, None])))
 
     def at_many(
         self, t: NDArray[np.float64], tol: float = DEFAULT_TOL
