@@ -12,6 +12,13 @@ so imports, the scans and numba's compiled code are not counted) and the map str
 size (our blocks + hash, OctoMap's ``memoryUsage()``); and the agreement: the same known
 voxels, the same free/occupied state and bit-identical log-odds. Compile time is measured in
 fresh processes with an empty numba cache (cold) and again with the cache filled.
+
+End to end: the whole ``gatsbi map LOG --res R --max-range M`` command (interpreter start,
+imports, cached kernels, reading and placing every scan, mapping, writing the ``.gmap``) runs
+as a child too, after one untimed run that fills the numba cache, and its points per CPU-second
+are set beside OctoMap's insertion alone (``e2e`` columns; targets: 5x at 0.2 m / 30 m, 10x at
+0.5 m / 40 m). With ``--quick`` OctoMap sees every 4th scan and the command all of them, so the
+ratio is of points per second, not of times.
 """
 
 from __future__ import annotations
@@ -29,6 +36,9 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# this checkout's gatsbi_cli, not bench/ siblings (bench/coverage.py would shadow numba's import)
+if sys.path and Path(sys.path[0]).resolve() == ROOT / "bench":
+    sys.path[0] = str(ROOT)
 CONFIGS = [(0.2, 30.0), (0.5, 40.0)]
 
 
@@ -151,6 +161,36 @@ def _child(args: list[str], env: dict[str, str] | None = None) -> dict[str, Any]
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def end_to_end(
+    log: Path, cloud_topic: str | None, res: float, max_range: float, out: Path, env: dict[str, str]
+) -> dict[str, Any]:
+    """The whole ``gatsbi map`` command in a child: wall and CPU seconds (user + system)."""
+    import resource
+
+    cmd = [sys.executable, "-m", "gatsbi_cli", "-q", "map", str(log), "--res", str(res)]
+    cmd += ["--max-range", str(max_range), "-o", str(out), "--json"]
+    if cloud_topic:
+        cmd += ["--cloud-topic", cloud_topic]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode != 0:
+        sys.exit(f"gatsbi map failed:\n{r.stderr}")
+    doc = json.loads(r.stdout)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "points": int(doc["points"]),
+        "known": int(doc["known"]),
+        "pts_per_s": doc["points"] / wall,
+        "pts_per_cpu_s": doc["points"] / cpu,
+        "gmap_bytes": out.stat().st_size,
+    }
+
+
 def extract_scans(log: Path, cloud_topic: str | None, every: int, out: Path) -> dict[str, Any]:
     from gatsbi_cli.logs import open_log
 
@@ -265,6 +305,18 @@ def main() -> None:
                     f" ({r[kind]['pts_per_s']:,.0f} per wall-second)",
                     flush=True,
                 )
+            if not rows:  # fill the numba cache for the command (untimed)
+                end_to_end(Path(log), info["cloud_topic"], res, mr, t / "warm.gmap", env)
+            runs = [
+                end_to_end(Path(log), info["cloud_topic"], res, mr, t / "e2e.gmap", env)
+                for _ in range(ns.repeat)
+            ]
+            r["e2e"] = max(runs, key=lambda d: d["pts_per_cpu_s"])
+            print(
+                f"  gatsbi map {res} m / {mr:g} m (whole command): {r['e2e']['cpu_s']:.2f} CPU-s, "
+                f"{r['e2e']['wall_s']:.2f} s wall, {r['e2e']['pts_per_cpu_s']:,.0f} points per CPU-second",
+                flush=True,
+            )
             r["agreement"] = agreement(t / f"ours-{res}.npz", t / f"octomap-{res}.npz")
             if ns.threads == 2:
                 r["agreement_2t"] = agreement(t / f"ours2-{res}.npz", t / f"octomap-{res}.npz")
@@ -287,6 +339,20 @@ def main() -> None:
             f"{_mb(o['rss_growth'])} {_mb(c['rss_growth'])} {mem:>5.2f} | {_mb(o['structure_bytes'])} {_mb(c['structure_bytes'])} | "
             f"{a['ours_known']:>9,} {100 * a['state_agreement']:>6.2f}% {100 * a['logodds_identical']:>6.2f}%"
         )
+    print()
+    print(
+        f"{'res':>5} {'range':>5} | {'gatsbi map, whole command':>27} | {'OctoMap insertion alone':>25} | {'e2e ratio':>9} {'target':>6} {'wall':>6} | {'.gmap':>8}"
+    )
+    for r in rows:
+        e, c = r["e2e"], r["octomap"]
+        target = 5.0 if r["res"] <= 0.2 else 10.0
+        ratio = e["pts_per_cpu_s"] / c["pts_per_cpu_s"]
+        print(
+            f"{r['res']:>5} {r['max_range']:>5.0f} | {e['cpu_s']:>8.2f} CPU-s {e['pts_per_cpu_s']:>10,.0f} pts/s | "
+            f"{c['cpu_s']:>7.2f} CPU-s {c['pts_per_cpu_s']:>9,.0f} pts/s | {ratio:>8.1f}x {target:>5.0f}x "
+            f"{e['pts_per_s'] / c['pts_per_s']:>5.1f}x | {_mb(e['gmap_bytes'])}"
+        )
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     print(
         "pts/s = points per CPU-second of the mapping process (robust to other load; the ratio uses it), "
         "wall = the ratio on wall-clock time"

@@ -1,0 +1,139 @@
+"""``gatsbi warm-up``: compile every numba kernel the commands use, once, into numba's cache.
+
+A fresh install compiles its kernels on first use (about a minute on two cores), so the first
+real job pays for it. This command pays it up front: in a temporary folder it simulates a short
+flight past a small bridge and runs the commands on it (``run`` with the covering model, ``plan
+--model paper``, the solver's large-instance kernels, OctoMap ``.bt``/``.ot`` parsing), the same
+code paths and argument types as a real job. It then lists the kernels still without a compiled
+version (``not_compiled``): a kernel only the experimental two-thread mapper uses is one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from gatsbi_cli.cli.common import echo_json, note
+
+#: The short flight the commands run on: small, but every stage has work to do.
+SIM_ARGS = [
+    "sim",
+    "--bridge",
+    "box_girder",
+    "--span",
+    "20",
+    "--duration",
+    "45",
+    "--decimate",
+    "10",
+    "--azimuth-step",
+    "2",
+]
+BRIDGE = ["--bridge-label-field", "label", "--bridge-label", "1"]
+#: Kernel modules (under gatsbi_cli) checked for dispatchers left uncompiled.
+KERNEL_MODULES = (
+    "grid._kernels",
+    "grid._io_kernels",
+    "grid._kernels_mt",
+    "gtsp._kdist",
+    "gtsp._kinsert",
+    "gtsp._klns",
+    "gtsp._klocal",
+    "gtsp._kernels",
+    "inspect._kernels",
+    "inspect._surface_kernels",
+    "motion._edt",
+)
+
+
+def _gatsbi(args: list[str]) -> None:
+    """One gatsbi command in this process, quiet; its errors propagate."""
+    from gatsbi_cli.cli.main import cli
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        cli.main(args=["-q", *args], prog_name="gatsbi", standalone_mode=False)
+
+
+def _octomap_files(gmap: Path, tmp: Path) -> None:
+    """Write the map as .bt and .ot and parse both with the compiled parsers."""
+    from gatsbi_cli.grid.octomap_io import read_tree, write_bt, write_ot
+    from gatsbi_cli.sitemap import SiteMap
+
+    sm = SiteMap.load(gmap)
+    for suffix, write in ((".bt", write_bt), (".ot", write_ot)):
+        path = tmp / f"site{suffix}"
+        write(sm, path)
+        read_tree(path, compiled_above=0)
+
+
+def _steps(tmp: Path) -> list[tuple[str, Callable[[], object]]]:
+    from gatsbi_cli.gtsp.solver import ensure_compiled
+
+    log, out = tmp / "flight.mcap", tmp / "run"
+    return [
+        ("simulate a short flight", lambda: _gatsbi([*SIM_ARGS, "-o", str(log)])),
+        ("run", lambda: _gatsbi(["run", str(log), *BRIDGE, "-o", str(out)])),
+        (
+            "plan --model paper",
+            lambda: _gatsbi(
+                ["plan", str(out / "site.gmap"), "--model", "paper", "-o", str(tmp / "p.gtsp")]
+            ),
+        ),
+        ("solver, large instances", lambda: ensure_compiled("formula")),
+        ("OctoMap .bt/.ot", lambda: _octomap_files(out / "site.gmap", tmp)),
+    ]
+
+
+def not_compiled() -> list[str]:
+    """``module.function`` of every kernel in :data:`KERNEL_MODULES` with no compiled version."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    left = []
+    for mod in KERNEL_MODULES:
+        m = importlib.import_module(f"gatsbi_cli.{mod}")
+        for name, obj in vars(m).items():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == m.__name__:
+                if not obj.signatures and not obj.targetoptions.get("inline") == "always":
+                    left.append(f"{mod}.{name}")
+    return left
+
+
+@click.command("warm-up")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+def cmd(as_json: bool) -> None:
+    """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
+    first real job after installing is as fast as any later one. Runs the commands on a short
+    simulated flight in a temporary folder; takes about a minute on two cores, seconds when the
+    cache is already filled."""
+    t0 = time.perf_counter()
+    times: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="gatsbi-warm-up-") as d:
+        for label, step in _steps(Path(d)):
+            t = time.perf_counter()
+            note(f"warm-up: {label}")
+            step()
+            times[label] = round(time.perf_counter() - t, 2)
+    left = not_compiled()
+    total = time.perf_counter() - t0
+    note(
+        f"warm-up: done in {total:.1f} s; kernels without a compiled version: "
+        + (", ".join(left) or "none")
+    )
+    summary: dict[str, Any] = {
+        "time_s": round(total, 2),
+        "steps_s": times,
+        "not_compiled": left,
+        "python": sys.version.split()[0],
+    }
+    if as_json:
+        echo_json(summary)
