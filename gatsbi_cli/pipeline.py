@@ -17,9 +17,7 @@ moved into place only when every stage succeeded, and ``run.json`` is rewritten 
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -30,24 +28,34 @@ import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 from gatsbi_cli._version import __version__
 from gatsbi_cli.errors import GatsbiError, MissionError, UsageError
-from gatsbi_cli.fileio import atomic_write, check_output, parse_json, write_json_artifact
+from gatsbi_cli.fileio import atomic_write, check_output
 from gatsbi_cli.mission.build import DEFAULT_SPEED, MissionConfig
 from gatsbi_cli.report import ARTIFACTS
+from gatsbi_cli.runfolder import (
+    MISSION_SUFFIX,
+    RUN_FILE,
+    SORTIES_FILE,
+)
+from gatsbi_cli.runfolder import commit as _commit
+from gatsbi_cli.runfolder import locked as _locked
 from gatsbi_cli.wording import plural
 
-MISSION_SUFFIX = {
-    "plan": ".plan",
-    "wpl": ".waypoints",
-    "kml": ".kml",
-    "geojson": ".geojson",
-    "csv": ".csv",
-    "kmz": ".kmz",
-    "litchi": "_litchi.csv",
-}
+if TYPE_CHECKING:
+    from gatsbi_cli.grid.mapping import MapConfig, ProgressFn
+    from gatsbi_cli.gtsp.result import SolveResult
+    from gatsbi_cli.inspect.plan import Plan
+    from gatsbi_cli.inspect.view import ViewConfig
+    from gatsbi_cli.mission.sorties import SortieConfig
+    from gatsbi_cli.motion.config import RouteConfig
+    from gatsbi_cli.route_file import JsonDict, Route, RouteData
+    from gatsbi_cli.segment import SegmentConfig
+    from gatsbi_cli.sim.world import World
+    from gatsbi_cli.sitemap import SiteMap
 
 
 @dataclass
@@ -60,10 +68,10 @@ class RunConfig:
     area, leg clearance; :mod:`gatsbi_cli.mission.score`).
     """
 
-    map: Any
-    segment: Any
-    view: Any
-    route: Any
+    map: MapConfig
+    segment: SegmentConfig
+    view: ViewConfig
+    route: RouteConfig
     mission: MissionConfig = field(default_factory=MissionConfig)
     solve_mode: str = "fast"
     solve_time: float | None = None
@@ -71,7 +79,7 @@ class RunConfig:
     formats: tuple[str, ...] = ("plan", "wpl", "kml", "geojson", "csv")
     pictures: bool = True
     truth: str | None = None
-    sorties: Any = None  # SortieConfig: battery-sized sorties / several drones (mission_*.plan)
+    sorties: SortieConfig | None = None  #: battery-sized sorties / several drones (mission_*.plan)
 
 
 @dataclass
@@ -145,9 +153,9 @@ class _Clock:
         self.say(f"{stage}: {what} ({self.stages[stage]:.1f} s)")
 
 
-def _import_stages() -> dict[str, Any]:
+def _import_stages() -> dict[str, ModuleType]:
     """The stage functions, with a clear error naming a stage that is not installed."""
-    mods = {}
+    mods: dict[str, ModuleType] = {}
     for key, mod in (
         ("map", "gatsbi_cli.grid.mapping"),
         ("segment", "gatsbi_cli.segment"),
@@ -162,136 +170,6 @@ def _import_stages() -> dict[str, Any]:
                 f"stage {key!r} is not available ({exc}); this gatsbi installation is incomplete"
             ) from None
     return mods
-
-
-RUN_KIND = "gatsbi-run"
-RUN_VERSION = 1
-RUN_FILE = "run.json"
-SORTIES_FILE = "sorties.json"
-LOCK_FILE = ".gatsbi-run.lock"
-#: Files ``gatsbi report`` rewrites: not stamped, since a report may legitimately change them.
-REPORT_FILES = ("report.json", "top.png", "side.png")
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-@contextlib.contextmanager
-def _locked(out: Path) -> Any:
-    """Hold an exclusive lock on ``out`` for a run (a crashed run's lock dies with it)."""
-    import fcntl
-
-    lock = out / LOCK_FILE
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise GatsbiError(
-                f"another 'gatsbi run' is writing into {str(out)!r}; wait for it or give "
-                "another -o folder"
-            ) from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        try:
-            yield
-        finally:
-            with contextlib.suppress(OSError):
-                os.unlink(lock)
-    finally:
-        os.close(fd)
-
-
-def _stale(out: Path) -> list[Path]:
-    """Artifacts of an earlier run in ``out`` (replaced or removed when a new run commits)."""
-    names = set(ARTIFACTS.values()) | {ARTIFACTS["plan"] + ".json", *REPORT_FILES}
-    names |= {f"mission{sfx}" for sfx in MISSION_SUFFIX.values()}
-    names |= {p.name for p in out.glob("mission_*.plan")} | {SORTIES_FILE}  # sorties
-    return [out / n for n in sorted(names) if (out / n).is_file()]
-
-
-def _commit(stage: Path, out: Path, run_id: str) -> list[Path]:
-    """Move every staged file into ``out`` and stamp them in ``run.json`` (written last)."""
-    staged = sorted(p for p in stage.iterdir() if p.is_file())
-    files = {
-        p.name: {"sha256": _sha256(p), "bytes": p.stat().st_size}
-        for p in staged
-        if p.name not in REPORT_FILES
-    }
-    manifest = out / RUN_FILE
-    # first mark the folder incomplete: a crash while moving leaves a folder 'report' refuses
-    write_json_artifact(manifest, RUN_KIND, RUN_VERSION, {"run_id": run_id, "complete": False})
-    names = {p.name for p in staged}
-    for old in _stale(out):
-        if old.name not in names:
-            old.unlink()
-    moved = []
-    for p in staged:
-        os.replace(p, out / p.name)
-        moved.append(out / p.name)
-    write_json_artifact(
-        manifest,
-        RUN_KIND,
-        RUN_VERSION,
-        {"run_id": run_id, "complete": True, "gatsbi": __version__, "files": files},
-    )
-    return moved
-
-
-def check_run_folder(outdir: str | os.PathLike[str]) -> str | None:
-    """Refuse a run folder that is being written, was left half-committed, or whose stamped
-    artifacts are not the ones its run wrote (a mix of runs). Returns the run id (None for a
-    folder without ``run.json``: made by hand or by a gatsbi before run stamps)."""
-    d = Path(outdir)
-    lock = d / LOCK_FILE
-    if lock.is_file():
-        import fcntl
-
-        with open(lock, "rb") as fh:
-            try:
-                fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
-            except OSError:
-                raise GatsbiError(
-                    f"a 'gatsbi run' is still writing into {str(outdir)!r}; wait for it to finish"
-                ) from None
-    params = d / ARTIFACTS["params"]
-    if params.is_file():
-        body = parse_json(params.read_text(encoding="utf-8", errors="replace"), str(params))
-        if not isinstance(body, dict):
-            raise GatsbiError(
-                f"{str(params)!r} holds a JSON {type(body).__name__}, not the parameters object "
-                "'gatsbi run' writes"
-            )
-    manifest = d / RUN_FILE
-    if not manifest.is_file():
-        return None
-    from gatsbi_cli.fileio import read_json_artifact
-
-    doc = read_json_artifact(manifest, RUN_KIND, RUN_VERSION)
-    if doc.get("complete") is not True or not isinstance(doc.get("files"), dict):
-        raise GatsbiError(
-            f"{str(outdir)!r} holds an incomplete run (interrupted while its files were moved "
-            "into place); re-run 'gatsbi run'"
-        )
-    for name, want in doc["files"].items():
-        p = d / str(name)
-        if Path(str(name)).name != name or not isinstance(want, dict):
-            raise GatsbiError(f"{str(manifest)!r} lists the odd entry {name!r}")
-        if not p.is_file():
-            raise GatsbiError(
-                f"{str(outdir)!r}: {name} of run {doc.get('run_id')} is missing; re-run 'gatsbi run'"
-            )
-        if p.stat().st_size != want.get("bytes") or _sha256(p) != want.get("sha256"):
-            raise GatsbiError(
-                f"{str(outdir)!r}: {name} is not the file run {doc.get('run_id')} wrote (changed "
-                "or from another run); the folder mixes runs, re-run 'gatsbi run'"
-            )
-    return str(doc.get("run_id"))
 
 
 #: Peak bytes per voxel offset of the planner's offset tables (offsets, vectors, distances,
@@ -322,7 +200,7 @@ def check_plan_size(res: float, view_max: float, clearance: float | None) -> Non
 
 def validate_run(
     log: str | os.PathLike[str], outdir: str | os.PathLike[str], cfg: RunConfig
-) -> Any:
+) -> World | None:
     """Every check that needs no stage: paths, solver options, the truth world. Returns the
     loaded truth world (or None), so that minutes of mapping never end in a usage error."""
     if not Path(log).exists():
@@ -346,7 +224,7 @@ def run_pipeline(
     outdir: str | os.PathLike[str],
     cfg: RunConfig,
     say: Callable[[str], None] | None = None,
-    progress: Any = None,
+    progress: ProgressFn | None = None,
     detail: Callable[[str], None] | None = None,
     stage: Callable[[str], Any] | None = None,
 ) -> RunResult:
@@ -381,172 +259,237 @@ def _run_stages(
     log: str | os.PathLike[str],
     out: Path,
     cfg: RunConfig,
-    st: dict[str, Any],
-    truth: Any,
+    st: dict[str, ModuleType],
+    truth: World | None,
     run_id: str,
     say: Callable[[str], None],
-    progress: Any,
+    progress: ProgressFn | None,
     detail: Callable[[str], None] | None,
     stage: Callable[[str], Any],
 ) -> RunResult:
-    files: list[Path] = []
+    run = _Run(log, out, cfg, st, truth, say, progress, detail, stage)
+    run.write_params()
+    run.map_and_segment()
+    run.plan_stage()
+    run.solve_stage()
+    run.route_stage()
+    run.export_stage()
+    run.coverage_stage()
+    run.sorties_stage()
+    return run.report_stage(run_id)
 
-    def path(key: str) -> Path:
-        p = out / ARTIFACTS[key]
-        files.append(p)
+
+class _Run:
+    """One run's state, carried from stage to stage (each step below is one stage).
+
+    The steps run in the order of :func:`_run_stages`; each reads what the earlier ones set.
+    Every file a step writes is registered in ``files`` (moved into place by ``_commit``).
+    """
+
+    def __init__(
+        self,
+        log: str | os.PathLike[str],
+        out: Path,
+        cfg: RunConfig,
+        st: dict[str, ModuleType],
+        truth: World | None,
+        say: Callable[[str], None],
+        progress: ProgressFn | None,
+        detail: Callable[[str], None] | None,
+        stage: Callable[[str], Any],
+    ) -> None:
+        self.log, self.out, self.cfg, self.st, self.truth = log, out, cfg, st, truth
+        self.progress, self.detail, self.stage = progress, detail, stage
+        self.files: list[Path] = []
+        self.clock = _Clock(say)
+        self.sorties: JsonDict | None = None
+
+    def path(self, key: str) -> Path:
+        """The staged path of artifact ``key``, registered as written."""
+        p = self.out / ARTIFACTS[key]
+        self.files.append(p)
         return p
 
-    params = effective_params(log, cfg)
-    with atomic_write(path("params"), "w") as fh:
-        json.dump(params, fh, indent=1, allow_nan=False)
-        fh.write("\n")
-    clock = _Clock(say)
+    def write_params(self) -> None:
+        params = effective_params(self.log, self.cfg)
+        with atomic_write(self.path("params"), "w") as fh:
+            json.dump(params, fh, indent=1, allow_nan=False)
+            fh.write("\n")
 
-    sm = st["map"].build_map(log, cfg.map, progress=progress)
-    if sm.home is None and cfg.mission.home is None:
-        raise MissionError(
-            f"log {str(log)!r} has no NavSatFix to geo-reference the mission; "
-            "pass --home LAT,LON,ALT (WGS84 of the take-off point), e.g. --home 38.98,-76.94,40"
+    def map_and_segment(self) -> None:
+        cfg, log = self.cfg, self.log
+        sm = self.st["map"].build_map(log, cfg.map, progress=self.progress)
+        if sm.home is None and cfg.mission.home is None:
+            raise MissionError(
+                f"log {str(log)!r} has no NavSatFix to geo-reference the mission; "
+                "pass --home LAT,LON,ALT (WGS84 of the take-off point), e.g. --home 38.98,-76.94,40"
+            )
+        self.clock.done("map", f"{sm.counts()['occupied']} occupied voxels at {sm.res:g} m")
+        sm = self.st["segment"].segment_map(sm, cfg.segment)
+        sm.save(self.path("map"))
+        self.clock.done("segment", f"{sm.counts().get('bridge', 0)} bridge voxels")
+        self.sm: SiteMap = sm
+
+    def plan_stage(self) -> None:
+        with self.stage("plan") as sp:
+            plan = self.st["inspect"].plan_viewpoints(self.sm, self.cfg.view, progress=sp.say)
+        self.st["inspect"].write_plan(plan, self.path("plan"))
+        self.files.append(self.out / (ARTIFACTS["plan"] + ".json"))
+        c = plan.counts
+        self.clock.done(
+            "plan",
+            f"{c['inspectable']} inspectable / {c['uninspectable']} uninspectable, "
+            f"{c['vertices']} vertices",
         )
-    clock.done("map", f"{sm.counts()['occupied']} occupied voxels at {sm.res:g} m")
+        self.plan: Plan = plan
 
-    sm = st["segment"].segment_map(sm, cfg.segment)
-    sm.save(path("map"))
-    clock.done("segment", f"{sm.counts().get('bridge', 0)} bridge voxels")
-
-    with stage("plan") as sp:
-        plan = st["inspect"].plan_viewpoints(sm, cfg.view, progress=sp.say)
-    st["inspect"].write_plan(plan, path("plan"))
-    files.append(out / (ARTIFACTS["plan"] + ".json"))
-    c = plan.counts
-    clock.done(
-        "plan",
-        f"{c['inspectable']} inspectable / {c['uninspectable']} uninspectable, {c['vertices']} vertices",
-    )
-
-    with stage("solve") as sp:
-        res = st["gtsp"].solve(
-            plan.instance,
-            mode=cfg.solve_mode,
-            time_limit=cfg.solve_time,
-            seed=cfg.seed,
-            progress=sp.step,
+    def solve_stage(self) -> None:
+        cfg, plan = self.cfg, self.plan
+        with self.stage("solve") as sp:
+            res = self.st["gtsp"].solve(
+                plan.instance,
+                mode=cfg.solve_mode,
+                time_limit=cfg.solve_time,
+                seed=cfg.seed,
+                progress=sp.step,
+            )
+        self.st["gtsp"].write_tour(
+            self.path("tour"),
+            res,
+            instance_path=self.out / ARTIFACTS["plan"],
+            name=plan.instance.name,
         )
-    st["gtsp"].write_tour(
-        path("tour"), res, instance_path=out / ARTIFACTS["plan"], name=plan.instance.name
-    )
-    clock.done("solve", f"tour cost {res.cost} cm")
+        self.clock.done("solve", f"tour cost {res.cost} cm")
+        self.res: SolveResult = res
 
-    with stage("route") as sp:
+    def route_stage(self) -> None:
+        detail = self.detail
+        with self.stage("route") as sp:
 
-        def route_note(msg: str) -> None:
-            sp.say(msg)
-            if detail is not None:
-                detail(msg)
+            def route_note(msg: str) -> None:
+                sp.say(msg)
+                if detail is not None:
+                    detail(msg)
 
-        route = st["motion"].route_tour(sm, plan, res.tour, cfg.route, progress=route_note)
-    route.save(path("route"))
-    dropped = len(route.summary.get("dropped", []) or [])
-    clock.done(
-        "route",
-        f"{plural(len(route.photos()), 'photo')}, {route.summary.get('flown_length_m')} m flown"
-        + (
-            f", {plural(dropped, 'viewpoint')} dropped (reasons in site.route; -v lists them)"
-            if dropped
-            else ""
-        ),
-    )
-
-    from gatsbi_cli.mission import as_route_data, build_mission, write_mission
-
-    rd = as_route_data(route)
-    tg = plan.meta.get("takeoff_ground")
-    if rd.takeoff_ground is None and tg:
-        rd.takeoff_ground = (float(tg[0]), float(tg[1]), float(tg[2]))
-    mcfg = dataclasses.replace(
-        cfg.mission, launch=tuple(tg) if tg and cfg.mission.launch is None else cfg.mission.launch
-    )
-    mission = build_mission(rd, mcfg)
-    fmts = list(dict.fromkeys(("plan", *cfg.formats)))
-    mpath = out / f"mission{MISSION_SUFFIX['plan']}"
-    write_mission(mission, mpath, "plan")
-    files.append(mpath)
-    clock.done("export", f"{len(mission.items)} mission items")
-
-    # coverage read back from the written mission file, not from the plan's bookkeeping
-    from gatsbi_cli.mission.score import score_written_mission
-
-    world = truth  # loaded and checked by validate_run before the first stage
-    from gatsbi_cli.mission.build import resolve_geo
-
-    launch = resolve_geo(rd, mcfg)[1]
-    coverage, gsd = score_written_mission(mpath, sm, plan.meta, launch, world)
-    for ph, g in zip(mission.photos, gsd, strict=True):
-        ph.gsd_mm = g
-    for fmt in fmts[1:]:
-        p = out / f"mission{MISSION_SUFFIX[fmt]}"
-        write_mission(mission, p, fmt)
-        files.append(p)
-    cm = coverage["map"]
-    line = f"{100 * cm['fraction']:.1f} % of the inspectable surface (map)"
-    if "truth" in coverage:
-        ct = coverage["truth"]
-        line += (
-            f", {100 * ct['fraction']:.1f} % (true mesh), min clearance "
-            f"{ct.get('min_clearance_m', float('nan')):.2f} m"
+            route = self.st["motion"].route_tour(
+                self.sm, self.plan, self.res.tour, self.cfg.route, progress=route_note
+            )
+        route.save(self.path("route"))
+        dropped = len(route.summary.get("dropped", []) or [])
+        self.clock.done(
+            "route",
+            f"{plural(len(route.photos()), 'photo')}, {route.summary.get('flown_length_m')} m flown"
+            + (
+                f", {plural(dropped, 'viewpoint')} dropped (reasons in site.route; -v lists them)"
+                if dropped
+                else ""
+            ),
         )
-    clock.done("coverage", line)
-    sorties = None
-    if cfg.sorties is not None:
+        self.route: Route = route
+
+    def export_stage(self) -> None:
+        from gatsbi_cli.mission import as_route_data, build_mission, write_mission
+
+        cfg = self.cfg
+        rd = as_route_data(self.route)
+        tg = self.plan.meta.get("takeoff_ground")
+        if rd.takeoff_ground is None and tg:
+            rd.takeoff_ground = (float(tg[0]), float(tg[1]), float(tg[2]))
+        launch = tuple(tg) if tg and cfg.mission.launch is None else cfg.mission.launch
+        self.mcfg = dataclasses.replace(cfg.mission, launch=launch)
+        self.rd: RouteData = rd
+        self.mission = build_mission(rd, self.mcfg)
+        self.mpath = self.out / f"mission{MISSION_SUFFIX['plan']}"
+        write_mission(self.mission, self.mpath, "plan")
+        self.files.append(self.mpath)
+        self.clock.done("export", f"{len(self.mission.items)} mission items")
+
+    def coverage_stage(self) -> None:
+        """Coverage read back from the written mission file, not from the plan's bookkeeping;
+        then the other mission formats, which carry each photo's GSD."""
+        from gatsbi_cli.mission import write_mission
+        from gatsbi_cli.mission.build import resolve_geo
+        from gatsbi_cli.mission.score import score_written_mission
+
+        self.launch = resolve_geo(self.rd, self.mcfg)[1]
+        # the truth world was loaded and checked by validate_run before the first stage
+        coverage, gsd = score_written_mission(
+            self.mpath, self.sm, self.plan.meta, self.launch, self.truth
+        )
+        self.coverage, self.gsd = coverage, gsd
+        for ph, g in zip(self.mission.photos, gsd, strict=True):
+            ph.gsd_mm = g
+        self.fmts = list(dict.fromkeys(("plan", *self.cfg.formats)))
+        for fmt in self.fmts[1:]:
+            p = self.out / f"mission{MISSION_SUFFIX[fmt]}"
+            write_mission(self.mission, p, fmt)
+            self.files.append(p)
+        cm = coverage["map"]
+        line = f"{100 * cm['fraction']:.1f} % of the inspectable surface (map)"
+        if "truth" in coverage:
+            ct = coverage["truth"]
+            line += (
+                f", {100 * ct['fraction']:.1f} % (true mesh), min clearance "
+                f"{ct.get('min_clearance_m', float('nan')):.2f} m"
+            )
+        self.clock.done("coverage", line)
+
+    def sorties_stage(self) -> None:
+        if self.cfg.sorties is None:
+            return
         from gatsbi_cli.mission.sorties import MapRouter, plan_sorties, write_sorties
 
-        keep_out = (plan.meta.get("view") or {}).get("keep_out")
-        router = MapRouter(sm, route.params, cfg.seed, detail, keep_out)
-        splan = plan_sorties(rd, launch, cfg.sorties, router, progress=detail)
-        files += write_sorties(splan, rd, mcfg, out)
-        sorties = splan.to_json()
-        with atomic_write(out / SORTIES_FILE, "w") as fh:  # kept when 'gatsbi report' re-renders
-            json.dump(sorties, fh, indent=1, allow_nan=False)
+        keep_out = (self.plan.meta.get("view") or {}).get("keep_out")
+        router = MapRouter(self.sm, self.route.params, self.cfg.seed, self.detail, keep_out)
+        splan = plan_sorties(self.rd, self.launch, self.cfg.sorties, router, progress=self.detail)
+        self.files += write_sorties(splan, self.rd, self.mcfg, self.out)
+        self.sorties = splan.to_json()
+        with atomic_write(
+            self.out / SORTIES_FILE, "w"
+        ) as fh:  # kept when 'gatsbi report' re-renders
+            json.dump(self.sorties, fh, indent=1, allow_nan=False)
             fh.write("\n")
-        files.append(out / SORTIES_FILE)
-        clock.done("sorties", f"{plural(len(splan.sorties), 'sortie')}")
+        self.files.append(self.out / SORTIES_FILE)
+        self.clock.done("sorties", f"{plural(len(splan.sorties), 'sortie')}")
 
-    from gatsbi_cli.report import build_report, render_pictures, write_report
+    def report_stage(self, run_id: str) -> RunResult:
+        from gatsbi_cli.report import build_report, render_pictures, write_report
 
-    doc = build_report(
-        sm=sm,
-        plan_meta=plan.meta,
-        route=rd,
-        tour={
-            "cost_cm": int(res.cost),
-            "length_m": round(res.cost / 100.0, 2),
-            "time_s": round(res.time_s, 3),
-            "mode": res.mode,
-            "seed": res.seed,
-        },
-        mission={
-            "file": ARTIFACTS["mission"],
-            "items": len(mission.items),
-            "home": list(mission.home_lla),
-            "formats": fmts,
-            "photo_gsd_mm": gsd,
-        },
-        stages=clock.stages,
-        speed=cfg.mission.speed or DEFAULT_SPEED,
-        hold_s=cfg.mission.hold_s,
-        coverage=coverage,
-        source=Path(log).name,
-    )
-    doc["run_id"] = run_id
-    if sorties is not None:
-        doc["sorties"] = sorties
-    if cfg.pictures:
-        pics = render_pictures(out, sm, plan.meta, rd, title=Path(log).name)
-        files += pics
-        doc["pictures"] = [p.name for p in pics]
-        clock.done("report", "pictures")
-        doc["stages_s"] = {k: round(v, 3) for k, v in clock.stages.items()}
-        doc["total_s"] = round(sum(clock.stages.values()), 3)
-    write_report(doc, out)
-    files.append(out / ARTIFACTS["report"])
-    return RunResult(out, doc, files, clock.stages)
+        cfg, res, clock, out = self.cfg, self.res, self.clock, self.out
+        doc = build_report(
+            sm=self.sm,
+            plan_meta=self.plan.meta,
+            route=self.rd,
+            tour={
+                "cost_cm": int(res.cost),
+                "length_m": round(res.cost / 100.0, 2),
+                "time_s": round(res.time_s, 3),
+                "mode": res.mode,
+                "seed": res.seed,
+            },
+            mission={
+                "file": ARTIFACTS["mission"],
+                "items": len(self.mission.items),
+                "home": list(self.mission.home_lla),
+                "formats": self.fmts,
+                "photo_gsd_mm": self.gsd,
+            },
+            stages=clock.stages,
+            speed=cfg.mission.speed or DEFAULT_SPEED,
+            hold_s=cfg.mission.hold_s,
+            coverage=self.coverage,
+            source=Path(self.log).name,
+        )
+        doc["run_id"] = run_id
+        if self.sorties is not None:
+            doc["sorties"] = self.sorties
+        if cfg.pictures:
+            pics = render_pictures(out, self.sm, self.plan.meta, self.rd, title=Path(self.log).name)
+            self.files += pics
+            doc["pictures"] = [p.name for p in pics]
+            clock.done("report", "pictures")
+            doc["stages_s"] = {k: round(v, 3) for k, v in clock.stages.items()}
+            doc["total_s"] = round(sum(clock.stages.values()), 3)
+        write_report(doc, out)
+        self.files.append(out / ARTIFACTS["report"])
+        return RunResult(out, doc, self.files, clock.stages)

@@ -33,8 +33,8 @@ def cmd(
     import math
 
     from gatsbi_cli.errors import UsageError
-    from gatsbi_cli.pipeline import check_run_folder
     from gatsbi_cli.report import render_outdir, report_table
+    from gatsbi_cli.runfolder import check_run_folder
 
     if speed is not None and not (math.isfinite(speed) and 0 < speed <= 30):
         raise UsageError(f"--speed {speed!r} m/s must be in (0, 30]")

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from gatsbi_cli.fileio import write_json_artifact
-from gatsbi_cli.pipeline import LOCK_FILE, RUN_FILE, RUN_KIND, RUN_VERSION
+from gatsbi_cli.runfolder import LOCK_FILE, RUN_FILE, RUN_KIND, RUN_VERSION
 from tests.hostile.harness import refused, write_json
 from tests.mission.routes import route_body
 
