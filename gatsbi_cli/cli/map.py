@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from gatsbi_cli.cli.common import echo_json, note, progress
-from gatsbi_cli.cli.options import map_config, map_options
+from gatsbi_cli.cli.options_map import map_config, map_options
 from gatsbi_cli.cli.progress import first_run_note
 from gatsbi_cli.wording import plural
 

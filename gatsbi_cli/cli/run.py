@@ -10,18 +10,15 @@ import click
 from gatsbi_cli.cli.common import echo_json, note, progress, verbosity
 from gatsbi_cli.cli.options import (
     clearance_option,
-    map_config,
-    map_options,
     route_config,
     route_options,
     seed_option,
-    segment_config,
-    segment_options,
     sortie_config,
     sortie_options,
     view_config,
     view_options,
 )
+from gatsbi_cli.cli.options_map import map_config, map_options, segment_config, segment_options
 from gatsbi_cli.cli.progress import Stage, first_run_note
 from gatsbi_cli.cli.progress import note as progress_note
 from gatsbi_cli.wording import plural

@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from gatsbi_cli.cli.common import echo_json, note
-from gatsbi_cli.cli.options import segment_config, segment_options
+from gatsbi_cli.cli.options_map import segment_config, segment_options
 
 
 @click.command("segment")
