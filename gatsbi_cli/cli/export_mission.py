@@ -211,73 +211,14 @@ def cmd(
 ) -> None:
     """Export ROUTE (from 'gatsbi route') as a mission a ground station, autopilot, DJI Pilot 2
     or Litchi flies."""
-    from gatsbi_cli.errors import GatsbiError, UsageError
-    from gatsbi_cli.fileio import check_output
     from gatsbi_cli.geo import check_home_near
     from gatsbi_cli.mission import MissionConfig, load_route
     from gatsbi_cli.mission.build import home_option
-    from gatsbi_cli.mission.writers import format_for
 
-    ctx = click.get_current_context()
-    if output is None:
-        if stdout_is_terminal():
-            raise UsageError(
-                "the mission is machine output and stdout is a terminal; write it to a file "
-                "with -o mission.plan (or -o - to print it here)"
-            )
-        output = "-"
-    if as_json and output == "-":
-        raise UsageError("--json prints on stdout; give the mission a file with -o FILE")
-    check_output(output, [route])  # an input is never overwritten, whatever its suffix
-    try:
-        f = format_for(output, fmt)
-    except GatsbiError as exc:
-        raise UsageError(str(exc)) from None
-    given = {
-        p.name
-        for p in ctx.command.params
-        if p.name and ctx.get_parameter_source(p.name) == click.core.ParameterSource.COMMANDLINE
-    }
-    refuse_ignored(f, given)
-    if f == "litchi" and alt_frame == "amsl":
-        raise UsageError(
-            "--alt-frame amsl does not apply to --format litchi: Litchi altitudes are relative "
-            "to the take-off point"
-        )
+    output = _output_or_stdout(output, as_json, route)
+    f = _checked_format(click.get_current_context(), output, fmt, alt_frame, drone, no_geofence)
     drone_name = drone or "m350"
-    if f == "kmz":
-        from gatsbi_cli.mission.wpml import drone_preset
-
-        try:
-            drone_preset(drone_name)
-        except GatsbiError as exc:
-            raise UsageError(str(exc)) from None
-    if (
-        no_geofence
-        and ctx.get_parameter_source("geofence_margin") == click.core.ParameterSource.COMMANDLINE
-    ):
-        raise UsageError("--geofence-margin and --no-geofence exclude each other")
-    from gatsbi_cli.cli.options import sortie_config
-
-    scfg = sortie_config(sortie, speed, hold_s)
-    if scfg is None and map_path is not None:
-        raise UsageError("--map is for sorties: give --endurance or --drones")
-    if scfg is not None:
-        if f != "plan" or output == "-":
-            raise UsageError(
-                "--endurance/--drones write one QGroundControl .plan per sortie: give "
-                "-o NAME.plan (NAME_1.plan, NAME_2.plan, ... are written beside it)"
-            )
-        if map_path is None:
-            from pathlib import Path
-
-            guess = Path(route).parent / "site.gmap"
-            if route == "-" or not guess.is_file():
-                raise UsageError(
-                    "--endurance/--drones plan the legs to and from the take-off on the site "
-                    "map: pass --map site.gmap"
-                )
-            map_path = str(guess)
+    scfg, map_path = _sortie_setup(sortie, speed, hold_s, f, output, map_path, route)
     launch_xyz = parse_floats(launch, 3, "--launch", "0,0,0.2") if launch else None
     cfg = MissionConfig(
         firmware=firmware,
@@ -320,6 +261,102 @@ def cmd(
                 "notes": m.notes,
             }
         )
+
+
+def _output_or_stdout(output: str | None, as_json: bool, route: str) -> str:
+    """``-o`` checked: never a terminal, never an input; ``-`` (stdout) when omitted."""
+    from gatsbi_cli.errors import UsageError
+    from gatsbi_cli.fileio import check_output
+
+    if output is None:
+        if stdout_is_terminal():
+            raise UsageError(
+                "the mission is machine output and stdout is a terminal; write it to a file "
+                "with -o mission.plan (or -o - to print it here)"
+            )
+        output = "-"
+    if as_json and output == "-":
+        raise UsageError("--json prints on stdout; give the mission a file with -o FILE")
+    check_output(output, [route])  # an input is never overwritten, whatever its suffix
+    return output
+
+
+def _checked_format(
+    ctx: click.Context,
+    output: str,
+    fmt: str | None,
+    alt_frame: str,
+    drone: str | None,
+    no_geofence: bool,
+) -> str:
+    """The mission format (from ``--format`` or the suffix), with the options it ignores refused."""
+    from gatsbi_cli.errors import GatsbiError, UsageError
+    from gatsbi_cli.mission.writers import format_for
+
+    try:
+        f = format_for(output, fmt)
+    except GatsbiError as exc:
+        raise UsageError(str(exc)) from None
+    given = {
+        p.name
+        for p in ctx.command.params
+        if p.name and ctx.get_parameter_source(p.name) == click.core.ParameterSource.COMMANDLINE
+    }
+    refuse_ignored(f, given)
+    if f == "litchi" and alt_frame == "amsl":
+        raise UsageError(
+            "--alt-frame amsl does not apply to --format litchi: Litchi altitudes are relative "
+            "to the take-off point"
+        )
+    if f == "kmz":
+        from gatsbi_cli.mission.wpml import drone_preset
+
+        try:
+            drone_preset(drone or "m350")
+        except GatsbiError as exc:
+            raise UsageError(str(exc)) from None
+    if (
+        no_geofence
+        and ctx.get_parameter_source("geofence_margin") == click.core.ParameterSource.COMMANDLINE
+    ):
+        raise UsageError("--geofence-margin and --no-geofence exclude each other")
+    return f
+
+
+def _sortie_setup(
+    sortie: dict[str, Any],
+    speed: float | None,
+    hold_s: float,
+    f: str,
+    output: str,
+    map_path: str | None,
+    route: str,
+) -> tuple[Any, str | None]:
+    """(SortieConfig or None, the site map for the sorties' legs) from the sortie options."""
+    from pathlib import Path
+
+    from gatsbi_cli.cli.options import sortie_config
+    from gatsbi_cli.errors import UsageError
+
+    scfg = sortie_config(sortie, speed, hold_s)
+    if scfg is None and map_path is not None:
+        raise UsageError("--map is for sorties: give --endurance or --drones")
+    if scfg is None:
+        return None, map_path
+    if f != "plan" or output == "-":
+        raise UsageError(
+            "--endurance/--drones write one QGroundControl .plan per sortie: give "
+            "-o NAME.plan (NAME_1.plan, NAME_2.plan, ... are written beside it)"
+        )
+    if map_path is None:
+        guess = Path(route).parent / "site.gmap"
+        if route == "-" or not guess.is_file():
+            raise UsageError(
+                "--endurance/--drones plan the legs to and from the take-off on the site "
+                "map: pass --map site.gmap"
+            )
+        map_path = str(guess)
+    return scfg, map_path
 
 
 def _export(rd: Any, output: str, cfg: Any, fmt: str, drone: str) -> Any:
