@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import GatsbiError
 
@@ -127,7 +127,7 @@ def _geoid_transformer() -> Any:
     )
 
 
-def geoid_undulation(lat: Any, lon: Any) -> NDArray[np.float64]:
+def geoid_undulation(lat: ArrayLike, lon: ArrayLike) -> NDArray[np.float64]:
     """EGM96 geoid height ``N`` (metres above the WGS84 ellipsoid) at ``lat``, ``lon`` degrees.
 
     ``h_ellipsoid = h_msl + N``. Arrays of any matching shape; returns float64 of that shape.
@@ -143,12 +143,12 @@ def geoid_undulation(lat: Any, lon: Any) -> NDArray[np.float64]:
     return out
 
 
-def ellipsoid_to_msl(lat: Any, lon: Any, h: Any) -> NDArray[np.float64]:
+def ellipsoid_to_msl(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
     """Ellipsoidal height -> EGM96 mean-sea-level altitude (metres)."""
     return np.asarray(h, dtype=np.float64) - geoid_undulation(lat, lon)
 
 
-def msl_to_ellipsoid(lat: Any, lon: Any, h: Any) -> NDArray[np.float64]:
+def msl_to_ellipsoid(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
     """EGM96 mean-sea-level altitude -> ellipsoidal height (metres)."""
     return np.asarray(h, dtype=np.float64) + geoid_undulation(lat, lon)
 

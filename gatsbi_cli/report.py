@@ -12,9 +12,10 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gatsbi_cli.errors import GatsbiError
 from gatsbi_cli.fileio import read_json_artifact, write_json_artifact
@@ -27,6 +28,9 @@ from gatsbi_cli.wording import (
     plural,
     resolves_text,
 )
+
+if TYPE_CHECKING:
+    from gatsbi_cli.route_file import RouteData
 
 REPORT_KIND = "gatsbi-report"
 REPORT_VERSION = 1
@@ -43,7 +47,7 @@ ARTIFACTS = {
 }
 
 
-def polyline_length(points: Any) -> float:
+def polyline_length(points: ArrayLike) -> float:
     """Length in metres of a polyline ``(N, 3)``."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
@@ -60,7 +64,7 @@ def build_report(
     *,
     sm: SiteMap | None = None,
     plan_meta: dict[str, Any] | None = None,
-    route: Any | None = None,
+    route: RouteData | None = None,
     tour: dict[str, Any] | None = None,
     mission: dict[str, Any] | None = None,
     stages: dict[str, float] | None = None,
@@ -173,7 +177,7 @@ def build_report(
     return doc
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: object) -> str:
     if v is None:
         return "-"
     if isinstance(v, float):
@@ -187,7 +191,7 @@ def _fmt(v: Any) -> str:
 
 def report_table(doc: dict[str, Any]) -> str:
     """The report as an aligned two-column text table."""
-    rows: list[tuple[str, Any]] = []
+    rows: list[tuple[str, object]] = []
     m, p, r, f, t = (doc.get(k, {}) for k in ("map", "plan", "route", "flight", "tour"))
     if m:
         rows += [
@@ -286,13 +290,13 @@ def report_table(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _pct(v: Any) -> str:
+def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100 * float(v):.1f} %"
 
 
-def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, Any]]:
+def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
     """Table rows of the surface coverage read back from the mission file (map, true mesh)."""
-    rows: list[tuple[str, Any]] = []
+    rows: list[tuple[str, object]] = []
     if not cov:
         return rows
     for key, label in (
@@ -332,7 +336,7 @@ def render_pictures(
     outdir: str | os.PathLike[str],
     sm: SiteMap | None,
     plan_meta: dict[str, Any] | None,
-    route: Any | None,
+    route: RouteData | None,
     title: str = "",
 ) -> list[Path]:
     """Top and side views and the 3D ``view.html`` into ``outdir`` (matplotlib/plotly imported here)."""

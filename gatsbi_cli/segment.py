@@ -21,10 +21,10 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Union
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import SegmentError
 from gatsbi_cli.sitemap import (
@@ -38,6 +38,14 @@ from gatsbi_cli.sitemap import (
 )
 
 Vec3 = tuple[float, float, float]
+
+
+#: a box as the options give it: ``(lo, hi)`` or ``(lo, hi, yaw_deg)`` (or a :class:`Box`)
+BoxSpec = Union[
+    "Box",
+    tuple[Sequence[float], Sequence[float]],
+    tuple[Sequence[float], Sequence[float], "float | None"],
+]
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,7 @@ class Box:
             )
 
     @classmethod
-    def of(cls, spec: Box | Sequence[Any]) -> Box:
+    def of(cls, spec: BoxSpec) -> Box:
         """A Box from a Box or ``(lo, hi[, yaw_deg])``."""
         if isinstance(spec, Box):
             return spec
@@ -74,7 +82,7 @@ class Box:
     def center(self) -> NDArray[np.float64]:
         return (np.asarray(self.lo) + np.asarray(self.hi)) / 2.0
 
-    def contains(self, points: NDArray[np.floating[Any]]) -> NDArray[np.bool_]:
+    def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """Mask ``(N,)``: points ``(N, 3)`` inside the (closed) box."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3) - self.center
         half = (np.asarray(self.hi) - np.asarray(self.lo)) / 2.0
@@ -85,7 +93,7 @@ class Box:
             p = np.column_stack([x, y, p[:, 2]])
         return np.all(np.abs(p) <= half, axis=1)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, list[float] | float]:
         return {"lo": list(self.lo), "hi": list(self.hi), "yaw_deg": self.yaw_deg}
 
     def __str__(self) -> str:
@@ -105,11 +113,11 @@ class SegmentConfig:
     voxels; ``True`` requires it; ``False`` ignores it.
     """
 
-    boxes: Sequence[Any] = ()
-    exclude_boxes: Sequence[Any] = ()
+    boxes: Sequence[BoxSpec] = ()
+    exclude_boxes: Sequence[BoxSpec] = ()
     min_hits: float = 0.0
     use_bridge_grid: bool | str | None = None
-    inspected_boxes: Sequence[Any] = ()
+    inspected_boxes: Sequence[BoxSpec] = ()
 
     def __post_init__(self) -> None:
         if not (

@@ -50,7 +50,7 @@ def drop_reason(reason: str) -> str:
     return re.sub(r"\s*\(.*$", "", head) or "unknown"
 
 
-def dropped_by_reason(dropped: Iterable[Mapping[str, Any]]) -> dict[str, int]:
+def dropped_by_reason(dropped: Iterable[Mapping[str, object]]) -> dict[str, int]:
     """Dropped viewpoints (``summary["dropped"]`` of a route) counted by :func:`drop_reason`,
     the most frequent first."""
     counts: dict[str, int] = {}
@@ -60,7 +60,7 @@ def dropped_by_reason(dropped: Iterable[Mapping[str, Any]]) -> dict[str, int]:
     return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
-def clusters_removed(dropped: Iterable[Mapping[str, Any]]) -> int:
+def clusters_removed(dropped: Iterable[Mapping[str, object]]) -> int:
     """How many of the dropped viewpoints took their whole cluster with them (nothing else sees it)."""
     return sum(1 for d in dropped if " removed: " in str(d.get("reason", "")))
 

@@ -15,13 +15,18 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, SiteMap, centers_of
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from gatsbi_cli.route_file import RouteData
 
 STATE_COLORS = {
     "photographed": "#2ca02c",
@@ -117,7 +122,7 @@ def nice_length(span_m: float) -> float:
 
 
 def scene_from(
-    sm: SiteMap | None, plan_meta: dict[str, Any] | None, route: Any | None, title: str = ""
+    sm: SiteMap | None, plan_meta: dict[str, Any] | None, route: RouteData | None, title: str = ""
 ) -> Scene:
     """Collect a :class:`Scene` from a segmented map, a plan sidecar body and a RouteData."""
     sc = Scene(title=title)
@@ -509,7 +514,7 @@ def _geo_ticks(ax: Any, home: GeoHome, lo: Any, hi: Any) -> None:
     sy.set_ylabel("latitude (WGS84)", fontsize=8, color="#555555")
 
 
-def figure(sc: Scene, view: View) -> Any:
+def figure(sc: Scene, view: View) -> Figure:
     """The matplotlib Figure of one view (Agg canvas attached)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
