@@ -47,6 +47,7 @@ class GeoHome:
             )
 
     def to_json(self) -> dict[str, Any]:
+        """The home as stored in artifacts (degrees, ellipsoidal metres, the map point it sits at)."""
         return {
             "lat": self.lat,
             "lon": self.lon,
@@ -57,6 +58,7 @@ class GeoHome:
 
     @classmethod
     def from_json(cls, d: dict[str, Any] | None) -> GeoHome | None:
+        """The inverse of :meth:`to_json`; None stays None."""
         if d is None:
             return None
         x, y, z = (float(v) for v in d.get("p_map", (0.0, 0.0, 0.0)))

@@ -327,6 +327,7 @@ def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
 
 
 def write_report(doc: dict[str, Any], outdir: str | os.PathLike[str]) -> Path:
+    """Write ``report.json`` (versioned artifact) into ``outdir``; returns its path."""
     path = Path(outdir) / ARTIFACTS["report"]
     write_json_artifact(path, REPORT_KIND, REPORT_VERSION, doc)
     return path

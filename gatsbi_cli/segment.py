@@ -80,6 +80,7 @@ class Box:
 
     @property
     def center(self) -> NDArray[np.float64]:
+        """Centre of the box, map frame."""
         return (np.asarray(self.lo) + np.asarray(self.hi)) / 2.0
 
     def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
@@ -94,6 +95,7 @@ class Box:
         return np.all(np.abs(p) <= half, axis=1)
 
     def to_json(self) -> dict[str, list[float] | float]:
+        """The box as recorded in the map (lo, hi, yaw in degrees)."""
         return {"lo": list(self.lo), "hi": list(self.hi), "yaw_deg": self.yaw_deg}
 
     def __str__(self) -> str:
@@ -135,6 +137,7 @@ class SegmentConfig:
                 Box.of(b)
 
     def box_list(self, which: str) -> list[Box]:
+        """The boxes of field ``which`` as :class:`Box` objects."""
         return [Box.of(b) for b in getattr(self, which)]
 
 

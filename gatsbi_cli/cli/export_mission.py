@@ -60,6 +60,7 @@ def refuse_ignored(fmt: str, given: set[str]) -> None:
 
 
 def stdout_is_terminal() -> bool:
+    """True when stdout is a terminal (machine output is then refused)."""
     return sys.stdout.isatty()
 
 

@@ -44,9 +44,11 @@ class LazyGroup(click.Group):
     """A group whose subcommands are imported only when invoked (or asked for help)."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
+        """The subcommand names, in the order of ``COMMANDS``."""
         return list(COMMANDS)
 
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        """Import subcommand ``cmd_name`` only now (keeps ``gatsbi --help`` fast); None if unknown."""
         entry = COMMANDS.get(cmd_name)
         if entry is None:
             return None
@@ -55,6 +57,7 @@ class LazyGroup(click.Group):
         return cmd
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """List the subcommands with their one-line help, without importing them."""
         rows = [(name, help_) for name, (_, help_) in COMMANDS.items()]
         with formatter.section("Commands"):
             formatter.write_dl(rows)

@@ -165,6 +165,7 @@ class MissionConfig:
     launch: tuple[float, float, float] | None = None  # map-frame launch point override
 
     def validate(self) -> None:
+        """Raise :class:`UsageError` for an option value outside its range or choices."""
         choices = {
             "firmware": ("px4", "ardupilot"),
             "gimbal": ("mount", "manager"),
@@ -198,6 +199,7 @@ class MissionConfig:
             raise UsageError(f"--launch {list(self.launch)!r} must be a finite map position")
 
     def to_json(self) -> dict[str, Any]:
+        """The configuration as recorded in ``params.json``."""
         d = asdict(self)
         d["home"] = self.home.to_json() if self.home else None
         d["launch"] = list(self.launch) if self.launch is not None else None

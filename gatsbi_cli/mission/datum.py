@@ -19,6 +19,7 @@ DATUM_TEXT = f"{GEOID} mean sea level (geoid heights from the 15' EGM96 grid)"
 
 
 def is_msl(m: Mission) -> bool:
+    """True when the mission records its altitudes as EGM96 mean sea level."""
     return m.params.get(DATUM_KEY) == DATUM_TEXT
 
 

@@ -236,6 +236,7 @@ def _num(v: float, digits: int) -> str:
 
 
 def csv_text(points: list[LitchiPoint]) -> str:
+    """The Litchi mission CSV (Litchi's own header and column order) of ``points``."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(HEADER)
@@ -339,4 +340,5 @@ def read_litchi(path: str | os.PathLike[str]) -> list[LitchiPoint]:
 
 
 def photo_count(points: list[LitchiPoint]) -> int:
+    """Number of photos taken over ``points``."""
     return int(np.sum([len(p.photos) for p in points]))

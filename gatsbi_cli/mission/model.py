@@ -87,22 +87,27 @@ class MissionItem:
 
     @property
     def name(self) -> str:
+        """The MAVLink command name (``MAV_CMD_...``)."""
         return COMMAND_NAMES.get(self.command, f"MAV_CMD_{self.command}")
 
     @property
     def has_position(self) -> bool:
+        """True for commands whose params 5-7 are a position."""
         return self.command in POSITION_COMMANDS
 
     @property
     def lat(self) -> float:
+        """Latitude, degrees (param 5)."""
         return self.params[4]
 
     @property
     def lon(self) -> float:
+        """Longitude, degrees (param 6)."""
         return self.params[5]
 
     @property
     def alt(self) -> float:
+        """Altitude, metres in the item frame (param 7)."""
         return self.params[6]
 
 
@@ -157,6 +162,7 @@ class Mission:
     notes: list[str] = field(default_factory=list)
 
     def counts(self) -> dict[str, int]:
+        """Items, photos and the number of items of each command name."""
         out: dict[str, int] = {"items": len(self.items), "photos": len(self.photos)}
         for it in self.items:
             out[it.name] = out.get(it.name, 0) + 1

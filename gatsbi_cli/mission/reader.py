@@ -49,6 +49,7 @@ class MissionFile:
 
     @property
     def commands(self) -> list[int]:
+        """The command number of every item, in order."""
         return [it.command for it in self.items]
 
 

@@ -79,6 +79,7 @@ DEFAULT_DRONE = "m350"
 
 
 def drone_preset(name: str) -> DronePreset:
+    """The :class:`DronePreset` named ``name``; a clear error listing the presets otherwise."""
     try:
         return DRONES[name]
     except KeyError:
@@ -361,10 +362,12 @@ class WpmlPoint:
 
     @property
     def photo(self) -> bool:
+        """True when the waypoint takes a photo."""
         return any(f == "takePhoto" for f, _ in self.actions)
 
     @property
     def pitch_deg(self) -> float | None:
+        """The gimbal pitch the waypoint sets, degrees, or None."""
         for f, prm in self.actions:
             if f == "gimbalRotate" and prm.get("gimbalPitchRotateEnable", "1") == "1":
                 return float(prm["gimbalPitchRotateAngle"])

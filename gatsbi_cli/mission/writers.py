@@ -138,6 +138,7 @@ def plan_document(m: Mission) -> dict[str, Any]:
 
 
 def plan_text(m: Mission) -> str:
+    """The QGroundControl ``.plan`` JSON text of ``m``."""
     return json.dumps(plan_document(m), indent=4, allow_nan=False) + "\n"
 
 

@@ -221,5 +221,6 @@ def top_of(kind: str, span: float, width: float, height: float) -> float:
 
 
 def rotate_uv(u: float, v: float, heading: float) -> tuple[float, float]:
+    """Rotate the bridge-frame vector (u, v) by ``heading`` radians about z."""
     c, s = math.cos(heading), math.sin(heading)
     return c * u - s * v, s * u + c * v

@@ -69,6 +69,7 @@ class MeshBuilder:
         self._nv += len(v)
 
     def extend(self, other: MeshBuilder) -> None:
+        """Append ``other``'s triangles, keeping their labels."""
         v, t, lab = other.arrays()
         for label in np.unique(lab):
             sel = lab == label

@@ -139,9 +139,11 @@ class Placement:
     heading: float  # radians, ENU (counter-clockwise from east) direction of the span
 
     def apply(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Bridge-local points (N, 3) to the world frame."""
         return np.asarray(p, dtype=np.float64) @ rot_z(self.heading).T + np.asarray(self.offset)
 
     def to_local(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """World points (N, 3) to the bridge-local frame."""
         return (np.asarray(p, dtype=np.float64) - np.asarray(self.offset)) @ rot_z(self.heading)
 
 
