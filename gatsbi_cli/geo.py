@@ -156,11 +156,25 @@ def msl_to_ellipsoid(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np
 
 
 def parse_home(text: str, alt_is_msl: bool = True) -> GeoHome:
-    """Parse ``LAT,LON,ALT`` (the ``--home`` option); ALT is metres above mean sea level (EGM96).
+    """Parse the ``--home`` option.
 
-    The returned :class:`GeoHome` holds the ellipsoidal height, like a NavSatFix.
-    ``alt_is_msl=False`` takes ALT as the ellipsoidal height itself (``gatsbi sim`` writes it
-    into the NavSatFix as given).
+    Parameters
+    ----------
+    text
+        ``LAT,LON,ALT``: WGS84 degrees; ALT metres above mean sea level (EGM96).
+    alt_is_msl
+        False takes ALT as the ellipsoidal height itself (``gatsbi sim`` writes it into the
+        NavSatFix as given).
+
+    Returns
+    -------
+    GeoHome
+        The home with its ellipsoidal height, like a NavSatFix.
+
+    Raises
+    ------
+    GatsbiError
+        Not three numbers, out of range, or the EGM96 grid is missing.
     """
     parts = text.split(",")
     try:

@@ -228,13 +228,40 @@ def run_pipeline(
     detail: Callable[[str], None] | None = None,
     stage: Callable[[str], Any] | None = None,
 ) -> RunResult:
-    """Run every stage on ``log`` and write the artifacts into ``outdir`` (created if missing).
+    """Run every stage on ``log`` and write the artifacts into ``outdir``.
 
-    ``say`` gets one line per stage, ``detail`` the stages' own notes (lazy rounds, dropped
-    viewpoints), ``progress`` wraps the mapping scan iterator; ``stage(name)`` returns a context
-    manager whose value has ``say(message)`` and ``step(done, total)`` for the plan, solve and
-    route stages (e.g. :class:`gatsbi_cli.cli.progress.Stage`). The artifacts appear in
-    ``outdir`` only when every stage succeeded (see the module docstring).
+    Parameters
+    ----------
+    log
+        A ROS1 ``.bag``, ROS2 bag or ``.mcap`` recording with clouds and poses.
+    outdir
+        The run folder (created if missing). The artifacts appear in it only when every stage
+        succeeded (see the module docstring).
+    cfg
+        Every stage's configuration.
+    say
+        Gets one line per stage.
+    progress
+        Wraps the mapping scan iterator (a progress bar).
+    detail
+        Gets the stages' own notes (lazy rounds, dropped viewpoints).
+    stage
+        ``stage(name)`` returns a context manager whose value has ``say(message)`` and
+        ``step(done, total)`` for the plan, solve and route stages
+        (e.g. :class:`gatsbi_cli.cli.progress.Stage`).
+
+    Returns
+    -------
+    RunResult
+        The report body, the files written and the time per stage.
+
+    Raises
+    ------
+    GatsbiError
+        Any stage's error (bad log, nothing to inspect, no safe route, ...); the folder is left
+        as it was.
+    UsageError
+        A run option is out of range (checked before the first stage).
     """
     say = say or (lambda _m: None)
     stage = stage or (lambda _name: _NoProgress())

@@ -171,10 +171,26 @@ def _describe_bounds(sm: SiteMap) -> str:
 
 
 def segment_map(sm: SiteMap, cfg: SegmentConfig) -> SiteMap:
-    """Classify every known voxel of ``sm``; returns a new segmented map (``sm`` is not changed).
+    """Classify every known voxel of ``sm`` as bridge, inspected, obstacle or free.
 
-    Raises :class:`SegmentError` when nothing selects bridge voxels or zero voxels are selected,
-    with what the boxes / bridge grid contained.
+    Parameters
+    ----------
+    sm
+        The site map (not changed).
+    cfg
+        Bridge boxes, exclusion and already-inspected boxes, the hit threshold, and whether to
+        use the map's bridge grid.
+
+    Returns
+    -------
+    SiteMap
+        A new, segmented map.
+
+    Raises
+    ------
+    SegmentError
+        Nothing selects the bridge, or the selection holds no voxel (the message says what the
+        boxes and the bridge grid contained).
     """
     boxes = cfg.box_list("boxes")
     excl = cfg.box_list("exclude_boxes")

@@ -17,6 +17,7 @@ route's home, else the take-off waypoint; ``--home`` gives the WGS84 position of
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -46,7 +47,7 @@ from gatsbi_cli.mission.model import (
     MissionItem,
     PhotoPoint,
 )
-from gatsbi_cli.route_file import RouteData, as_route_data
+from gatsbi_cli.route_file import JsonDict, Route, RouteData, as_route_data
 
 DEFAULT_SPEED = 3.0  # m/s, a careful inspection speed
 #: Waypoints may lie at most this far below the launch point (a river under a bridge): deeper
@@ -279,8 +280,31 @@ def _camera_item(cfg: MissionConfig) -> MissionItem:
     return MissionItem(CMD_DO_DIGICAM_CONTROL, FRAME_MISSION, [0, 0, 0, 0, 1, 0, 0])
 
 
-def build_mission(route: Any, cfg: MissionConfig | None = None) -> Mission:
-    """Build the :class:`Mission` of a route (path, JSON body, RouteData or Route)."""
+def build_mission(
+    route: RouteData | Route | JsonDict | str | os.PathLike[str], cfg: MissionConfig | None = None
+) -> Mission:
+    """Build the :class:`Mission` of a route.
+
+    Parameters
+    ----------
+    route
+        A ``.route`` path, its JSON body, a :class:`RouteData` or a :class:`Route`.
+    cfg
+        Firmware, gimbal, camera, speeds, geofence, altitude frame and home
+        (default :class:`MissionConfig`).
+
+    Returns
+    -------
+    Mission
+        Items in the order flown (take-off, path and photo points, return), geofence and rally.
+
+    Raises
+    ------
+    MissionError
+        The route has no photo point, no usable home, or positions outside WGS84 ranges.
+    UsageError
+        An option of ``cfg`` is out of range.
+    """
     cfg = cfg or MissionConfig()
     cfg.validate()
     rd = as_route_data(route)

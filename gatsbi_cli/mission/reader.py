@@ -176,7 +176,23 @@ def _read_wpl(path: str, text: str) -> MissionFile:
 
 
 def read_mission(path: str | os.PathLike[str]) -> MissionFile:
-    """Read a ``.plan`` (JSON) or ``QGC WPL`` file, detected by content."""
+    """Read a mission file written by gatsbi or by a ground station.
+
+    Parameters
+    ----------
+    path
+        A QGroundControl ``.plan`` (JSON) or a ``QGC WPL 110`` file, detected by content.
+
+    Returns
+    -------
+    MissionFile
+        The items with their MAVLink commands, frames and params, and the planned home.
+
+    Raises
+    ------
+    MissionError
+        The file is missing, unreadable, or neither format.
+    """
     p = Path(path)
     if not p.is_file():
         raise MissionError(f"mission file {str(path)!r} does not exist or is not a file")

@@ -368,10 +368,30 @@ def mission_files(
 def write_mission(
     m: Mission, path: str | os.PathLike[str], fmt: str | None = None, drone: str = "m350"
 ) -> str:
-    """Write ``m`` to ``path`` (``-`` = stdout) atomically; return the format used.
+    """Write ``m`` to ``path`` atomically.
 
-    ``drone`` is the DJI preset of ``kmz`` files. Litchi missions longer than 99 waypoints
-    become ``NAME-partK.csv`` files (a note in ``m.notes`` lists them).
+    Parameters
+    ----------
+    m
+        The mission (:func:`gatsbi_cli.mission.build_mission`).
+    path
+        Output file; ``-`` writes to stdout.
+    fmt
+        ``plan``, ``wpl``, ``kml``, ``geojson``, ``csv``, ``kmz`` or ``litchi``; None picks it
+        from the suffix of ``path``.
+    drone
+        The DJI preset of ``kmz`` files (:data:`gatsbi_cli.mission.wpml.DRONES`).
+
+    Returns
+    -------
+    str
+        The format written. Litchi missions longer than 99 waypoints become ``NAME-partK.csv``
+        files (a note in ``m.notes`` lists them).
+
+    Raises
+    ------
+    MissionError
+        The format is unknown or does not match the suffix, or the file cannot be written.
     """
     f = format_for(path, fmt)
     files = mission_files(m, path, f, drone)
