@@ -24,12 +24,13 @@ import math
 import os
 import zipfile
 import zlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import GatsbiError, MapError
 from gatsbi_cli.fileio import atomic_write, available_memory, gib, parse_json
@@ -59,12 +60,12 @@ DEFAULT_THRESHOLD_LOGODDS = 0.0  # p >= 0.5 means occupied
 KEY_HALF = 32768  # signed keys span -32768..32767 per axis (OctoMap's 16-bit keys)
 
 
-def keys_of(points: NDArray[np.floating[Any]], res: float) -> NDArray[np.int64]:
+def keys_of(points: ArrayLike, res: float) -> NDArray[np.int64]:
     """Voxel keys ``(N, 3) int64`` of points ``(N, 3)``: ``floor(p * (1 / res))``."""
     return np.floor(np.asarray(points, dtype=np.float64) * (1.0 / res)).astype(np.int64)
 
 
-def centers_of(keys: NDArray[np.integer[Any]], res: float) -> NDArray[np.float64]:
+def centers_of(keys: ArrayLike, res: float) -> NDArray[np.float64]:
     """Voxel centres ``(N, 3) float64`` of keys ``(N, 3)``."""
     return (np.asarray(keys, dtype=np.float64) + 0.5) * res
 
@@ -96,15 +97,15 @@ class DenseVoxels:
     def upper(self) -> NDArray[np.float64]:
         return (self.origin_key + np.asarray(self.shape)).astype(np.float64) * self.res
 
-    def index_of(self, points: NDArray[np.floating[Any]]) -> NDArray[np.int64]:
+    def index_of(self, points: ArrayLike) -> NDArray[np.int64]:
         """Local indices ``(N, 3)`` (possibly out of the box) of map-frame points."""
         return keys_of(points, self.res) - self.origin_key
 
-    def inside(self, idx: NDArray[np.integer[Any]]) -> NDArray[np.bool_]:
+    def inside(self, idx: ArrayLike) -> NDArray[np.bool_]:
         idx = np.asarray(idx)
         return np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
 
-    def state_at(self, points: NDArray[np.floating[Any]]) -> NDArray[np.int8]:
+    def state_at(self, points: ArrayLike) -> NDArray[np.int8]:
         """``STATE_*`` per point ``(N,)``; outside the box is ``STATE_UNKNOWN``."""
         idx = self.index_of(np.asarray(points).reshape(-1, 3))
         ok = self.inside(idx)
@@ -113,7 +114,7 @@ class DenseVoxels:
         out[ok] = self.state[i[:, 0], i[:, 1], i[:, 2]]
         return out
 
-    def centers(self, idx: NDArray[np.integer[Any]]) -> NDArray[np.float64]:
+    def centers(self, idx: ArrayLike) -> NDArray[np.float64]:
         """Map-frame centres of local indices ``(N, 3)``."""
         return centers_of(np.asarray(idx) + self.origin_key, self.res)
 
@@ -216,7 +217,7 @@ class SiteMap:
         return DenseVoxels(self.res, lo_key, state, cls)
 
     # -- persistence ---------------------------------------------------------------------
-    def meta_json(self) -> dict[str, Any]:
+    def meta_json(self) -> dict[str, object]:
         return {
             "format": MAP_FORMAT,
             "version": MAP_VERSION,
@@ -346,7 +347,7 @@ def _member_header(zf: zipfile.ZipFile, name: str, path: str) -> tuple[Any, tupl
     return dtype, tuple(int(v) for v in shape), declared
 
 
-def read_gmap_archive(p: Path) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+def read_gmap_archive(p: Path) -> tuple[dict[str, object], dict[str, NDArray[np.generic]]]:
     """The meta JSON and the arrays of a ``.gmap``, every header checked before any inflating.
 
     Declared dtypes and shapes must be the format's and agree with each other and with the
@@ -401,7 +402,7 @@ def read_gmap_archive(p: Path) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]
     return meta, arrays
 
 
-def check_arrays(arrays: dict[str, NDArray[Any]], path: str) -> None:
+def check_arrays(arrays: Mapping[str, NDArray[np.generic]], path: str) -> None:
     """Values of the map arrays: finite, keys in the OctoMap key range, classes among
     ``CLASS_*``. Raises :class:`MapError`."""
     for name in ("keys", "bridge_keys"):
@@ -427,38 +428,39 @@ def _finite(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def check_meta(meta: dict[str, Any], path: str) -> dict[str, Any]:
+def check_meta(meta: Mapping[str, object], path: str) -> dict[str, Any]:
     """The :class:`SiteMap` keyword arguments of a ``.gmap`` meta, every field type-checked."""
-    if meta.get("format") != MAP_FORMAT:
-        raise MapError(f"{path!r} is not a gatsbi map (format {meta.get('format')!r})")
-    ver = meta.get("version")
+    m: dict[str, Any] = dict(meta)
+    if m.get("format") != MAP_FORMAT:
+        raise MapError(f"{path!r} is not a gatsbi map (format {m.get('format')!r})")
+    ver = m.get("version")
     if not isinstance(ver, int) or isinstance(ver, bool) or not 1 <= ver <= MAP_VERSION:
         raise MapError(
             f"{path!r} has map version {ver!r}; this gatsbi reads 1..{MAP_VERSION}, "
             "upgrade gatsbi or regenerate the map"
         )
-    res: Any = meta.get("res")
+    res: Any = m.get("res")
     if not _finite(res) or not RES_RANGE[0] <= float(res) <= RES_RANGE[1]:
         raise _bad_map(
             path, f"res {res!r} is not a resolution in {RES_RANGE[0]:g}..{RES_RANGE[1]:g} m"
         )
-    takeoff = meta.get("takeoff")
+    takeoff = m.get("takeoff")
     if takeoff is not None and not (
         isinstance(takeoff, list) and len(takeoff) == 3 and all(_finite(v) for v in takeoff)
     ):
         raise _bad_map(path, f"takeoff {takeoff!r} is not null or [x, y, z]")
     for name in ("params", "segment"):
-        if not isinstance(meta.get(name, {}), dict):
-            raise _bad_map(path, f"{name} {meta.get(name)!r} is not a JSON object")
+        if not isinstance(m.get(name, {}), dict):
+            raise _bad_map(path, f"{name} {m.get(name)!r} is not a JSON object")
     for name in ("frame", "source"):
-        if not isinstance(meta.get(name, ""), str):
-            raise _bad_map(path, f"{name} {meta.get(name)!r} is not a string")
-    if not isinstance(meta.get("segmented", False), bool):
-        raise _bad_map(path, f"segmented {meta.get('segmented')!r} is not true or false")
-    threshold: Any = meta.get("threshold", DEFAULT_THRESHOLD_LOGODDS)
+        if not isinstance(m.get(name, ""), str):
+            raise _bad_map(path, f"{name} {m.get(name)!r} is not a string")
+    if not isinstance(m.get("segmented", False), bool):
+        raise _bad_map(path, f"segmented {m.get('segmented')!r} is not true or false")
+    threshold: Any = m.get("threshold", DEFAULT_THRESHOLD_LOGODDS)
     if not _finite(threshold):
         raise _bad_map(path, f"threshold {threshold!r} is not a finite log-odds value")
-    home_doc = meta.get("home")
+    home_doc = m.get("home")
     try:
         home = GeoHome.from_json(home_doc) if home_doc is not None else None
         if home is not None and not all(map(math.isfinite, home.p_map)):
@@ -467,14 +469,14 @@ def check_meta(meta: dict[str, Any], path: str) -> dict[str, Any]:
         raise _bad_map(path, f"home {home_doc!r} is not a WGS84 geo-reference") from None
     return {
         "res": float(res),
-        "frame": str(meta.get("frame", "map")),
+        "frame": str(m.get("frame", "map")),
         "home": home,
         "takeoff": None
         if takeoff is None
         else (float(takeoff[0]), float(takeoff[1]), float(takeoff[2])),
-        "params": dict(meta.get("params", {})),
-        "source": str(meta.get("source", "")),
-        "segmented": bool(meta.get("segmented", False)),
-        "segment": dict(meta.get("segment", {})),
+        "params": dict(m.get("params", {})),
+        "source": str(m.get("source", "")),
+        "segmented": bool(m.get("segmented", False)),
+        "segment": dict(m.get("segment", {})),
         "threshold": float(threshold),
     }

@@ -102,9 +102,10 @@ def not_compiled() -> list[str]:
     for mod in KERNEL_MODULES:
         m = importlib.import_module(f"gatsbi_cli.{mod}")
         for name, obj in vars(m).items():
-            if isinstance(obj, CPUDispatcher) and obj.__module__ == m.__name__:
-                if not obj.signatures and not obj.targetoptions.get("inline") == "always":
-                    left.append(f"{mod}.{name}")
+            mine = isinstance(obj, CPUDispatcher) and obj.__module__ == m.__name__
+            # inline="always" helpers are compiled into their callers, never on their own
+            if mine and not obj.signatures and obj.targetoptions.get("inline") != "always":
+                left.append(f"{mod}.{name}")
     return left
 
 
