@@ -92,8 +92,17 @@ def _steps(tmp: Path) -> list[tuple[str, Callable[[], object]]]:
     ]
 
 
+def _in_cache(obj: object) -> bool:
+    """Whether numba's cache holds a compiled version of the kernel ``obj`` (its index file)."""
+    index = getattr(getattr(getattr(obj, "_cache", None), "_cache_file", None), "_index_path", None)
+    return bool(getattr(obj, "signatures", None)) or (index is not None and Path(index).is_file())
+
+
 def not_compiled() -> list[str]:
-    """``module.function`` of every kernel in :data:`KERNEL_MODULES` with no compiled version."""
+    """``module.function`` of every kernel of :data:`KERNEL_MODULES` that is not in numba's cache.
+
+    Helpers declared ``inline="always"`` are compiled into their callers and never listed.
+    """
     import importlib
 
     from numba.core.registry import CPUDispatcher
@@ -103,8 +112,7 @@ def not_compiled() -> list[str]:
         m = importlib.import_module(f"gatsbi_cli.{mod}")
         for name, obj in vars(m).items():
             mine = isinstance(obj, CPUDispatcher) and obj.__module__ == m.__name__
-            # inline="always" helpers are compiled into their callers, never on their own
-            if mine and not obj.signatures and obj.targetoptions.get("inline") != "always":
+            if mine and obj.targetoptions.get("inline") != "always" and not _in_cache(obj):
                 left.append(f"{mod}.{name}")
     return left
 
