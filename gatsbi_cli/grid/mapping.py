@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import LogError, MapError, UsageError
 from gatsbi_cli.fileio import available_memory, gib
@@ -389,7 +389,7 @@ def build_map(
 
 
 def grid_from_scans(
-    scans: Iterable[tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]]]],
+    scans: Iterable[tuple[ArrayLike, ArrayLike]],
     res: float,
     sensor: SensorModel | None = None,
     max_range: float | None = None,

@@ -17,10 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from types import ModuleType
-from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import MapError
 
@@ -192,9 +191,7 @@ class OccupancyGrid:
         return c
 
     # -- insertion --------------------------------------------------------------------------
-    def insert_scan(
-        self, points: NDArray[np.floating[Any]], origin: NDArray[np.floating[Any]]
-    ) -> None:
+    def insert_scan(self, points: ArrayLike, origin: ArrayLike) -> None:
         """Integrate one scan: world-frame ``points (N, 3)`` seen from ``origin (3,)``.
 
         Points and origin are rounded to float32 as OctoMap does; non-finite points are ignored.
@@ -302,7 +299,7 @@ class OccupancyGrid:
             )
         return keys, vals
 
-    def logodds_at_keys(self, keys: NDArray[np.integer[Any]]) -> NDArray[np.float32]:
+    def logodds_at_keys(self, keys: ArrayLike) -> NDArray[np.float32]:
         """Log-odds ``(N,) float32`` of signed keys ``(N, 3)``; NaN where unknown."""
         k = np.ascontiguousarray(np.asarray(keys, dtype=np.int64).reshape(-1, 3) + TREE_MAX)
         out = np.full(len(k), np.nan, dtype=np.float32)
@@ -318,7 +315,7 @@ class OccupancyGrid:
             out[sel] = sub
         return out
 
-    def logodds_at(self, points: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+    def logodds_at(self, points: ArrayLike) -> NDArray[np.float32]:
         """Log-odds ``(N,) float32`` of the voxels holding map-frame points; NaN where unknown."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         return self.logodds_at_keys(np.floor(p * (1.0 / self.res)).astype(np.int64))
