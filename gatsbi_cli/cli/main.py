@@ -33,7 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "run": ("run", "Run map, segment, plan, solve, route and export in one go."),
     "report": ("report", "Re-render the report and pictures of a 'gatsbi run' output folder."),
-    "warm-up": ("warmup", "Compile every numba kernel once, so the first real job is fast."),
+    "warm-up": ("warmup", "Compile every kernel once, so the first real job is fast."),
     "simulate": (
         "simulate",
         "Fly the online GATSBI inspection (or frontier baseline) in a sim world.",

@@ -14,7 +14,7 @@ from tests.conftest import ROOT, run_gatsbi
 def test_warm_up_is_a_listed_command_with_help() -> None:
     r = run_gatsbi(["--help"])
     assert r.returncode == 0 and re.search(
-        r"^\s+warm-up\s+Compile every numba kernel", r.stdout, re.M
+        r"^\s+warm-up\s+Compile every kernel once", r.stdout, re.M
     )
     r = run_gatsbi(["warm-up", "--help"])
     assert r.returncode == 0 and "NUMBA_CACHE_DIR" in r.stdout
