@@ -3,7 +3,8 @@
 A fresh install compiles its kernels on first use (about a minute on two cores), so the first
 real job pays for it. This command pays it up front: in a temporary folder it simulates a short
 flight past a small bridge and runs the commands on it (``run`` with the covering model, ``plan
---model paper``, the solver's large-instance kernels, OctoMap ``.bt``/``.ot`` parsing), the same
+--model paper``, OctoMap ``.bt``/``.ot`` parsing; with ``--large`` also the solver's kernels for
+instances above 4000 vertices, which compile for many minutes), the same
 code paths and argument types as a real job. It then lists the kernels still without a compiled
 version (``not_compiled``): a kernel only the experimental two-thread mapper uses is one.
 """
@@ -74,11 +75,11 @@ def _octomap_files(gmap: Path, tmp: Path) -> None:
         read_tree(path, compiled_above=0)
 
 
-def _steps(tmp: Path) -> list[tuple[str, Callable[[], object]]]:
-    from gatsbi_cli.gtsp.solver import ensure_compiled
+def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
+    from gatsbi_cli.gtsp.solver import DENSE_MAX, ensure_compiled
 
     log, out = tmp / "flight.mcap", tmp / "run"
-    return [
+    steps: list[tuple[str, Callable[[], object]]] = [
         ("simulate a short flight", lambda: _gatsbi([*SIM_ARGS, "-o", str(log)])),
         ("run", lambda: _gatsbi(["run", str(log), *BRIDGE, "-o", str(out)])),
         (
@@ -87,9 +88,11 @@ def _steps(tmp: Path) -> list[tuple[str, Callable[[], object]]]:
                 ["plan", str(out / "site.gmap"), "--model", "paper", "-o", str(tmp / "p.gtsp")]
             ),
         ),
-        ("solver, large instances", lambda: ensure_compiled("formula")),
         ("OctoMap .bt/.ot", lambda: _octomap_files(out / "site.gmap", tmp)),
     ]
+    if large:
+        steps.append((f"solver above {DENSE_MAX} vertices", lambda: ensure_compiled("formula")))
+    return steps
 
 
 def _in_cache(obj: object) -> bool:
@@ -118,8 +121,14 @@ def not_compiled() -> list[str]:
 
 
 @click.command("warm-up")
+@click.option(
+    "--large",
+    is_flag=True,
+    help="Also compile the solver's kernels for instances above 4000 vertices (bridges of "
+    "about 200 m and more at the defaults); several minutes more.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-def cmd(as_json: bool) -> None:
+def cmd(large: bool, as_json: bool) -> None:
     """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
     first real job after installing is as fast as any later one. Runs the commands on a short
     simulated flight in a temporary folder; takes about a minute on two cores, seconds when the
@@ -127,11 +136,11 @@ def cmd(as_json: bool) -> None:
     t0 = time.perf_counter()
     times: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="gatsbi-warm-up-") as d:
-        for label, step in _steps(Path(d)):
+        for label, step in _steps(Path(d), large):
             t = time.perf_counter()
-            note(f"warm-up: {label}")
             step()
             times[label] = round(time.perf_counter() - t, 2)
+            note(f"warm-up: {label} ({times[label]:.1f} s)")
     left = not_compiled()
     total = time.perf_counter() - t0
     note(
