@@ -93,6 +93,7 @@ class RouteSummary(TypedDict, total=False):
     legs_replanned: int
     legs_over_dd: int
     legs_forbidden: int
+    legs_no_path_proved: int
     legs_detour_in_route: int
     rrt_iterations: int
     rrt_wall_capped: int

@@ -14,8 +14,9 @@ VP_NOT_FREE = 0
 VP_ALTITUDE = 1
 VP_KEEP_OUT = 2
 VP_CLEARANCE = 3
-VP_OK = 4
-VP_VISIBLE = 5
+VP_SEALED = 4
+VP_OK = 5
+VP_VISIBLE = 6
 
 _NORMALS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64

@@ -8,7 +8,8 @@ Pipeline (all on a dense box cut out of the map around the bridge, see :func:`fi
 3. per face direction, the table of voxel offsets inside band, cone and gimbal range
    (:func:`gatsbi_cli.inspect.view.offset_table`);
 4. per candidate voxel, the viewpoint tests in this order: known free -> altitude limits ->
-   keep-out boxes -> clearance -> line of sight;
+   keep-out boxes -> clearance -> a safe path from the take-off
+   (:func:`gatsbi_cli.motion.reach.sealed_voxels`) -> line of sight;
 5. per cluster, the distinct candidate voxels (the best face per voxel: smallest angle off the
    normal, then distance), thinned to ``max_candidates`` by farthest-point sampling.
 
@@ -17,7 +18,7 @@ one of its underside (top) faces, which the gimbal's pitch range rules out, the 
 would fix it: ``needs upward gimbal`` (``needs downward gimbal``). Otherwise it is the furthest test any of its
 candidates passed (the most specific one): ``no known free space within the band`` (no
 candidate voxel is known free), ``outside altitude limits``, ``inside keep-out boxes``, ``too
-close to obstacles``, ``occluded``. Clearance counts from every voxel that is not known free (occupied or unknown),
+close to obstacles``, ``no safe path from the take-off``, ``occluded``. Clearance counts from every voxel that is not known free (occupied or unknown),
 like the route stage's safety check. Clusters whose faces are all buried say ``no exposed face``; those whose exposed
 faces need a pitch the gimbal lacks (an underside with a gimbal that cannot look up) say
 ``no face within the gimbal pitch limits``.
@@ -58,6 +59,7 @@ REASON_NOT_FREE = "no known free space within the band"
 REASON_ALTITUDE = "outside altitude limits"
 REASON_KEEP_OUT = "inside keep-out boxes"
 REASON_CLEARANCE = "too close to obstacles"
+REASON_SEALED = "no safe path from the take-off"
 REASON_OCCLUDED = "occluded"
 REASON_BURIED = "no exposed face"
 REASON_GIMBAL = "no face within the gimbal pitch limits"
@@ -69,6 +71,7 @@ STAGE_REASONS = (
     REASON_ALTITUDE,
     REASON_KEEP_OUT,
     REASON_CLEARANCE,
+    REASON_SEALED,
     REASON_OCCLUDED,
 )
 REASONS = (*STAGE_REASONS, REASON_BURIED, REASON_UP, REASON_DOWN, REASON_GIMBAL)
@@ -166,7 +169,8 @@ def altitude_reference(sm: SiteMap, cfg: ViewConfig) -> tuple[float, str]:
 def viewpoint_stage(
     dv: DenseVoxels, cfg: ViewConfig, clearance: float, alt_ref: float
 ) -> NDArray[np.int8]:
-    """Stage every voxel of ``dv`` passes as a viewpoint (0 not known free .. 4 all tests)."""
+    """Stage every voxel of ``dv`` passes as a viewpoint (0 not known free .. 5 all tests; the
+    take-off test, 4, is :func:`find_candidates`')."""
     from gatsbi_cli.inspect import _kernels as K
 
     res = dv.res
@@ -262,6 +266,11 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
 
     t1 = time.perf_counter()
     stage = viewpoint_stage(dv, cfg, clearance, alt_ref)
+    if cfg.start is not None or sm.takeoff is not None:  # none the take-off cannot reach
+        from gatsbi_cli.motion.reach import sealed_voxels
+
+        start, _ = start_position(sm, cfg, clearance, alt_ref, dv)
+        stage[sealed_voxels(sm, dv, stage == K.VP_OK, start, clearance, cfg, alt_ref)] = K.VP_SEALED
     timings["viewpoint_tests_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()

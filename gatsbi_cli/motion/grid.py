@@ -182,66 +182,6 @@ def build_safe_grid(
     )
 
 
-@dataclass
-class Components:
-    """Connected regions (26-connected voxels) that may hold valid planner states.
-
-    A voxel is kept when it is not an obstacle and its centre's distance to the nearest
-    obstacle voxel centre plus half a voxel diagonal reaches the clearance: a superset of the
-    voxels any valid state (or quarter-voxel motion step) can touch, so two points in different
-    components cannot be joined by the planner. ``labels`` (nx, ny, nz) int32, 0 = none.
-    """
-
-    res: float
-    lo_key: NDArray[np.int64]
-    labels: NDArray[np.int32]
-    build_s: float = 0.0
-
-    def label_of(self, points: ArrayLike) -> NDArray[np.int32]:
-        """Component label ``(N,)`` of each point's voxel (0 = none / outside)."""
-        idx = keys_of(np.asarray(points, dtype=np.float64).reshape(-1, 3), self.res) - self.lo_key
-        ok = np.all((idx >= 0) & (idx < np.asarray(self.labels.shape)), axis=1)
-        out = np.zeros(len(idx), dtype=np.int32)
-        i = idx[ok]
-        out[ok] = self.labels[i[:, 0], i[:, 1], i[:, 2]]
-        return out
-
-
-def free_components(
-    sm: SiteMap,
-    lo: ArrayLike,
-    hi: ArrayLike,
-    clearance: float,
-    unknown_is_obstacle: bool = True,
-    unknown_clearance: float | None = None,
-) -> Components:
-    """Components of the voxels in the box ``lo``..``hi`` (already clipped to altitude limits)."""
-    import time
-
-    from scipy import ndimage
-
-    from gatsbi_cli.motion import _edt
-    from gatsbi_cli.motion.safety import ClearanceRule
-
-    t0 = time.perf_counter()
-    res = float(sm.res)
-    lo_key = keys_of(np.asarray(lo, dtype=np.float64).reshape(1, 3), res)[0]
-    hi_key = keys_of(np.asarray(hi, dtype=np.float64).reshape(1, 3), res)[0]
-    rule = ClearanceRule.of(clearance, unknown_is_obstacle, unknown_clearance)
-    pad = int(math.ceil(max(req for _, req in rule.parts()) / res)) + 2
-    dv = sm.dense(lo_key=lo_key - pad, hi_key=hi_key + pad)
-    keep = ~_kind_mask(dv.state, "both" if unknown_is_obstacle else "occupied")
-    half_diag = np.float32(math.sqrt(3.0) * 0.5 * res)
-    for kinds, req in rule.parts():
-        obst = _kind_mask(dv.state, kinds)
-        if obst.any():
-            dist = np.sqrt(_edt.voxel_sq_distance(obst)) * np.float32(res)
-            keep &= dist + half_diag >= np.float32(req - 1e-6)
-    core = keep[pad:-pad, pad:-pad, pad:-pad]
-    labels, _ = ndimage.label(core, structure=np.ones((3, 3, 3), dtype=np.bool_))
-    return Components(res, lo_key, labels.astype(np.int32), time.perf_counter() - t0)
-
-
 def _kind_mask(state: NDArray[np.int8], kinds: str) -> NDArray[np.bool_]:
     """Obstacle voxels of a dense ``state`` box for kinds occupied / unknown / both."""
     if kinds == "occupied":

@@ -34,7 +34,10 @@ if TYPE_CHECKING:
     from gatsbi_cli.motion.config import RouteConfig
     from gatsbi_cli.motion.grid import SafeGrid
     from gatsbi_cli.motion.limits import RouteLimits
+    from gatsbi_cli.motion.reach import LegCheck
 
+#: Why a proved leg has no path.
+NO_PATH = "its ends lie in separate components of the safe grid"
 #: Vertex pair ``(i, j)`` with ``i < j``: the key of a leg in both directions.
 LegKey = tuple[int, int]
 
@@ -49,6 +52,7 @@ class Leg:
     how: str  # "straight" | "rrt" | "none"
     time_s: float = 0.0
     reason: str = ""
+    proved: bool = False  # no path can exist (told by the safe grid's components, not RRT)
 
 
 @dataclass
@@ -58,6 +62,7 @@ class LegStats:
     straight: int = 0
     rrt: int = 0
     none: int = 0
+    proved: int = 0
     over_dd: int = 0
     iterations: int = 0
     wall_capped: int = 0
@@ -164,6 +169,7 @@ class LazyLoop:
     reach: NDArray[np.bool_]
     reasons: dict[int, str]
     rrt_range: float
+    leg_check: LegCheck | None = None
     say: Callable[[str], None] = lambda _m: None
     legs: dict[LegKey, Leg] = field(default_factory=dict)
     overrides: dict[LegKey, int | None] = field(default_factory=dict)
@@ -244,6 +250,11 @@ class LazyLoop:
             if ok_line:
                 self.stats.straight += 1
                 out.append(Leg(np.stack([a, b]), straight, straight, "straight"))
+                continue
+            if self.leg_check is not None and not self.leg_check.may_connect(a, b):
+                self.stats.none += 1
+                self.stats.proved += 1
+                out.append(Leg(None, math.inf, straight, "none", reason=NO_PATH, proved=True))
                 continue
             leg = self.plan_blocked(i, j, straight)
             if leg.points is not None:
@@ -369,8 +380,11 @@ class LazyLoop:
             w = max(cands, key=lambda x: (in_tour.get(x, 0), fails.get(x, 0), x))
             chosen.add(w)
             self.reach[w] = False
+            leg = self.legs[leg_key(u, v)]
             self.reasons[w] = (
-                f"no collision-free leg found to it ({self.legs[leg_key(u, v)].reason}, "
+                f"no collision-free leg to it can exist ({leg.reason})"
+                if leg.proved
+                else f"no collision-free leg found to it ({leg.reason}, "
                 f"{self.cfg.planner_time:g} s and {4 * self.cfg.planner_time:g} s tries); "
                 "raise --planner-time"
             )

@@ -12,7 +12,7 @@ before that (their cluster is served by another vertex, or removed when it has n
 callable alone::
 
     stage = RouteStage(sm, plan, cfg)      # limits: clearance, altitude, flyable box
-    stage.build_fields()                   # exact obstacle distances, free-space components
+    stage.build_fields()                   # exact obstacle distances, safe grid, its components
     reach = stage.reachability()           # which viewpoints the take-off can reach, and why not
     loop = stage.lazy_loop(reach)          # plan legs, correct costs, re-solve (motion/lazy.py)
     tour = loop.run(stage.tour0, stage.limits.clearance)
@@ -47,7 +47,8 @@ from gatsbi_cli.sitemap import SiteMap
 
 if TYPE_CHECKING:
     from gatsbi_cli.gtsp import GtspInstance
-    from gatsbi_cli.motion.grid import Components, SafeGrid
+    from gatsbi_cli.motion.grid import SafeGrid
+    from gatsbi_cli.motion.reach import LegCheck
     from gatsbi_cli.motion.safety import ClearanceField, ClearanceRule, SafetyReport
 
 __all__ = [
@@ -135,27 +136,22 @@ class RouteStage:
         self.grid_s = 0.0
         self.check_s = 0.0
         self._fld: ClearanceField | None = None
-        self._comps: Components | None = None
+        self._legs: LegCheck | None = None
         self._grid: SafeGrid | None = None
 
     # ---- fields --------------------------------------------------------------------------------
     def build_fields(self) -> None:
-        """Exact obstacle distances over the planning box; free-space components of the fly box."""
-        from gatsbi_cli.motion.grid import free_components
+        """Exact obstacle distances over the planning box; the planner's safe grid and its
+        components (:mod:`gatsbi_cli.motion.reach`)."""
+        from gatsbi_cli.motion.reach import LegCheck
         from gatsbi_cli.motion.safety import ClearanceField
 
         t0 = time.perf_counter()
-        lim, cfg = self.limits, self.cfg
+        lim = self.limits
         self._fld = ClearanceField(self.sm, lim.lo, lim.hi, lim.rule, extra=self.sm.res / 8.0)
-        self._comps = free_components(
-            self.sm,
-            lim.fly_lo,
-            lim.fly_hi,
-            lim.clearance,
-            cfg.unknown_is_obstacle,
-            cfg.unknown_clearance,
-        )
         self.grid_s += time.perf_counter() - t0
+        self._legs = LegCheck.of(self.safe_grid())
+        self.grid_s += self._legs.build_s
 
     @property
     def fld(self) -> ClearanceField:
@@ -166,15 +162,15 @@ class RouteStage:
         return self._fld
 
     @property
-    def comps(self) -> Components:
-        """Free-space components (built by :meth:`build_fields` on first use)."""
-        if self._comps is None:
+    def leg_check(self) -> LegCheck:
+        """Components of the planner's safe grid (built by :meth:`build_fields` on first use)."""
+        if self._legs is None:
             self.build_fields()
-        assert self._comps is not None
-        return self._comps
+        assert self._legs is not None
+        return self._legs
 
     def safe_grid(self) -> SafeGrid:
-        """The planner's safe grid, built on the first blocked leg."""
+        """The planner's safe grid (built once, by :meth:`build_fields`)."""
         from gatsbi_cli.motion.grid import build_safe_grid
 
         if self._grid is None:
@@ -208,6 +204,7 @@ class RouteStage:
             The take-off itself is outside the flyable box, in a keep-out box or too close to
             an obstacle.
         """
+        from gatsbi_cli.motion.reach import reachable_in
         from gatsbi_cli.motion.safety import TOLERANCE
 
         pos, start, lim, n = self.verts.pos, self.verts.start, self.limits, self.verts.n
@@ -231,12 +228,14 @@ class RouteStage:
                 f"the take-off (start vertex {start + 1}) at {fmt_point(pos[start])} is "
                 f"{reasons[start]}; choose another --start for 'gatsbi plan' or a smaller --clearance"
             )
-        labels = self.comps.label_of(pos)
+        t0 = time.perf_counter()
+        joined = reachable_in(self.safe_grid(), pos, pos[start], lim.keep_out)
+        self.grid_s += time.perf_counter() - t0
         reach = np.zeros(n, dtype=np.bool_)
         for v in range(n):
             if v in reasons:
                 continue
-            if labels[v] and labels[v] == labels[start]:
+            if joined[v]:
                 reach[v] = True
             else:
                 reasons[v] = (
@@ -273,6 +272,7 @@ class RouteStage:
             reach=reach.reach,
             reasons=reach.reasons,
             rrt_range=self.rrt_range,
+            leg_check=self.leg_check,
             say=self.say,
         )
 
@@ -367,6 +367,7 @@ class RouteStage:
             "legs_replanned": st.rrt,
             "legs_over_dd": st.over_dd,
             "legs_forbidden": st.none,
+            "legs_no_path_proved": st.proved,
             "legs_detour_in_route": int(detours),
             "rrt_iterations": st.iterations,
             "rrt_wall_capped": st.wall_capped,

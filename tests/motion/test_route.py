@@ -281,15 +281,6 @@ def test_compiled_edt_matches_scipy():
     )
 
 
-def test_free_components_separate_a_sealed_pocket():
-    from gatsbi_cli.motion.grid import free_components
-
-    sm = box_map(shells=[((15.25, 6.25, 4.25), 2)])
-    comps = free_components(sm, np.zeros(3), np.array([20.0, 12.0, 8.0]), 0.5)
-    lab = comps.label_of(np.array([S, (15.25, 6.25, 4.25), (15.25, 6.25, 5.25)]))
-    assert lab[0] > 0 and lab[1] > 0 and lab[0] != lab[1] and lab[1] == lab[2]
-
-
 def test_unknown_clearance_keeps_viewpoints_near_unknown_space():
     sm = box_map()
     edge = (10.25, 11.75, 4.25)  # 0.25 m from the unknown space beyond y = 12

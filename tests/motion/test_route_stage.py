@@ -68,7 +68,7 @@ def test_straight_clear_and_evaluate_without_the_planner(wall_map):
     assert loop.straight_clear([(0, 1), (0, 2), (1, 2)]) == [False, True, False]
     (leg,) = loop.evaluate([(0, 2)])
     assert leg.how == "straight" and leg.length == pytest.approx(math.dist(S, Q))
-    assert loop.stats.straight == 1 and loop.stats.rrt == 0 and stage._grid is None
+    assert loop.stats.straight == 1 and loop.stats.rrt == 0 and loop.stats.iterations == 0
 
 
 def test_waypoints_step_orders_takeoff_photos_land(wall_map):
