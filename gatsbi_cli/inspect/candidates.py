@@ -27,6 +27,7 @@ faces need a pitch the gimbal lacks (an underside with a gimbal that cannot look
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -266,11 +267,10 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
 
     t1 = time.perf_counter()
     stage = viewpoint_stage(dv, cfg, clearance, alt_ref)
-    if cfg.start is not None or sm.takeoff is not None:  # none the take-off cannot reach
-        from gatsbi_cli.motion.reach import sealed_voxels
+    from gatsbi_cli.motion.reach import sealed_voxels  # viewpoints the take-off cannot reach
 
-        start, _ = start_position(sm, cfg, clearance, alt_ref, dv)
-        stage[sealed_voxels(sm, dv, stage == K.VP_OK, start, clearance, cfg, alt_ref)] = K.VP_SEALED
+    start_of = functools.partial(start_position, sm, cfg, clearance, alt_ref, dv)
+    stage[sealed_voxels(sm, dv, stage == K.VP_OK, start_of, clearance, cfg, alt_ref)] = K.VP_SEALED
     timings["viewpoint_tests_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()

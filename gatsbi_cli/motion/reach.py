@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gatsbi_cli.errors import PlanError
 from gatsbi_cli.motion.grid import CODE_CHECK, SafeGrid, build_safe_grid
 from gatsbi_cli.sitemap import DenseVoxels, SiteMap
 
@@ -217,17 +218,23 @@ def sealed_voxels(
     sm: SiteMap,
     dv: DenseVoxels,
     mask: NDArray[np.bool_],
-    start: ArrayLike,
+    start_of: Callable[[], tuple[ArrayLike, ArrayLike]],
     clearance: float,
     view: ViewLimits,
     alt_ref: float,
 ) -> NDArray[np.bool_]:
     """Voxels of ``mask`` (over the dense box ``dv``) whose centre the take-off vertex
-    ``start (3,)`` cannot reach (:func:`reachable_points`, altitude limits ``view.min_alt`` /
-    ``view.max_alt`` above ``alt_ref``, keep-out boxes ``view.keep_out``)."""
+    ``start_of()[0] (3,)`` cannot reach (:func:`reachable_points`, altitude limits ``view.min_alt``
+    / ``view.max_alt`` above ``alt_ref``, keep-out boxes ``view.keep_out``). None when the
+    take-off has no clear height (``start_of`` raises :class:`PlanError`; the plan stage stops
+    on that error itself, and there is nothing to reach from)."""
     idx = np.argwhere(mask)
     out = np.zeros(mask.shape, dtype=np.bool_)
     if len(idx) == 0:
+        return out
+    try:
+        start = start_of()[0]
+    except PlanError:
         return out
     z_lo = None if view.min_alt is None else alt_ref + float(view.min_alt)
     z_hi = None if view.max_alt is None else alt_ref + float(view.max_alt)
