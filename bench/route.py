@@ -1,4 +1,5 @@
-"""Stage time of ``gatsbi route`` on the sample flights.
+"""Stage time of ``gatsbi route`` on the sample flights, the real OctoMap ``geb079.bt`` and
+``gatsbi run`` on every ``gatsbi sim`` bridge type.
 
 For each sample log the upstream artifacts (map, segmented map, plan, tour) are made once with
 the real CLI into a work folder (kept between runs; ``--fresh`` rebuilds them), then the route
@@ -8,12 +9,25 @@ subprocess (wall time including interpreter start and imports). Target: <= 10 s 
     python bench/route.py                       # both sample flights
     python bench/route.py --only arch --repeat 3
     python bench/route.py --plan-opts "--view 2:10"   # the plan's defaults (large instance)
+    python bench/route.py --real                # geb079.bt: segment, plan, solve, then route
+    python bench/route.py --sims [--baseline REF]   # gatsbi run on every sim bridge type
+
+``--real`` runs the issue's commands on ``../shared/real-logs/geb079.bt`` (``segment --box
+-5,-5,0:5,5,2``, ``plan --model paper --view 0.5:3 --clearance 0.3 --start 0,0,1 --inspect-res
+1``, ``solve``) and times ``gatsbi route --clearance 0.3`` (target <= 60 s). ``--sims`` builds
+each bridge with ``gatsbi sim`` (seed 0, with its truth file) and times ``gatsbi run`` with the
+defaults (target <= 120 s), quoting coverage against the true mesh from ``report.json`` and the
+smallest leg distance to the true mesh (``bench/safety.py``'s scoring of the written mission).
+``--baseline REF`` runs the same commands side by side with the code of git revision REF
+(exported with ``git archive`` into the work folder), in the same session.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import subprocess
 import sys
 import time
@@ -29,9 +43,14 @@ SAMPLES = {
 }
 
 
-def gatsbi(*args: str) -> subprocess.CompletedProcess[str]:
+REAL = ROOT.parent / "shared" / "real-logs" / "geb079.bt"
+BRIDGES = ("arch", "box_girder", "covered", "iron_truss", "steel")
+LABELS = ["--bridge-label-field", "label", "--bridge-label", "1"]
+
+
+def gatsbi(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
     r = subprocess.run(
-        [sys.executable, "-m", "gatsbi_cli", *args], capture_output=True, text=True, cwd=ROOT
+        [sys.executable, "-m", "gatsbi_cli", *args], capture_output=True, text=True, cwd=cwd
     )
     if r.returncode != 0:
         raise SystemExit(f"gatsbi {' '.join(args)} failed ({r.returncode}):\n{r.stderr}")
@@ -115,6 +134,128 @@ def bench_one(name: str, files: dict[str, Path], repeat: int, seed: int) -> dict
     }
 
 
+def export_ref(ref: str, work: Path) -> Path:
+    """The tree of git revision ``ref`` under ``work`` (``git archive``), for side-by-side runs;
+    ``ref`` may also be a folder holding such a tree."""
+    if (Path(ref) / "gatsbi_cli").is_dir():
+        return Path(ref).resolve()
+    sha = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", ref], capture_output=True, text=True
+    ).stdout.strip()
+    if not sha:
+        raise SystemExit(f"--baseline {ref!r}: no such git revision")
+    d = work / f"tree-{sha}"
+    if not (d / "gatsbi_cli").is_dir():
+        d.mkdir(parents=True, exist_ok=True)
+        arc = subprocess.run(["git", "-C", str(ROOT), "archive", sha], capture_output=True)
+        subprocess.run(["tar", "-x", "-C", str(d)], input=arc.stdout, check=True)
+    return d
+
+
+def _load() -> str:
+    return os.getloadavg().__repr__()
+
+
+def bench_real(work: Path, trees: list[tuple[str, Path]]) -> list[dict[str, object]]:
+    """The issue's geb079.bt commands per code tree; the route stage timed as a subprocess."""
+    rows = []
+    for label, tree in trees:
+        d = work / "geb079" / label
+        d.mkdir(parents=True, exist_ok=True)
+        f = {k: d / f"site.{k}" for k in ("gmap", "gtsp", "tour", "route")}
+        steps = [
+            ["segment", str(REAL), "--box", "-5,-5,0:5,5,2", "-o", str(f["gmap"])],
+            ["plan", str(f["gmap"]), "--model", "paper", "--view", "0.5:3", "--clearance", "0.3"]
+            + ["--start", "0,0,1", "--inspect-res", "1", "-o", str(f["gtsp"])],
+            ["solve", str(f["gtsp"]), "-o", str(f["tour"])],
+        ]
+        times = {}
+        for args in steps:
+            t = time.perf_counter()
+            gatsbi(*args, cwd=tree)
+            times[args[0] + "_s"] = round(time.perf_counter() - t, 1)
+        load = _load()
+        t = time.perf_counter()
+        r = gatsbi(
+            "route", str(f["tour"]), "--map", str(f["gmap"]), "--clearance", "0.3", "-o",
+            str(f["route"]), "--json", cwd=tree,
+        )  # fmt: skip
+        wall = time.perf_counter() - t
+        s = json.loads(r.stdout)
+        plan = json.loads((d / "site.gtsp.json").read_text())["counts"]
+        rows.append(
+            {
+                "code": label,
+                "inspectable": plan["inspectable"],
+                "vertices": plan["vertices"],
+                **times,
+                "route_s": round(wall, 1),
+                "legs": s["legs_planned"],
+                "legs_none": s["legs_forbidden"],
+                "legs_proved": s.get("legs_no_path_proved", "-"),
+                "resolves": s["resolves"],
+                "dropped": len(s["dropped"]),
+                "photos": s["photos"],
+                "load": load,
+            }
+        )
+    return rows
+
+
+def _min_leg_clearance(mission: Path, truth: Path) -> float:
+    """Smallest distance from the written mission's legs to the true bridge and obstacles."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import safety  # bench/safety.py
+
+    from gatsbi_cli.sim import World
+
+    world = World.load(truth)
+    pos = safety.mission_positions(mission, world)
+    return float(safety.leg_clearances(world, pos, (0, 1)).min())
+
+
+def bench_sims(work: Path, trees: list[tuple[str, Path]]) -> list[dict[str, object]]:
+    """``gatsbi sim`` per bridge type, then ``gatsbi run`` (defaults) per code tree, in turn."""
+    rows = []
+    for b in BRIDGES:
+        log, truth = work / "sims" / f"{b}.mcap", work / "sims" / f"{b}_truth.npz"
+        if not truth.is_file():
+            log.parent.mkdir(parents=True, exist_ok=True)
+            gatsbi("sim", "--bridge", b, "-o", str(log), "--truth", str(truth))
+        for label, tree in trees:
+            out = work / "runs" / label / b
+            if out.exists():
+                shutil.rmtree(out)
+            load = _load()
+            t = time.perf_counter()
+            gatsbi("run", str(log), *LABELS, "--truth", str(truth), "-o", str(out), cwd=tree)
+            wall = time.perf_counter() - t
+            rep = json.loads((out / "report.json").read_text())
+            cov = rep["coverage"]["truth"]
+            rows.append(
+                {
+                    "bridge": b,
+                    "code": label,
+                    "run_s": round(wall, 1),
+                    "route_s": rep["stages_s"].get("route"),
+                    "plan_s": rep["stages_s"].get("plan"),
+                    "coverage": round(100 * float(cov["fraction"]), 2),
+                    "photos": rep["route"]["photos"],
+                    "min_leg_m": round(_min_leg_clearance(out / "mission.plan", truth), 3),
+                    "load": load,
+                }
+            )
+            print(json.dumps(rows[-1]), file=sys.stderr)
+    return rows
+
+
+def print_rows(rows: list[dict[str, object]]) -> None:
+    cols = list(rows[0]) if rows else []
+    print("  ".join(f"{c:>12}" for c in cols))
+    for row in rows:
+        print("  ".join(f"{str(row[c]):>12}" for c in cols))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -130,8 +271,26 @@ def main() -> None:
         help="options of 'gatsbi plan' (default: 2 m inspection cells, so 'gatsbi solve' stays short)",
     )
     ap.add_argument("--solve-mode", default="fast")
+    ap.add_argument("--real", action="store_true", help="the geb079.bt case instead")
+    ap.add_argument("--sims", action="store_true", help="gatsbi run on every sim bridge instead")
+    ap.add_argument("--baseline", metavar="REF", help="also run git revision REF, side by side")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    if a.real or a.sims:
+        trees = [("this", ROOT)]
+        if a.baseline:
+            trees.insert(0, (a.baseline, export_ref(a.baseline, a.work)))
+        rows = bench_real(a.work, trees) if a.real else bench_sims(a.work, trees)
+        if a.json:
+            print(json.dumps(rows, indent=1))
+            return
+        print_rows(rows)
+        key, limit = ("route_s", 60.0) if a.real else ("run_s", 120.0)
+        for row in rows:
+            verdict = "OK" if float(row[key]) <= limit else "OVER"  # type: ignore[arg-type]
+            what = row.get("bridge", "geb079")
+            print(f"{what} [{row['code']}]: {key} {row[key]} s (target <= {limit:g} s: {verdict})")
+        return
     rows = []
     for name in a.only or sorted(SAMPLES):
         if not (ROOT / "sample_data" / SAMPLES[name][0]).is_file():
@@ -142,10 +301,7 @@ def main() -> None:
     if a.json:
         print(json.dumps(rows, indent=1))
         return
-    cols = list(rows[0]) if rows else []
-    print("  ".join(f"{c:>12}" for c in cols))
-    for row in rows:
-        print("  ".join(f"{str(row[c]):>12}" for c in cols))
+    print_rows(rows)
     for row in rows:
         verdict = "OK" if float(row["stage_s"]) <= 10.0 else "OVER"  # type: ignore[arg-type]
         print(f"{row['flight']}: route stage {row['stage_s']} s (target <= 10 s: {verdict})")
