@@ -279,7 +279,8 @@ def main() -> None:
     if a.real or a.sims:
         trees = [("this", ROOT)]
         if a.baseline:
-            trees.insert(0, (a.baseline, export_ref(a.baseline, a.work)))
+            tree = export_ref(a.baseline, a.work)
+            trees.insert(0, (tree.name if Path(a.baseline).is_dir() else a.baseline, tree))
         rows = bench_real(a.work, trees) if a.real else bench_sims(a.work, trees)
         if a.json:
             print(json.dumps(rows, indent=1))
