@@ -214,10 +214,12 @@ def _min_leg_clearance(mission: Path, truth: Path) -> float:
     return float(safety.leg_clearances(world, pos, (0, 1)).min())
 
 
-def bench_sims(work: Path, trees: list[tuple[str, Path]]) -> list[dict[str, object]]:
+def bench_sims(
+    work: Path, trees: list[tuple[str, Path]], bridges: list[str]
+) -> list[dict[str, object]]:
     """``gatsbi sim`` per bridge type, then ``gatsbi run`` (defaults) per code tree, in turn."""
     rows = []
-    for b in BRIDGES:
+    for b in bridges:
         log, truth = work / "sims" / f"{b}.mcap", work / "sims" / f"{b}_truth.npz"
         if not truth.is_file():
             log.parent.mkdir(parents=True, exist_ok=True)
@@ -273,6 +275,7 @@ def main() -> None:
     ap.add_argument("--solve-mode", default="fast")
     ap.add_argument("--real", action="store_true", help="the geb079.bt case instead")
     ap.add_argument("--sims", action="store_true", help="gatsbi run on every sim bridge instead")
+    ap.add_argument("--bridges", default=",".join(BRIDGES), help="with --sims: which types")
     ap.add_argument("--baseline", metavar="REF", help="also run git revision REF, side by side")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
@@ -281,7 +284,9 @@ def main() -> None:
         if a.baseline:
             tree = export_ref(a.baseline, a.work)
             trees.insert(0, (tree.name if Path(a.baseline).is_dir() else a.baseline, tree))
-        rows = bench_real(a.work, trees) if a.real else bench_sims(a.work, trees)
+        rows = (
+            bench_real(a.work, trees) if a.real else bench_sims(a.work, trees, a.bridges.split(","))
+        )
         if a.json:
             print(json.dumps(rows, indent=1))
             return
