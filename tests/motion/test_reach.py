@@ -3,9 +3,12 @@ proved impossible before RRT-Connect runs, and soundness against the exact strai
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from gatsbi_cli.inspect.candidates import REASON_SEALED
 from gatsbi_cli.motion import RouteConfig, route_tour
 from gatsbi_cli.motion.grid import build_safe_grid
 from gatsbi_cli.motion.reach import (
@@ -112,3 +115,25 @@ def test_reachable_in_never_rejects_a_clear_straight_leg():
             assert set(lp[lp > 0]) & set(lq[lq > 0])
         assert n_clear >= 5  # the test saw clear legs through the hole
         assert reachable_in(grid, b, np.array(S)).any()
+
+
+def test_geb079_plan_leaves_out_viewpoints_the_takeoff_cannot_reach(real_logs: Path):
+    # the real OctoMap (a building floor at 0.08 m), on a smaller box: one 1 m cell is
+    # seen only from voxels no safe path from the take-off reaches; without the reachability
+    # test it is "inspectable" and its viewpoints end up as failed RRT-Connect legs
+    from gatsbi_cli.inspect import ViewConfig
+    from gatsbi_cli.inspect.plan import plan_paper
+    from gatsbi_cli.segment import SegmentConfig, segment_map
+    from gatsbi_cli.sitemap import SiteMap
+
+    sm = SiteMap.load(real_logs / "geb079.bt")
+    sm = segment_map(sm, SegmentConfig(boxes=[((-3.0, -3.0, 0.0), (3.0, 3.0, 2.0))]))
+    cfg = ViewConfig(
+        view_min=0.5, view_max=3.0, clearance=0.3, start=(0.0, 0.0, 1.0), inspect_res=1.0
+    )
+    plan = plan_paper(sm, cfg)
+    sealed = [u for u in plan.meta["uninspectable"] if u["reason"] == REASON_SEALED]
+    assert [u["center"] for u in sealed] == [[-0.5, 3.5, 1.5]]
+    pos = plan.positions
+    assert plan.counts["inspectable"] == 47
+    assert reachable_points(sm, pos[1:], pos[0], 0.3).all()  # the route stage drops none
