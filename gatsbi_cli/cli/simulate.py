@@ -140,10 +140,11 @@ def cmd(
     files = write_outputs(result, world, str(out))
     s = result.summary()
     note(
-        f"{planner}: {100 * s['inspected_fraction']:.1f} % of {s['inspectable_voxels']} inspectable "
-        f"voxels inspected ({100 * s['true_inspectable_surface_fraction']:.1f} % of their true "
-        f"surface seen), {s['flown_m']:.0f} m in {s['flight_s'] / 60:.1f} min, {s['rounds']} rounds, "
-        f"closest approach {s['min_true_clearance_m']:.2f} m; {s['stop_reason']}"
+        f"{planner}: {100 * result.inspected_fraction:.1f} % of {s['inspectable_voxels']} "
+        f"inspectable voxels inspected ({100 * result.scores['true_inspectable_surface_fraction']:.1f}"
+        f" % of their true surface seen), {result.flown_m:.0f} m in {result.t[-1] / 60:.1f} min, "
+        f"{s['rounds']} rounds, closest approach {result.min_true_clearance_m:.2f} m; "
+        f"{result.stop_reason}"
     )
     note(f"wrote {len(files)} files to {out}")
     if as_json:

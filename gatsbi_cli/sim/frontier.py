@@ -14,12 +14,17 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import RouteError
+
+if TYPE_CHECKING:
+    from gatsbi_cli.sim.legs import Proposal
+    from gatsbi_cli.sim.online_plan import LoopState
+    from gatsbi_cli.sitemap import DenseVoxels
 
 MIN_CLUSTER = 3
 MAX_GOALS = 24
@@ -28,7 +33,7 @@ MAX_VIEW_OFFSET = 6.0
 
 
 def frontier_clusters(
-    dense: Any,
+    dense: DenseVoxels,
 ) -> tuple[NDArray[np.bool_], list[NDArray[np.int64]]]:
     """Frontier mask of a dense box and its clusters (local indices ``(k, 3)`` each, largest first)."""
     from scipy import ndimage
@@ -60,7 +65,7 @@ def frontier_clusters(
 
 
 def view_points(
-    dense: Any, groups: list[NDArray[np.int64]], clearance: float
+    dense: DenseVoxels, groups: list[NDArray[np.int64]], clearance: float
 ) -> NDArray[np.float64]:
     """One safe view point ``(G, 3)`` per cluster (NaN rows where none lies near enough)."""
     from scipy import ndimage
@@ -86,7 +91,7 @@ def view_points(
     return out
 
 
-def propose(st: Any) -> Any:
+def propose(st: LoopState) -> Proposal:
     """One round of the frontier explorer: a leg to the nearest reachable frontier's view point."""
     from gatsbi_cli.sim.legs import Proposal, point_route, route_to_leg
     from gatsbi_cli.sitemap import keys_of

@@ -4,11 +4,19 @@ and the route from a point to the nearest reachable goal (shared by the GATSBI l
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from gatsbi_cli.gtsp import GtspInstance
+    from gatsbi_cli.motion import RouteConfig
+    from gatsbi_cli.route_file import Route
+    from gatsbi_cli.sim.online_types import OnlineConfig
+    from gatsbi_cli.sitemap import SiteMap
 
 
 @dataclass
@@ -37,7 +45,7 @@ class Proposal:
     retry: bool = False  # the route stage failed: backing off along the flown path may help
 
 
-def route_to_leg(route: Any, upto_vertex: int | None = None) -> Leg:
+def route_to_leg(route: Route, upto_vertex: int | None = None) -> Leg:
     """The waypoints of a route after its take-off, up to (not including) its final ``land`` leg,
     or up to the first photo of vertex ``upto_vertex``."""
     wps = route.waypoints
@@ -58,13 +66,19 @@ def route_to_leg(route: Any, upto_vertex: int | None = None) -> Leg:
     return Leg(
         points=pts,
         kinds=[str(w["kind"]) for w in body],
-        yaw=np.array([np.nan if w.get("yaw") is None else float(w["yaw"]) for w in body]),
-        pitch=np.array([np.nan if w.get("pitch") is None else float(w["pitch"]) for w in body]),
+        yaw=np.array([_num(w.get("yaw")) for w in body], dtype=np.float64),
+        pitch=np.array([_num(w.get("pitch")) for w in body], dtype=np.float64),
         targets=[None] * len(body),
     )
 
 
-def point_route(sm: Any, start: NDArray[np.float64], goals: NDArray[np.float64], cfg: Any) -> Any:
+def _num(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+def point_route(
+    sm: SiteMap, start: NDArray[np.float64], goals: NDArray[np.float64], cfg: OnlineConfig
+) -> Route:
     """Route from ``start`` to the nearest reachable of ``goals (G, 3)`` (one GTSP set holding all
     of them; the route stage drops the unreachable ones and re-solves with the real leg lengths)."""
     from gatsbi_cli.gtsp import GtspInstance
@@ -104,7 +118,7 @@ def point_route(sm: Any, start: NDArray[np.float64], goals: NDArray[np.float64],
     return route_tour(sm, plan, tour, _route_config(cfg))
 
 
-def _route_config(cfg: Any) -> Any:
+def _route_config(cfg: OnlineConfig) -> RouteConfig:
     from gatsbi_cli.motion import RouteConfig
 
     return RouteConfig(
@@ -117,5 +131,5 @@ def _route_config(cfg: Any) -> Any:
 
 @dataclass
 class _PointPlan:
-    instance: Any
+    instance: GtspInstance
     meta: dict[str, Any]

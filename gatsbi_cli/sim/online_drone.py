@@ -1,0 +1,242 @@
+"""The simulated drone of the online loop: trajectory samples with bounded acceleration and slew
+rates (:class:`Drone`), flying a planner's leg, backing off along the flown path, going home."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gatsbi_cli.errors import PlanError, RouteError
+from gatsbi_cli.sim.legs import Leg, point_route, route_to_leg
+from gatsbi_cli.sim.online_types import CORNER_DEG, DT, OnlineConfig, PassedPoint, Photo, wrap_angle
+from gatsbi_cli.sitemap import SiteMap
+
+
+class Drone:
+    """Accumulates trajectory samples (t, p, yaw, pitch) with bounded acceleration and slew rates."""
+
+    def __init__(self, cfg: OnlineConfig, p0: NDArray[np.float64], yaw0: float = 0.0) -> None:
+        self.cfg = cfg
+        self.t = [0.0]
+        self.p = [np.asarray(p0, dtype=np.float64).copy()]
+        self.yaw = [float(yaw0)]
+        self.pitch = [0.0]
+        self._yr = math.radians(cfg.yaw_rate_deg) * DT
+        self._gr = cfg.gimbal_rate_deg * DT
+
+    @property
+    def now(self) -> float:
+        return self.t[-1]
+
+    @property
+    def pos(self) -> NDArray[np.float64]:
+        return self.p[-1]
+
+    def _slew(self, yaw_goal: float | None, pitch_goal: float | None) -> tuple[float, float]:
+        y, g = self.yaw[-1], self.pitch[-1]
+        if yaw_goal is not None and math.isfinite(yaw_goal):
+            y += float(np.clip(wrap_angle(yaw_goal - y), -self._yr, self._yr))
+        if pitch_goal is not None and math.isfinite(pitch_goal):
+            g += float(np.clip(pitch_goal - g, -self._gr, self._gr))
+        return y, g
+
+    def _push(self, p: NDArray[np.float64], yaw: float, pitch: float) -> None:
+        self.t.append(self.t[-1] + DT)
+        self.p.append(p)
+        self.yaw.append(yaw)
+        self.pitch.append(pitch)
+
+    def run(
+        self,
+        pts: NDArray[np.float64],
+        yaw_goal: float | None,
+        pitch_goal: float | None,
+        speed: float | None = None,
+        face_travel: bool = False,
+        on_sample: Callable[[], None] | None = None,
+    ) -> None:
+        """Fly the polyline ``pts (K, 3)`` (from the current position) with one stop at its end:
+        speed ``min(v, sqrt(2 a s), sqrt(2 a (L - s)))``; yaw slews to ``yaw_goal`` (or to the travel
+        direction with ``face_travel``), the gimbal to ``pitch_goal``."""
+        v_max = speed or self.cfg.speed
+        a = self.cfg.accel
+        pts = np.vstack([self.pos[None, :], np.asarray(pts, dtype=np.float64).reshape(-1, 3)])
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        total = float(cum[-1])
+        if total < 1e-6:
+            return
+        s = 0.0
+        v = 0.0
+        while s < total - 1e-9:
+            v = min(v_max, v + a * DT, math.sqrt(2 * a * max(total - s, 0.0)))
+            v = max(v, 0.05)
+            s = min(total, s + v * DT)
+            i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(seg) - 1)
+            f = (s - cum[i]) / seg[i] if seg[i] > 0 else 1.0
+            p = pts[i] + f * (pts[i + 1] - pts[i])
+            goal = yaw_goal
+            if face_travel:
+                d = pts[i + 1] - pts[i]
+                goal = math.atan2(d[1], d[0]) if math.hypot(d[0], d[1]) > 1e-6 else None
+            y, g = self._slew(goal, pitch_goal)
+            self._push(p, y, g)
+            if on_sample is not None:
+                on_sample()
+
+    def turn_to(self, yaw_goal: float | None, pitch_goal: float | None) -> None:
+        """Hover until yaw and gimbal are on target."""
+        for _ in range(100000):
+            y, g = self.yaw[-1], self.pitch[-1]
+            dy = (
+                abs(wrap_angle(yaw_goal - y))
+                if yaw_goal is not None and math.isfinite(yaw_goal)
+                else 0
+            )
+            dg = abs(pitch_goal - g) if pitch_goal is not None and math.isfinite(pitch_goal) else 0
+            if dy < 1e-6 and dg < 1e-6:
+                return
+            y, g = self._slew(yaw_goal, pitch_goal)
+            self._push(self.pos.copy(), y, g)
+
+    def hover(self, seconds: float, yaw_rate: float = 0.0) -> None:
+        for _ in range(int(round(seconds / DT))):
+            self._push(self.pos.copy(), self.yaw[-1] + yaw_rate * DT, self.pitch[-1])
+
+    def arrays(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        return (
+            np.asarray(self.t),
+            np.asarray(self.p).reshape(-1, 3),
+            np.unwrap(np.asarray(self.yaw)),
+            np.asarray(self.pitch),
+        )
+
+
+def acc_of(t: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
+    if len(t) < 3:
+        return np.zeros_like(p)
+    vel = np.gradient(p, t, axis=0)
+    acc = np.gradient(vel, t, axis=0)
+    acc[:, 2] = 0.0
+    return np.clip(acc, -20.0, 20.0)
+
+
+def fly_leg(
+    drone: Drone,
+    leg: Leg,
+    cfg: OnlineConfig,
+    photos: list[Photo],
+    passed: list[PassedPoint],
+    rnd: int,
+    t_limit: float,
+) -> None:
+    """Fly ``leg`` until its end or until ``t_limit`` is passed at a stop.
+
+    GATSBI legs (photo kinds with a yaw) stop at every photo point, turn the camera onto the
+    target, hold and shoot. Frontier legs (no yaw) face the travel direction with the camera
+    level and shoot every ``photo_interval`` seconds.
+    """
+    frontier_mode = not any(
+        k == "photo" and math.isfinite(y) for k, y in zip(leg.kinds, leg.yaw, strict=False)
+    )
+    next_shot = [drone.now + cfg.photo_interval]
+
+    def shoot() -> None:
+        if drone.now >= next_shot[0]:
+            next_shot[0] += cfg.photo_interval
+            photos.append(
+                Photo(drone.now, drone.pos.copy(), drone.yaw[-1], drone.pitch[-1], None, rnd)
+            )
+
+    run: list[NDArray[np.float64]] = []
+    for i in range(len(leg.points)):
+        run.append(leg.points[i])
+        is_photo = leg.kinds[i] == "photo" and not frontier_mode
+        corner = False
+        if i + 1 < len(leg.points):
+            a = leg.points[i] - (leg.points[i - 1] if i > 0 else drone.pos)
+            b = leg.points[i + 1] - leg.points[i]
+            na, nb = np.linalg.norm(a), np.linalg.norm(b)
+            if na > 1e-9 and nb > 1e-9:
+                corner = bool(float(a @ b) / (na * nb) < math.cos(math.radians(CORNER_DEG)))
+        last = i + 1 == len(leg.points)
+        if not (is_photo or corner or last):
+            continue
+        nxt = next((j for j in range(i, len(leg.points)) if leg.kinds[j] == "photo"), None)
+        yaw_goal = float(leg.yaw[nxt]) if (nxt is not None and not frontier_mode) else None
+        pitch_goal = float(leg.pitch[nxt]) if (nxt is not None and not frontier_mode) else 0.0
+        drone.run(
+            np.array(run),
+            yaw_goal,
+            pitch_goal,
+            face_travel=frontier_mode,
+            on_sample=shoot if frontier_mode else None,
+        )
+        run = []
+        passed.append(
+            {"position": drone.pos.tolist(), "kind": "path", "t": drone.now, "round": rnd}
+        )
+        if is_photo:
+            drone.turn_to(yaw_goal, pitch_goal)
+            drone.hover(cfg.hold_s)
+            tgt = leg.targets[i]
+            photos.append(
+                Photo(drone.now, drone.pos.copy(), drone.yaw[-1], drone.pitch[-1], tgt, rnd)
+            )
+            passed[-1].update(
+                {"kind": "photo", "yaw": drone.yaw[-1], "pitch": drone.pitch[-1], "t": drone.now}
+            )
+        if drone.now >= t_limit:
+            return
+
+
+def backtrack(drone: Drone, passed: list[PassedPoint]) -> None:
+    """Fly back along the flown samples to the previous stop (the last passed waypoint before the
+    current position), the gimbal level."""
+    t = np.asarray(drone.t)
+    p = np.asarray(drone.p).reshape(-1, 3)
+    stops = [float(w.get("t", 0.0)) for w in passed if float(w.get("t", 0.0)) < drone.now - 1e-6]
+    t_back = stops[-1] if stops else 0.0
+    i = int(np.searchsorted(t, t_back))
+    path = p[i:][::-1][::5]
+    path = np.vstack([path, p[i][None, :]])
+    drone.run(path, None, 0.0)
+    passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+
+
+def return_home(
+    sm: SiteMap,
+    drone: Drone,
+    start: NDArray[np.float64],
+    rest: NDArray[np.float64],
+    cfg: OnlineConfig,
+    passed: list[PassedPoint],
+) -> str:
+    """Route back to the start (the top of the take-off column), descend and land."""
+    note = ""
+    if np.linalg.norm(drone.pos - start) > 0.5 * cfg.res:
+        try:
+            route = point_route(sm, drone.pos, start[None, :], cfg)
+            leg = route_to_leg(route, upto_vertex=1)
+            if not any(k == "photo" for k in leg.kinds):
+                raise RouteError("the start is not reachable in the map")
+            drone.run(leg.points, None, 0.0)
+            passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+        except (RouteError, PlanError) as exc:
+            # retrace the flown path (the map held it free when it was flown) back to the start
+            note = f"no route home ({str(exc)[:120]}); retraced the flown path"
+            p = np.asarray(drone.p).reshape(-1, 3)
+            k = int(np.flatnonzero(np.linalg.norm(p - start, axis=1) < 0.5 * cfg.res)[-1:].sum())
+            drone.run(np.vstack([p[k:][::-1][::5], start[None, :]]), None, 0.0)
+            passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+    drone.turn_to(None, 0.0)
+    target = np.array([drone.pos[0], drone.pos[1], rest[2]])
+    if np.linalg.norm(drone.pos - target) > 0.05:
+        drone.run(target[None, :], None, 0.0, speed=cfg.climb_speed)
+    passed.append({"position": drone.pos.tolist(), "kind": "land", "t": drone.now})
+    return note
