@@ -1,95 +1,106 @@
 """The GATSBI paper's studies on the five sim bridges, through ``gatsbi_cli.sim.online``.
 
-    python bench/paper.py table  [--bridges arch,box_girder,...] [--budget-min 30] [-o bench/out]
-    python bench/paper.py rpt    [--bridge box_girder] [--rpts 15,30,60,120]
+    python bench/paper.py run    --bridge box_girder --planner gatsbi [--front] [--rpt 60]
+    python bench/paper.py table  [--bridges arch,box_girder,...] [--budget-min 30]
+    python bench/paper.py rpt    [--bridges box_girder] [--rpts 15,30,60,120]
     python bench/paper.py cracks [--bridges ...] [--trials 10000]
+    python bench/paper.py all    (table, rpt and cracks; each simulation flown once)
 
-``table``: both planners per bridge: inspected share of the inspectable voxels (the paper's
-metric), share of their true surface seen through the camera model, flight distance and time,
-wall time, the slowest replanning round, the closest approach to the true mesh. ``rpt``: flight
-distance and wall time per replanning time. ``cracks``: cracks on 10 % of the true bridge-surface
-voxels, ``--trials`` trials, found = the voxel was inspected; GATSBI with the gimbal and with the
-paper's fixed front camera (gimbal pitch 0:0), and the frontier explorer. Every run writes its
-report.json under ``-o``; the tables are printed as Markdown.
+Every simulation writes ``OUT/<bridge>_<planner>[_front][_rpt<R>]/`` (the whole
+``gatsbi simulate`` output plus ``summary.json`` and ``inspected_keys.npy``); a study reuses a
+run whose ``summary.json`` exists, so runs can be flown one by one (``run``) and the tables made
+afterwards. ``table``: both planners per bridge: inspected share of the inspectable voxels (the
+paper's metric), share of their true surface seen through the camera model, flight distance and
+time, wall time, median and slowest replanning round (wall and CPU seconds), the closest
+approach to the true mesh and the flown legs under 1 m. ``rpt``: flight distance and wall time
+per replanning time. ``cracks``: cracks on 10 % of the true bridge-surface voxels, ``--trials``
+trials, found = the voxel was inspected; GATSBI with the gimbal and with the paper's fixed front
+camera (gimbal pitch 0:0), and the frontier explorer (its camera faces the travel direction,
+level). The tables are printed as Markdown, with the load average before and after.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 KINDS = ("arch", "box_girder", "covered", "iron_truss", "steel")
 
 
-def run_one(kind: str, out: Path, **kw: Any) -> dict[str, Any]:
-    """One simulation (outputs under ``out``); returns its summary plus the crack study inputs."""
+def tag(kind: str, planner: str, front: bool, rpt: float) -> str:
+    return f"{kind}_{planner}" + ("_front" if front else "") + ("" if rpt == 60 else f"_rpt{rpt:g}")
+
+
+def run_one(
+    out: Path, kind: str, planner: str, front: bool, rpt: float, budget_min: float
+) -> dict[str, object]:
+    """One simulation (cached under ``out/<tag>``); returns its summary."""
+    d = out / tag(kind, planner, front, rpt)
+    if (d / "summary.json").exists():
+        return json.loads((d / "summary.json").read_text())
     from gatsbi_cli.sim import make_world
     from gatsbi_cli.sim.online import OnlineConfig, simulate_online, true_scores, write_outputs
 
-    world = make_world(kind, seed=kw.pop("seed", 0))
-    cfg = OnlineConfig(**kw)
+    world = make_world(kind, seed=0)
+    kw: dict[str, object] = {"planner": planner, "rpt": rpt, "budget_s": budget_min * 60.0}
+    if front:
+        kw["gimbal_pitch"] = (0.0, 0.0)
+    cfg = OnlineConfig(**kw)  # type: ignore[arg-type]
     t0 = time.perf_counter()
-    res = simulate_online(world, cfg, say=lambda m: print(f"  [{kind}] {m}", file=sys.stderr))
+    name = d.name
+    res = simulate_online(world, cfg, say=lambda m: print(f"  [{name}] {m}", file=sys.stderr))
     res.scores.update(true_scores(world, res))
-    write_outputs(res, world, str(out))
+    write_outputs(res, world, str(d))
     s = res.summary()
     s["bench_wall_s"] = round(time.perf_counter() - t0, 1)
-    s["_result"] = res
-    s["_world"] = world
+    s["load_avg_end"] = os.getloadavg()[0]
+    np.save(d / "inspected_keys.npy", res.inspected_keys)
+    (d / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
     return s
 
 
-def _row(cells: list[Any]) -> str:
+def _row(cells: list[object]) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
+def _f(s: dict[str, object], key: str, scale: float = 1.0, fmt: str = ".1f") -> str:
+    v = s.get(key)
+    return "n/a" if not isinstance(v, (int, float)) else format(scale * float(v), fmt)
+
+
 def table(args: argparse.Namespace) -> None:
-    print(
-        _row(
-            [
-                "bridge",
-                "planner",
-                "inspected (% inspectable voxels)",
-                "true surface seen (%)",
-                "flight (m)",
-                "flight (min)",
-                "rounds",
-                "max replan (s)",
-                "wall (min)",
-                "closest (m)",
-            ]
-        )
-    )
-    print(_row(["---"] * 10))
+    head = ["bridge", "planner", "inspected (% inspectable voxels)", "true surface seen (%)"]
+    head += ["flight (m)", "flight (min)", "rounds", "replan median / max (s)"]
+    head += ["max replan CPU (s)", "wall (min)", "closest (m)", "legs < 1 m", "stop"]
+    print(_row(head))
+    print(_row(["---"] * len(head)))
     for kind in args.bridges.split(","):
         for planner in ("gatsbi", "frontier"):
-            s = run_one(
-                kind,
-                Path(args.out) / f"{kind}_{planner}",
-                planner=planner,
-                budget_s=args.budget_min * 60,
-                rpt=args.rpt,
-            )
+            s = run_one(Path(args.out), kind, planner, False, args.rpt, args.budget_min)
             print(
                 _row(
                     [
                         kind,
                         planner,
-                        f"{100 * s['inspected_fraction']:.1f}",
-                        f"{100 * s['true_inspectable_surface_fraction']:.1f}",
-                        f"{s['flown_m']:.0f}",
-                        f"{s['flight_s'] / 60:.1f}",
+                        _f(s, "inspected_fraction", 100),
+                        _f(s, "true_inspectable_surface_fraction", 100),
+                        _f(s, "flown_m", fmt=".0f"),
+                        _f(s, "flight_s", 1 / 60),
                         s["rounds"],
-                        f"{s['max_replan_s']:.1f}",
-                        f"{s['wall_s'] / 60:.1f}",
-                        f"{s['min_true_clearance_m']:.2f}",
+                        _f(s, "median_replan_s") + " / " + _f(s, "max_replan_s"),
+                        _f(s, "max_replan_cpu_s"),
+                        _f(s, "wall_s", 1 / 60),
+                        _f(s, "min_true_clearance_m", fmt=".2f"),
+                        s["legs_below_1m"],
+                        str(s["stop_reason"]).split(";")[0],
                     ]
                 ),
                 flush=True,
@@ -97,71 +108,62 @@ def table(args: argparse.Namespace) -> None:
 
 
 def rpt(args: argparse.Namespace) -> None:
-    print(_row(["RPT (s)", "inspected (%)", "flight (m)", "flight (min)", "wall (min)"]))
-    print(_row(["---"] * 5))
-    for r in (float(v) for v in args.rpts.split(",")):
-        s = run_one(
-            args.bridge, Path(args.out) / f"rpt_{r:g}", budget_s=args.budget_min * 60, rpt=r
-        )
-        print(
-            _row(
-                [
-                    f"{r:g}",
-                    f"{100 * s['inspected_fraction']:.1f}",
-                    f"{s['flown_m']:.0f}",
-                    f"{s['flight_s'] / 60:.1f}",
-                    f"{s['wall_s'] / 60:.1f}",
-                ]
-            ),
-            flush=True,
-        )
-
-
-def cracks(args: argparse.Namespace) -> None:
-    from gatsbi_cli.sim.online import crack_study
-
-    print(_row(["bridge", "planner / camera", "cracks found (mean %)", "std (%)", "study (s)"]))
-    print(_row(["---"] * 5))
-    runs = (
-        ("gatsbi, gimbal", {"planner": "gatsbi"}),
-        ("gatsbi, front camera", {"planner": "gatsbi", "gimbal_pitch": (0.0, 0.0)}),
-        ("frontier, front camera", {"planner": "frontier"}),
-    )
+    head = ["bridge", "RPT (s)", "inspected (%)", "flight (m)", "flight (min)", "rounds"]
+    head += ["wall (min)"]
+    print(_row(head))
+    print(_row(["---"] * len(head)))
     for kind in args.bridges.split(","):
-        for name, kw in runs:
-            s = run_one(
-                kind,
-                Path(args.out) / f"cracks_{kind}_{name.replace(', ', '_').replace(' ', '_')}",
-                budget_s=args.budget_min * 60,
-                rpt=args.rpt,
-                **kw,
-            )
-            res = s["_result"]
-            t0 = time.perf_counter()
-            c = crack_study(s["_world"], res.inspected_keys, res.config.res, trials=args.trials)
-            dt = time.perf_counter() - t0
+        for r in (float(v) for v in args.rpts.split(",")):
+            s = run_one(Path(args.out), kind, "gatsbi", False, r, args.budget_min)
             print(
                 _row(
                     [
                         kind,
-                        name,
-                        f"{100 * c['found_mean']:.1f}",
-                        f"{100 * c['found_std']:.1f}",
-                        f"{dt:.2f}",
+                        f"{r:g}",
+                        _f(s, "inspected_fraction", 100),
+                        _f(s, "flown_m", fmt=".0f"),
+                        _f(s, "flight_s", 1 / 60),
+                        s["rounds"],
+                        _f(s, "wall_s", 1 / 60),
                     ]
                 ),
                 flush=True,
             )
-            (Path(args.out) / f"cracks_{kind}.json").write_text(
-                json.dumps({name: c}, indent=1) + "\n"
+
+
+def cracks(args: argparse.Namespace) -> None:
+    from gatsbi_cli.sim import make_world
+    from gatsbi_cli.sim.online import OnlineConfig, crack_study
+
+    head = ["bridge", "planner / camera", "cracks found (mean %)", "std (%)", "study (s)"]
+    print(_row(head))
+    print(_row(["---"] * len(head)))
+    runs = (
+        ("gatsbi, gimbal", "gatsbi", False),
+        ("gatsbi, front camera", "gatsbi", True),
+        ("frontier, front camera", "frontier", False),
+    )
+    for kind in args.bridges.split(","):
+        world = make_world(kind, seed=0)
+        for name, planner, front in runs:
+            run_one(Path(args.out), kind, planner, front, args.rpt, args.budget_min)
+            keys = np.load(
+                Path(args.out) / tag(kind, planner, front, args.rpt) / "inspected_keys.npy"
             )
+            t0 = time.perf_counter()
+            c = crack_study(world, keys, OnlineConfig().res, trials=args.trials)
+            dt = time.perf_counter() - t0
+            cells = [kind, name, _f(c, "found_mean", 100), _f(c, "found_std", 100), f"{dt:.2f}"]
+            print(_row(cells), flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("study", choices=("table", "rpt", "cracks"))
+    ap.add_argument("study", choices=("run", "table", "rpt", "cracks", "all"))
     ap.add_argument("--bridges", default=",".join(KINDS))
-    ap.add_argument("--bridge", default="box_girder")
+    ap.add_argument("--bridge", default="box_girder", help="run: the bridge")
+    ap.add_argument("--planner", default="gatsbi", help="run: gatsbi | frontier")
+    ap.add_argument("--front", action="store_true", help="run: the fixed front camera (0:0)")
     ap.add_argument("--rpts", default="15,30,60,120")
     ap.add_argument("--rpt", type=float, default=60.0)
     ap.add_argument("--budget-min", type=float, default=30.0)
@@ -169,9 +171,20 @@ def main() -> None:
     ap.add_argument("-o", "--out", default="bench/out/paper")
     args = ap.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    {"table": table, "rpt": rpt, "cracks": cracks}[args.study](args)
+    print(f"load average at start: {os.getloadavg()[0]:.2f}", file=sys.stderr)
+    if args.study == "run":
+        s = run_one(
+            Path(args.out), args.bridge, args.planner, args.front, args.rpt, args.budget_min
+        )
+        print(json.dumps(s))
+    elif args.study == "all":
+        table(args)
+        rpt(args)
+        cracks(args)
+    else:
+        {"table": table, "rpt": rpt, "cracks": cracks}[args.study](args)
+    print(f"load average at end: {os.getloadavg()[0]:.2f}", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    _ = dataclasses  # keep the import list honest for readers copying run_one
     main()

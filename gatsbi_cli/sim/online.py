@@ -40,7 +40,13 @@ from gatsbi_cli.errors import SimError
 from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.sim.legs import Proposal
 from gatsbi_cli.sim.online_drone import Drone, backtrack, fly_leg, return_home
-from gatsbi_cli.sim.online_map import Mapper, bridge_voxel_keys, mark_photos, unfree_samples
+from gatsbi_cli.sim.online_map import (
+    Mapper,
+    bridge_voxel_keys,
+    mark_photos,
+    unfree_samples,
+    with_inspected,
+)
 from gatsbi_cli.sim.online_output import flight_of, flown_route, plot_curves, write_outputs
 from gatsbi_cli.sim.online_plan import LoopState, PlannerMemory, gatsbi_propose
 from gatsbi_cli.sim.online_score import (
@@ -220,6 +226,9 @@ class OnlineLoop:
         self.stop = ""
         self.memory = PlannerMemory(self.say)
         self.map_s = 0.0
+        self.map_cpu_s = (
+            0.0  # CPU seconds of the last map update (the simulator's casts not counted)
+        )
 
     def snapshot(self) -> SiteMap:
         """The current map, segmented, with V_BI marked."""
@@ -232,7 +241,8 @@ class OnlineLoop:
             drone.run(start[None, :], None, 0.0, speed=cfg.climb_speed)
         drone.hover(cfg.hover_turn_s, 2 * math.pi / cfg.hover_turn_s)
         self.passed[0]["t"] = drone.now
-        t_map = time.perf_counter()
+        t_map, cpu0 = time.perf_counter(), time.process_time()
+        cast0, cast_cpu0 = self.mapper.cast_s, self.mapper.cast_cpu_s
         self.mapper.scan_until(drone)
         if self.mapper.bridge_points == 0:
             raise SimError(
@@ -241,7 +251,8 @@ class OnlineLoop:
             )
         self.sm = self.snapshot()
         self.first_keys = bridge_voxel_keys(self.sm)
-        self.map_s = time.perf_counter() - t_map
+        self.map_s = time.perf_counter() - t_map - (self.mapper.cast_s - cast0)
+        self.map_cpu_s = time.process_time() - cpu0 - (self.mapper.cast_cpu_s - cast_cpu0)
         self.curve.append(_curve_point(drone.now, self.sm, self.inspected, 0))
 
     def fly_rounds(self) -> str:
@@ -276,7 +287,9 @@ class OnlineLoop:
         rec = RoundRecord(index=r, t_start=drone.now, map_s=self.map_s)
         if drone.now >= self.cfg.budget_s:
             return "flight budget used"
+        cpu0 = time.process_time()
         prop = self.propose(r)
+        rec.replan_cpu_s = self.map_cpu_s + time.process_time() - cpu0
         rec.plan_s, rec.solve_s, rec.route_s = prop.plan_s, prop.solve_s, prop.route_s
         rec.inspectable_left = prop.inspectable_left
         rec.note = prop.note or prop.stop
@@ -321,6 +334,8 @@ class OnlineLoop:
         fly_leg(drone, prop.leg, cfg, self.photos, self.passed, r, t_limit=drone.now + cfg.rpt)
         self.unfree += unfree_samples(self.sm, np.asarray(drone.p[i0:]), cfg)
         t_map = time.perf_counter()
+        cpu0 = time.process_time()
+        cast0, cast_cpu0 = self.mapper.cast_s, self.mapper.cast_cpu_s
         self.mapper.scan_until(drone)
         sm_new = self.mapper.snapshot(self.home, self.rest, self.inspected)
         new = mark_photos(sm_new, self.photos[n_ph0:], cfg)
@@ -331,9 +346,11 @@ class OnlineLoop:
         order = np.argsort(inspected)
         self.inspected, self.insp_round = inspected[order], insp_round[order]
         rec.new_inspected = len(self.inspected) - before
-        self.sm = self.snapshot() if len(new) else sm_new
-        self.map_s = time.perf_counter() - t_map
-        rec.sim_s = t_map - t_sim
+        self.sm = with_inspected(sm_new, self.inspected) if len(new) else sm_new
+        cast_s = self.mapper.cast_s - cast0
+        self.map_s = time.perf_counter() - t_map - cast_s
+        self.map_cpu_s = time.process_time() - cpu0 - (self.mapper.cast_cpu_s - cast_cpu0)
+        rec.sim_s = t_map - t_sim + cast_s
         rec.t_end = drone.now
         rec.fly_s = rec.t_end - rec.t_start
         rec.photos = len(self.photos) - n_ph0

@@ -4,6 +4,7 @@ photo bookkeeping through the map (which bridge voxels a photo inspects)."""
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -40,6 +41,8 @@ class Mapper:
         self.origins: list[tuple[float, float, float, float]] = []
         self.start_time = start_time
         self.bridge_points = 0
+        self.cast_s = 0.0  # wall seconds spent simulating the LiDAR (ray casting the true mesh)
+        self.cast_cpu_s = 0.0  # and CPU seconds
 
     def scan_until(self, drone: Drone) -> int:
         """Cast every kept sweep that has completed by the drone's current time; returns how many."""
@@ -61,6 +64,7 @@ class Mapper:
             yc = np.interp(times, t, yaw)
             ac = np.column_stack([np.interp(times, t, acc[:, i]) for i in range(3)])
             R = attitude(yc, ac)
+            t_cast, c_cast = time.perf_counter(), time.process_time()
             sw = sweep(self.world, lid, pc, R, self.rng)
             col = np.repeat(np.arange(C), lid.beams)
             R_ml = R @ T_bl[:3, :3]
@@ -77,6 +81,8 @@ class Mapper:
             far = (np.matmul(far_l, R_ml.transpose(0, 2, 1)) + o[:, None, :]).reshape(-1, 3)
             pts[miss] = far[miss]
             origin = o[0]
+            self.cast_s += time.perf_counter() - t_cast
+            self.cast_cpu_s += time.process_time() - c_cast
             self.env.insert_scan(pts[ok | miss], origin)
             b = ok & (sw.label == 1)
             if b.any():
@@ -103,10 +109,8 @@ class Mapper:
         self, home: GeoHome, takeoff: NDArray[np.float64], inspected: NDArray[np.int64]
     ) -> SiteMap:
         """The current map as a segmented SiteMap (bridge grid), with ``inspected`` keys as V_BI."""
-        import dataclasses
-
         from gatsbi_cli.segment import SegmentConfig, segment_map
-        from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, SiteMap
+        from gatsbi_cli.sitemap import SiteMap
 
         keys, lo = self.env.to_arrays()
         bkeys, blo = self.bridge.to_arrays()
@@ -135,20 +139,28 @@ class Mapper:
             source="gatsbi simulate",
             threshold=s.threshold_log,
         )
-        sm = segment_map(sm, SegmentConfig(use_bridge_grid=True))
-        assert sm.classes is not None
-        if len(inspected):
-            cls = sm.classes.copy()
-            hit = np.isin(pack_keys(sm.keys), inspected) & (cls == CLASS_BRIDGE)
-            cls[hit] = CLASS_INSPECTED
-            seg = dict(sm.segment)
-            seg["counts"] = {
-                **seg.get("counts", {}),
-                "bridge": int((cls == CLASS_BRIDGE).sum()),
-                "inspected": int((cls == CLASS_INSPECTED).sum()),
-            }
-            sm = dataclasses.replace(sm, classes=cls, segment=seg)
+        return with_inspected(segment_map(sm, SegmentConfig(use_bridge_grid=True)), inspected)
+
+
+def with_inspected(sm: SiteMap, inspected: NDArray[np.int64]) -> SiteMap:
+    """``sm`` (segmented) with the bridge voxels of packed keys ``inspected`` classed V_BI."""
+    import dataclasses
+
+    from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED
+
+    assert sm.classes is not None
+    if len(inspected) == 0:
         return sm
+    cls = sm.classes.copy()
+    hit = np.isin(pack_keys(sm.keys), inspected) & (cls == CLASS_BRIDGE)
+    cls[hit] = CLASS_INSPECTED
+    seg = dict(sm.segment)
+    seg["counts"] = {
+        **seg.get("counts", {}),
+        "bridge": int((cls == CLASS_BRIDGE).sum()),
+        "inspected": int((cls == CLASS_INSPECTED).sum()),
+    }
+    return dataclasses.replace(sm, classes=cls, segment=seg)
 
 
 def photo_inspects(

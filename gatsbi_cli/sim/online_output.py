@@ -99,6 +99,8 @@ ROUND_COLUMNS = (
     "solve_s",
     "route_s",
     "replan_s",
+    "replan_cpu_s",
+    "sim_s",
     "fly_s",
     "photos",
     "new_inspected",

@@ -20,6 +20,7 @@ from gatsbi_cli.sitemap import SiteMap
 
 if TYPE_CHECKING:
     from gatsbi_cli.inspect.plan import Plan
+    from gatsbi_cli.route_file import Route
 
 
 def _quiet(_msg: str) -> None:
@@ -54,7 +55,6 @@ def gatsbi_propose(st: LoopState) -> Proposal:
     """Plan over V_BN - V_BI from the drone's position, solve warm, route."""
     from gatsbi_cli.gtsp import solve
     from gatsbi_cli.inspect import ViewConfig, plan_viewpoints
-    from gatsbi_cli.motion import route_tour
 
     cfg = st.cfg
     t0 = time.perf_counter()
@@ -83,71 +83,87 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         f"{c['uninspectable']} uninspectable ({t1 - t0:.1f} s)"
     )
     init = warm_tour(plan, st.memory.prev_targets)
-    res = solve(plan.instance, mode=cfg.solve_mode, seed=cfg.seed + 1, init_tour=init)
+    res = solve(
+        plan.instance,
+        mode=cfg.solve_mode,
+        seed=cfg.seed + 1,
+        init_tour=init,
+        budget_scale=1.0 if init is None else cfg.warm_solve_budget,
+    )
     t2 = time.perf_counter()
     left = int(plan.counts.get("inspectable_voxels", 0))
+    out = Proposal(None, plan_s=t1 - t0, solve_s=t2 - t1, inspectable_left=left)
+    st.memory.prev_targets = _targets(plan, res.tour)
     try:
-        route = route_tour(st.sm, plan, res.tour, _route_config(cfg), progress=st.memory.say)
+        route, visited = _route(st, plan, res.tour)
     except RouteError as exc:
-        return Proposal(
-            None,
-            f"route: {exc}",
-            plan_s=t1 - t0,
-            solve_s=t2 - t1,
-            route_s=time.perf_counter() - t2,
-            inspectable_left=left,
-            retry=True,
-        )
-    t3 = time.perf_counter()
+        out.stop, out.retry = f"route: {exc}", True
+        out.route_s = time.perf_counter() - t2
+        return out
+    out.route_s = time.perf_counter() - t2
     leg = route_to_leg(route)
-    vox = plan.meta["vertices"]["voxel"]
-    leg.targets = [
-        None
-        if w.get("vertex") is None or vox[w["vertex"]] is None
-        else np.asarray(vox[w["vertex"]])
-        for w in route.waypoints[1 : 1 + len(leg.kinds)]
-    ]
-    st.memory.prev_targets = [t for t in leg.targets if t is not None]
+    if visited is None:  # the whole tour's waypoints name their plan vertices
+        vs = [w.get("vertex") for w in route.waypoints[1 : 1 + len(leg.kinds)]]
+        leg.targets = [None if v is None else _vox(plan, v) for v in vs]
+    else:  # a horizon route's waypoints name sub-plan vertices: use the visited plan vertices
+        it = iter(visited)
+        leg.targets = [None if k != "photo" else _vox(plan, next(it)) for k in leg.kinds]
     if not any(k == "photo" for k in leg.kinds):
-        return Proposal(
-            None,
-            "no inspectable viewpoint reachable",
-            plan_s=t1 - t0,
-            solve_s=t2 - t1,
-            route_s=t3 - t2,
-            inspectable_left=left,
-        )
-    return Proposal(
-        leg,
-        plan_s=t1 - t0,
-        solve_s=t2 - t1,
-        route_s=t3 - t2,
-        inspectable_left=left,
-        note=f"{plan.counts['inspectable']} clusters, tour {res.cost / 100:.0f} m",
+        out.stop = "no inspectable viewpoint reachable"
+        return out
+    out.leg = leg
+    out.note = f"{plan.counts['inspectable']} clusters, tour {res.cost / 100:.0f} m"
+    return out
+
+
+def _route(st: LoopState, plan: Plan, tour: list[int]) -> tuple[Route, list[int] | None]:
+    """The round's route: the horizon (what RPT flies, plus a margin) or, with ``full_route``,
+    the whole tour through :func:`gatsbi_cli.motion.route_tour`. Also the plan vertices of the
+    horizon route's photo points (None for the whole tour: its waypoints name them)."""
+    from gatsbi_cli.motion import route_tour
+    from gatsbi_cli.sim.online_horizon import (
+        HORIZON_EXTRA_S,
+        HORIZON_FACTOR,
+        photo_stop_s,
+        route_horizon,
     )
+
+    cfg = st.cfg
+    if cfg.full_route:
+        return route_tour(st.sm, plan, tour, _route_config(cfg), progress=st.memory.say), None
+    horizon = HORIZON_FACTOR * cfg.rpt + HORIZON_EXTRA_S
+    stop = photo_stop_s(cfg.yaw_rate_deg, cfg.hold_s)
+    route, visited = route_horizon(st.sm, plan, tour, _route_config(cfg), horizon, cfg.speed, stop)
+    return route, visited
+
+
+def _vox(plan: Plan, v: int) -> NDArray[np.float64] | None:
+    vox = plan.meta["vertices"]["voxel"][v]
+    return None if vox is None else np.asarray(vox, dtype=np.float64)
+
+
+def _targets(plan: Plan, tour: list[int]) -> list[NDArray[np.float64]]:
+    """The target voxel centres of ``tour``'s vertices, in tour order (for the next warm start)."""
+    out = [_vox(plan, v) for v in tour]
+    return [t for t in out if t is not None]
 
 
 def warm_tour(plan: Plan, prev_targets: list[NDArray[np.float64]] | None) -> list[int] | None:
     """A tour of the new instance in the order the previous tour visited the same voxels (sets whose
     voxel it did not visit go after, nearest first); None without a previous tour."""
+    from scipy.spatial import cKDTree
+
     if not prev_targets:
         return None
     inst = plan.instance
     vox = plan.meta["vertices"]["voxel"]
     pos = plan.positions
     prev = np.asarray(prev_targets, dtype=np.float64).reshape(-1, 3)
-    rank = []
-    for k, s in enumerate(inst.sets):
-        if k == 0:
-            continue
-        v = int(s[0])
-        c = np.asarray(vox[v] if vox[v] is not None else pos[v], dtype=np.float64)
-        d = np.linalg.norm(prev - c, axis=1)
-        j = int(np.argmin(d))
-        rank.append((j + (0 if d[j] < 1e-6 else len(prev)), float(d[j]), k))
-    rank.sort()
-    tour = [int(inst.sets[0][0])]
-    for _, _, k in rank:
-        s = inst.sets[k]
-        tour.append(int(s[0]))
-    return tour
+    first = [int(s[0]) for s in inst.sets[1:]]
+    cent = np.array(
+        [vox[v] if vox[v] is not None else pos[v] for v in first], dtype=np.float64
+    ).reshape(-1, 3)
+    d, j = cKDTree(prev).query(cent)
+    rank = np.where(d < 1e-6, j, j + len(prev))
+    order = np.lexsort((np.arange(len(first)), d, rank))
+    return [int(inst.sets[0][0])] + [first[k] for k in order]

@@ -75,7 +75,7 @@ class OnlineConfig:
     cone_deg: float = 20.0
     gimbal_pitch: tuple[float, float] = (-90.0, 90.0)
     clearance: float | None = None
-    decimate: int = 2
+    decimate: int = 5
     hover_turn_s: float = 8.0
     photo_interval: float = 1.0
     site_margin: float = 10.0
@@ -83,6 +83,8 @@ class OnlineConfig:
     planner_time: float = 0.2
     max_candidates: int | None = None
     route_iterations: int = 6
+    full_route: bool = False
+    warm_solve_budget: float = 0.25
     max_rounds: int = 200
     min_start_clearance: float = 1.0
     home: tuple[float, float, float] = DEFAULT_HOME
@@ -179,7 +181,10 @@ class Photo:
 
 @dataclass
 class RoundRecord:
-    """What one round did and cost (wall seconds for map/plan/solve/route, flight seconds)."""
+    """What one round did and cost: wall seconds for the map update (inserting the round's sweeps
+    into both grids, the snapshot, its segmentation and the photo bookkeeping), plan, solve and
+    route; ``sim_s`` the simulator's own wall time (flight samples and LiDAR ray casting against
+    the true mesh, which a real drone does not spend); flight seconds."""
 
     index: int
     t_start: float
@@ -198,6 +203,7 @@ class RoundRecord:
     env_known: int = 0
     env_occupied: int = 0
     flown_m: float = 0.0
+    replan_cpu_s: float = 0.0
     note: str = ""
 
     @property
@@ -276,6 +282,10 @@ class OnlineResult:
             "legs_below_1m": self.legs_below_1m,
             "map_unfree_samples": self.map_unfree_samples,
             "max_replan_s": round(max((r.replan_s for r in self.rounds), default=0.0), 3),
+            "max_replan_cpu_s": round(max((r.replan_cpu_s for r in self.rounds), default=0.0), 3),
+            "median_replan_s": round(
+                float(np.median([r.replan_s for r in self.rounds])) if self.rounds else 0.0, 3
+            ),
             "wall_s": round(self.wall_s, 2),
             **self.scores,
         }

@@ -20,13 +20,13 @@ START = (-4.0, -13.0, 7.0)
 
 
 def hidden_world() -> World:
-    """Deck x -6..6, y -2..2, z 4.4..5 on two abutments; a wall (x 0..14, y -7.5..-7, 9 m high)
+    """Deck x -6..6, y -2..2, z 6.4..7 on two abutments; a wall (x -2.5..14, y -7.5..-7, 11 m high)
     between the start and the deck's +x half; flat ground at z 0."""
     m = MeshBuilder()
     m.box((-6, -2, 6.4), (6, 2, 7.0), 1)
     m.box((-6, -2, 0), (-5, 2, 6.4), 1)
     m.box((5, -2, 0), (6, 2, 6.4), 1)
-    m.box((0, -7.5, 0), (14, -7, 11), 0)
+    m.box((-2.5, -7.5, 0), (14, -7, 11), 0)
     m.add(
         np.array([[-25, -25, 0], [25, -25, 0], [25, 25, 0], [-25, 25, 0]], float),
         np.array([[0, 1, 2], [0, 2, 3]]),
