@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# the repository root, not bench/ (whose coverage.py would shadow the coverage package numba imports)
+sys.path[0] = str(Path(__file__).resolve().parents[1])
 
 KINDS = ("arch", "box_girder", "covered", "iron_truss", "steel")
 
