@@ -223,6 +223,7 @@ class OnlineLoop:
         self.unfree = 0
         self.idle = 0
         self.backtracks = 0
+        self.back_t: float | None = None  # the flight time the last backtrack returned to
         self.stop = ""
         self.memory = PlannerMemory(self.say)
         self.map_s = 0.0
@@ -313,7 +314,7 @@ class OnlineLoop:
         self.backtracks += 1
         drone = self.drone
         i0 = len(drone.t)
-        backtrack(drone, self.passed)
+        self.back_t = backtrack(drone, self.passed, self.back_t)
         self.unfree += unfree_samples(self.sm, np.asarray(drone.p[i0:]), self.cfg)
         self.mapper.scan_until(drone)
         self.sm = self.snapshot()
@@ -332,6 +333,7 @@ class OnlineLoop:
         i0 = len(drone.t)
         n_ph0 = len(self.photos)
         fly_leg(drone, prop.leg, cfg, self.photos, self.passed, r, t_limit=drone.now + cfg.rpt)
+        self.back_t, self.backtracks = None, 0
         self.unfree += unfree_samples(self.sm, np.asarray(drone.p[i0:]), cfg)
         t_map = time.perf_counter()
         cpu0 = time.process_time()

@@ -195,18 +195,25 @@ def fly_leg(
             return
 
 
-def backtrack(drone: Drone, passed: list[PassedPoint]) -> None:
-    """Fly back along the flown samples to the previous stop (the last passed waypoint before the
-    current position), the gimbal level."""
+def backtrack(drone: Drone, passed: list[PassedPoint], t_before: float | None = None) -> float:
+    """Fly back along the flown samples to the last stop (passed waypoint) before ``t_before``
+    (default: now), the gimbal level; returns that stop's time.
+
+    The drone must be where it was at ``t_before`` (it is after a backtrack that returned that
+    time), so repeated backtracks walk further back along the original flight, through space the
+    map held free when it was flown.
+    """
     t = np.asarray(drone.t)
     p = np.asarray(drone.p).reshape(-1, 3)
-    stops = [float(w.get("t", 0.0)) for w in passed if float(w.get("t", 0.0)) < drone.now - 1e-6]
+    t_end = drone.now if t_before is None else t_before
+    stops = [float(w.get("t", 0.0)) for w in passed if float(w.get("t", 0.0)) < t_end - 1e-6]
     t_back = stops[-1] if stops else 0.0
     i = int(np.searchsorted(t, t_back))
-    path = p[i:][::-1][::5]
-    path = np.vstack([path, p[i][None, :]])
+    j = int(np.searchsorted(t, t_end, side="right"))
+    path = np.vstack([p[i:j][::-1][::5], p[i][None, :]])
     drone.run(path, None, 0.0)
     passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+    return t_back
 
 
 def return_home(

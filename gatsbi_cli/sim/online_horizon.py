@@ -1,30 +1,26 @@
 """Route only what a round will fly: the receding-horizon part of the online loop.
 
 A round flies the first RPT seconds of its tour and then replans from wherever the drone is, so
-the collision-free route is needed for that stretch only. :func:`horizon_prefix` cuts the solved
-tour where its estimated flight time (straight legs at cruise speed plus the stop at every photo
-point) passes the horizon (RPT times a margin); :func:`route_horizon` routes that prefix with the
-route stage's own pieces (:class:`gatsbi_cli.motion.route.RouteStage`: exact clearance field from
-occupied *and* unknown voxels, reachability through free space, straight line first and
-RRT-Connect when it is blocked) and runs the route stage's independent safety check on the
-result. A viewpoint of the prefix that cannot be reached is replaced by another viewpoint of its
-cluster or skipped (its voxels stay in V_BN and are planned again next round). Legs are evaluated
-in tour order without the paper's re-solve on long detours: the next round re-solves anyway, from
-the drone's new position. ``motion/`` is used as is (this module is the hook, living in ``sim/``).
+the collision-free route is needed for that stretch only. :func:`route_horizon` walks the solved
+tour from the drone with the route stage's own pieces (:class:`gatsbi_cli.motion.route.RouteStage`:
+exact clearance field from occupied *and* unknown voxels, reachability through free space,
+straight line first and RRT-Connect when it is blocked) until the estimated flight time (planned
+legs at cruise speed plus the stop at every photo point) passes the horizon (RPT times a margin),
+and runs the route stage's independent safety check on the result. A viewpoint that cannot be
+reached is replaced by another viewpoint of its cluster or skipped (its voxels stay in V_BN and
+are planned again next round). Legs are evaluated in tour order without the paper's re-solve on
+long detours: the next round re-solves anyway, from the drone's new position. ``motion/`` is used as is (this module is the hook, living in ``sim/``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
 from gatsbi_cli.errors import RouteError
 
 if TYPE_CHECKING:
-    from gatsbi_cli.gtsp import GtspInstance
     from gatsbi_cli.inspect.plan import Plan
     from gatsbi_cli.motion import RouteConfig
     from gatsbi_cli.motion.lazy import LazyLoop
@@ -39,63 +35,12 @@ HORIZON_EXTRA_S = 10.0
 MIN_PHOTOS = 3
 #: legs RRT-Connect found no path for after which the horizon ends where it is (each costs the
 #: planner's full time twice; the rest of the tour is planned again next round)
-MAX_FAILED_LEGS = 2
-
-
-@dataclass
-class SubPlan:
-    """A plan restricted to some vertices (the route stage's :class:`PlanLike`)."""
-
-    instance: GtspInstance
-    meta: dict[str, object]
+MAX_FAILED_LEGS = 3
 
 
 def photo_stop_s(yaw_rate_deg: float, hold_s: float) -> float:
     """Estimated seconds a photo point costs beyond the straight leg: a quarter turn and the hold."""
     return 90.0 / yaw_rate_deg + hold_s
-
-
-def horizon_prefix(
-    pos: NDArray[np.float64],
-    tour: list[int],
-    start: int,
-    speed: float,
-    stop_s: float,
-    horizon_s: float,
-) -> list[int]:
-    """The vertices of ``tour`` (rotated to ``start``, without it) flown within ``horizon_s``.
-
-    Legs at ``speed`` (m/s, plus the time to accelerate) and ``stop_s`` per photo point; at least
-    :data:`MIN_PHOTOS` vertices when the tour has them.
-    """
-    i = tour.index(start)
-    order = tour[i + 1 :] + tour[:i]
-    out: list[int] = []
-    t = 0.0
-    cur = pos[start]
-    for v in order:
-        if t >= horizon_s and len(out) >= MIN_PHOTOS:
-            break
-        d = float(np.linalg.norm(pos[v] - cur))
-        t += d / speed + stop_s
-        out.append(v)
-        cur = pos[v]
-    return out
-
-
-def sub_plan(plan: Plan, keep: NDArray[np.int64]) -> tuple[SubPlan, NDArray[np.int64]]:
-    """``plan`` restricted to vertices ``keep`` (sorted, holding the start); old -> new ids."""
-    from gatsbi_cli.motion.lazy import subinstance
-
-    inst, old2new = subinstance(plan.instance, keep)
-    meta = dict(plan.meta)
-    cols = dict(plan.meta["vertices"])
-    for name, col in plan.meta["vertices"].items():
-        if isinstance(col, list) and len(col) == plan.instance.n:
-            cols[name] = [col[int(v)] for v in keep]
-    meta["vertices"] = cols
-    meta["start_vertex"] = int(old2new[int(plan.meta.get("start_vertex", 0))])
-    return SubPlan(inst, meta), old2new
 
 
 def route_horizon(
@@ -118,31 +63,19 @@ def route_horizon(
     from gatsbi_cli.motion.route import RouteStage
 
     start = int(plan.meta.get("start_vertex", 0))
-    pos = plan.positions
-    prefix = horizon_prefix(pos, tour, start, speed, stop_s, horizon_s)
-    inst = plan.instance
-    clusters = {int(inst.set_of[v]) for v in prefix} | {int(inst.set_of[start])}
-    keep = np.unique(np.concatenate([inst.sets[k] for k in sorted(clusters)]))
-    sub, old2new = sub_plan(plan, keep)
-    sub_tour = [int(old2new[start])] + [int(old2new[v]) for v in prefix]
-    stage = RouteStage(sm, sub, sub_tour, rcfg)
+    tour = tour[tour.index(start) :] + tour[: tour.index(start)]
+    stage = RouteStage(sm, plan, tour, rcfg)
     stage.build_fields()
     loop = stage.lazy_loop(stage.reachability())
-    visited = _walk(loop, sub_tour, pos[start], horizon_s, speed, stop_s)
+    visited = _walk(loop, tour, horizon_s, speed, stop_s)
     if not visited:
-        raise RouteError("no viewpoint of this round's horizon can be reached from the drone")
-    wps = _waypoints(stage, loop, [sub_tour[0]] + visited)
-    route = _checked(stage, wps)
-    return route, [int(keep[v]) for v in visited]
+        raise RouteError("no viewpoint of the tour can be reached from the drone")
+    route = _checked(stage, _waypoints(stage, loop, [start] + visited))
+    return route, visited
 
 
 def _walk(
-    loop: LazyLoop,
-    tour: list[int],
-    p0: NDArray[np.float64],
-    horizon_s: float,
-    speed: float,
-    stop_s: float,
+    loop: LazyLoop, tour: list[int], horizon_s: float, speed: float, stop_s: float
 ) -> list[int]:
     """Evaluate the legs of ``tour`` in order from its first vertex until the horizon is flown;
     an unreachable vertex is replaced within its cluster (nearest reachable member with a path)
@@ -155,7 +88,9 @@ def _walk(
     t = 0.0
     failed = 0
     for v in tour[1:]:
-        if (t >= horizon_s and len(out) >= MIN_PHOTOS) or failed >= MAX_FAILED_LEGS:
+        if t >= horizon_s and len(out) >= MIN_PHOTOS:
+            break
+        if failed >= MAX_FAILED_LEGS and out:
             break
         members = inst.sets[int(inst.set_of[v])]
         alive = members[loop.reach[members]]
