@@ -175,7 +175,8 @@ def photo_inspects(
 
     A voxel is inspected when one of its exposed faces (the neighbour is not occupied) has its
     centre inside the camera's field of view, at a distance in ``[view_min, view_max]``, within
-    ``cone_deg`` of the face normal, and the line of sight from the camera to the face centre
+    ``max_incidence`` of the face normal (the covering planner's rule, so a photo planned to see a
+    face counts it), and the line of sight from the camera to the face centre
     crosses no occupied voxel and no unknown voxel farther than one voxel from the face.
     """
     from gatsbi_cli.inspect import FACE_NORMALS
@@ -194,7 +195,7 @@ def photo_inspects(
     f_ax, r_ax, u_ax = camera_axes(yaw, pitch)
     th = math.tan(math.radians(cfg.camera.hfov_deg / 2))
     tv = math.tan(math.radians(cfg.camera.vfov_deg / 2))
-    cos_cone = math.cos(math.radians(cfg.cone_deg)) - 1e-9
+    cos_cone = math.cos(math.radians(cfg.max_incidence)) - 1e-9
     for n in FACE_NORMALS.astype(np.float64):
         cc = c[idx]
         exposed = dense.state_at(cc + n * res) != STATE_OCCUPIED

@@ -62,6 +62,7 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         view_min=cfg.view_min,
         view_max=cfg.view_max,
         cone_deg=cfg.cone_deg,
+        max_incidence=cfg.max_incidence,
         clearance=cfg.clearance_m,
         gimbal_pitch=cfg.gimbal_pitch,
         max_candidates=cfg.max_candidates,

@@ -48,8 +48,11 @@ class OnlineConfig:
 
     rpt: replanning time; budget_s: flight-time budget; speed/accel: cruise speed and the bound
     on acceleration; yaw_rate/gimbal_rate: slew rates; hold_s: hover at a photo point once yaw and
-    gimbal are on target; res/max_range: the map; view_min/view_max/cone_deg/gimbal_pitch: the
-    View model of the planner and of the photo bookkeeping; clearance: from occupied and unknown
+    gimbal are on target; res/max_range: the map; view_min/view_max/cone_deg/max_incidence/
+    gimbal_pitch: the View model of the planner and of the photo bookkeeping (a photo inspects a
+    face within ``max_incidence`` of its normal, the covering planner's rule); full_route: route
+    the whole tour each round (default: only the horizon the round flies); warm_solve_budget: the
+    trial-budget share of a warm solve; clearance: from occupied and unknown
     voxels (None: 1 m + res); decimate: cast and keep one LiDAR sweep in N; hover_turn_s: the
     on-the-spot turn at the start; photo_interval: seconds between the frontier explorer's photos;
     site_margin: the frontier explorer's site box around the bridge; min_start_clearance: the
@@ -73,6 +76,7 @@ class OnlineConfig:
     view_min: float = 2.0
     view_max: float = 10.0
     cone_deg: float = 20.0
+    max_incidence: float = 60.0
     gimbal_pitch: tuple[float, float] = (-90.0, 90.0)
     clearance: float | None = None
     decimate: int = 5
@@ -119,6 +123,8 @@ class OnlineConfig:
                 raise UsageError(f"{name} {v!r} must be between {lo:g} and {hi:g}")
         if not (0 <= self.view_min < self.view_max):
             raise UsageError(f"--view {self.view_min!r}:{self.view_max!r}: need 0 <= MIN < MAX")
+        if not (0.0 < self.max_incidence < 90.0):
+            raise UsageError(f"--max-incidence {self.max_incidence!r} must be in (0, 90) degrees")
         if not (0.0 <= self.cone_deg < 90.0):
             raise UsageError(f"--cone {self.cone_deg!r} must be in [0, 90) degrees")
         if self.clearance is not None and not (
