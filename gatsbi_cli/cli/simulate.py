@@ -44,6 +44,12 @@ KIND_NAMES = ("arch", "box_girder", "covered", "iron_truss", "steel")
 @click.option("--view", default="2:10", help="Photo distance band MIN:MAX metres.")
 @click.option("--cone", type=float, default=20.0, help="Viewing-cone half-angle, degrees.")
 @click.option(
+    "--max-incidence",
+    type=float,
+    default=60.0,
+    help="Largest angle between a sight line and a face normal that counts as seen, degrees.",
+)
+@click.option(
     "--gimbal-pitch",
     default="-90:90",
     help="Camera pitch range MIN:MAX degrees (0:0 is the paper's fixed front camera).",
@@ -76,6 +82,7 @@ def cmd(
     res: float,
     view: str,
     cone: float,
+    max_incidence: float,
     gimbal_pitch: str,
     clearance: float | None,
     decimate: int,
@@ -120,6 +127,7 @@ def cmd(
         view_min=vmin,
         view_max=vmax,
         cone_deg=cone,
+        max_incidence=max_incidence,
         gimbal_pitch=(glo, ghi),
         clearance=clearance,
         decimate=decimate,

@@ -161,3 +161,19 @@ def test_flight_log_reads_back(short_run: OnlineResult, world: World, tmp_path: 
 
     sm = SiteMap.load(out)
     assert sm.bridge_occupied.sum() > 0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--bridge", "arch", "--mesh", "x.ply"], "give exactly one of"),
+        (["--bridge", "arch", "--max-incidence", "95"], "--max-incidence 95"),
+        (["--bridge", "arch", "--rpt", "0"], "--rpt 0"),
+    ],
+)
+def test_simulate_refuses_bad_usage(tmp_path: Path, args: list[str], message: str) -> None:
+    out = tmp_path / "o"
+    r = run_gatsbi(["simulate", *args, "-o", str(out)])
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("error: ") and message in r.stderr
+    assert not out.exists()
