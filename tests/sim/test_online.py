@@ -65,15 +65,20 @@ SLOW = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def gatsbi_run(world: World) -> OnlineResult:
-    return simulate_online(world, tiny_cfg())
+    return simulate_online(world, tiny_cfg(budget_s=1200.0))
+
+
+def test_the_start_sees_none_of_the_hidden_half(world: World) -> None:
+    """The world is right: after the take-off scan the map holds only the deck's -x half."""
+    from gatsbi_cli.sim.online import OnlineLoop
+
+    loop = OnlineLoop(world, tiny_cfg(hover_turn_s=2.0))
+    loop.take_off()
+    x = (loop.first_keys[:, 0] + 0.5) * 0.5
+    assert len(x) > 20 and x.max() < 0.0 and x.min() < -5.0
 
 
 @SLOW
-@pytest.mark.xfail(
-    reason="measured 2026-12-18 (1416 s): the start already sees part of the far end past the "
-    "wall's west edge; the wall must reach further west",
-    strict=False,
-)
 def test_hidden_half_is_inspected_only_after_replanning(gatsbi_run: OnlineResult) -> None:
     r = gatsbi_run
     x_of = lambda k: (np.asarray(k)[:, 0] + 0.5) * 0.5  # noqa: E731
