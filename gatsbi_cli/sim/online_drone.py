@@ -195,6 +195,10 @@ def fly_leg(
             return
 
 
+#: a backtrack goes back to a stop at least this far from the drone (metres)
+BACKTRACK_MIN_M = 1.0
+
+
 def backtrack(drone: Drone, passed: list[PassedPoint], t_before: float | None = None) -> float:
     """Fly back along the flown samples to the last stop (passed waypoint) before ``t_before``
     (default: now), the gimbal level; returns that stop's time.
@@ -206,7 +210,14 @@ def backtrack(drone: Drone, passed: list[PassedPoint], t_before: float | None = 
     t = np.asarray(drone.t)
     p = np.asarray(drone.p).reshape(-1, 3)
     t_end = drone.now if t_before is None else t_before
-    stops = [float(w.get("t", 0.0)) for w in passed if float(w.get("t", 0.0)) < t_end - 1e-6]
+    # stops at the drone's own spot (several photos from one position) are no way back
+    here = drone.pos
+    stops = [
+        float(w.get("t", 0.0))
+        for w in passed
+        if float(w.get("t", 0.0)) < t_end - 1e-6
+        and float(np.linalg.norm(np.asarray(w["position"]) - here)) > BACKTRACK_MIN_M
+    ]
     t_back = stops[-1] if stops else 0.0
     i = int(np.searchsorted(t, t_back))
     j = int(np.searchsorted(t, t_end, side="right"))
