@@ -3,7 +3,7 @@
     python bench/paper.py run    --bridge box_girder --planner gatsbi [--front] [--rpt 60]
     python bench/paper.py table  [--bridges arch,box_girder,...] [--budget-min 30]
     python bench/paper.py rpt    [--bridges box_girder] [--rpts 15,30,60,120]
-    python bench/paper.py cracks [--bridges ...] [--trials 10000]
+    python bench/paper.py cracks [--bridges ...] [--trials 10000] [--cached]
     python bench/paper.py all    (table, rpt and cracks; each simulation flown once)
 
 Every simulation writes ``OUT/<bridge>_<planner>[_front][_rpt<R>]/`` (the whole
@@ -147,6 +147,9 @@ def cracks(args: argparse.Namespace) -> None:
     for kind in args.bridges.split(","):
         world = make_world(kind, seed=0)
         for name, planner, front in runs:
+            d = Path(args.out) / tag(kind, planner, front, args.rpt)
+            if args.cached and not (d / "summary.json").exists():
+                continue
             run_one(Path(args.out), kind, planner, front, args.rpt, args.budget_min)
             keys = np.load(
                 Path(args.out) / tag(kind, planner, front, args.rpt) / "inspected_keys.npy"
@@ -170,6 +173,7 @@ def main() -> None:
     ap.add_argument("--budget-min", type=float, default=30.0)
     ap.add_argument("--trials", type=int, default=10000)
     ap.add_argument("-o", "--out", default="bench/out/paper")
+    ap.add_argument("--cached", action="store_true", help="cracks: only the runs already flown")
     args = ap.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     print(f"load average at start: {os.getloadavg()[0]:.2f}", file=sys.stderr)
