@@ -29,7 +29,7 @@ _SPIN = "|/-\\"
 #: numba kernel modules (relative to the package) that each stage compiles on first use.
 STAGE_KERNELS: dict[str, tuple[str, ...]] = {
     "map": ("grid/_kernels.py",),
-    "plan": ("inspect/_kernels.py", "inspect/_surface_kernels.py"),
+    "plan": ("inspect/_kernels.py", "inspect/_surface_kernels.py", "inspect/_cover_kernels.py"),
     "solve": ("gtsp/_klns.py",),
     "route": ("motion/_edt.py", "gtsp/_klns.py"),
 }

@@ -32,5 +32,5 @@ def plan_viewpoints(
 
         if progress is not None:
             progress("covering model: exposed faces, camera footprints, set cover")
-        return plan_cover(sm, cfg, name or _name_of(sm))  # type: ignore[no-any-return]
+        return plan_cover(sm, cfg, name or _name_of(sm))
     return plan_paper(sm, cfg, name, progress)

@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,7 +36,18 @@ from numpy.typing import NDArray
 from gatsbi_cli.errors import MissionError
 from gatsbi_cli.geo import GeoHome
 
+if TYPE_CHECKING:
+    from open3d.t.geometry import RaycastingScene
+
+    from gatsbi_cli.inspect.camera import Camera
+    from gatsbi_cli.inspect.surface import Surface
+    from gatsbi_cli.sim.world import World
+    from gatsbi_cli.sitemap import SiteMap
+
 CLASSES = ("top", "side", "underside")
+#: metres: the least distance from the true mesh of a camera spot that counts for the
+#: inspectable surface (the safety rule for legs: no leg closer than 1 m to the real surface)
+SAFE_STANDOFF_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -158,11 +170,11 @@ def _by_class(
 
 
 def score_mission_map(
-    sm: Any,
+    sm: SiteMap,
     photos: MissionPhotos,
     judge: Judge,
     unknown_is_free: bool = False,
-    camera: Any = None,
+    camera: Camera | None = None,
 ) -> SurfaceScore:
     """Score the photos against the map's exposed bridge faces (see the module docstring).
 
@@ -195,7 +207,9 @@ def score_mission_map(
     )
 
 
-def _photo_gsd(surf: Any, photos: MissionPhotos, per: list[Any], camera: Any) -> list[float | None]:
+def _photo_gsd(
+    surf: Surface, photos: MissionPhotos, per: list[NDArray[np.int64]], camera: Camera | None
+) -> list[float | None]:
     if camera is None or camera.width_px is None:
         return [None] * len(per)
     fc = surf.center
@@ -209,7 +223,7 @@ def _photo_gsd(surf: Any, photos: MissionPhotos, per: list[Any], camera: Any) ->
     return out
 
 
-def judge_of(plan_meta: dict[str, Any]) -> tuple[Judge, Any]:
+def judge_of(plan_meta: dict[str, Any]) -> tuple[Judge, Camera]:
     """The judge of a plan: its camera's field of view, its band and incidence limit; and the
     :class:`Camera`."""
     from gatsbi_cli.inspect.camera import Camera
@@ -229,7 +243,7 @@ def judge_of(plan_meta: dict[str, Any]) -> tuple[Judge, Any]:
     )
 
 
-def readback_geo(path: str | os.PathLike[str], launch: Any) -> GeoHome:
+def readback_geo(path: str | os.PathLike[str], launch: Sequence[float]) -> GeoHome:
     """The geo-reference a mission file was written with: its planned home is the WGS84 of the
     map-frame launch point ``launch (3,)`` (mean sea level in the file, made ellipsoidal like
     every :class:`GeoHome` by :func:`gatsbi_cli.mission.reader.file_home`)."""
@@ -243,10 +257,10 @@ def readback_geo(path: str | os.PathLike[str], launch: Any) -> GeoHome:
 
 def score_written_mission(
     path: str | os.PathLike[str],
-    sm: Any,
+    sm: SiteMap,
     plan_meta: dict[str, Any],
-    launch: Any,
-    world: Any = None,
+    launch: Sequence[float],
+    world: World | None = None,
 ) -> tuple[dict[str, Any], list[float | None]]:
     """Coverage of the mission file ``path``: ``{"map": ..., "truth": ...}`` (truth only with a
     ``world``) and each photo's GSD. The map score places the photos through the file's planned
@@ -270,7 +284,7 @@ def _tensor(a: Any) -> Any:
 
 
 def truth_samples(
-    world: Any, spacing: float, seed: int
+    world: World, spacing: float, seed: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
     """Bridge surface samples ``(S, 3)``, their normals ``(S, 3)`` and the area per sample."""
     from gatsbi_cli.mission.coverage import sample_surface
@@ -284,7 +298,7 @@ def truth_samples(
 
 
 def truth_seen(
-    scene: Any,
+    scene: RaycastingScene,
     pts: NDArray[np.float64],
     nrm: NDArray[np.float64],
     photos: MissionPhotos,
@@ -334,15 +348,17 @@ def truth_seen(
 
 
 def truth_inspectable(
-    scene: Any,
+    scene: RaycastingScene,
     pts: NDArray[np.float64],
     nrm: NDArray[np.float64],
-    sm: Any,
+    sm: SiteMap,
     judge: Judge,
     seed: int = 0,
     rounds: tuple[int, ...] = (8, 56, 448),
+    min_standoff: float = SAFE_STANDOFF_M,
 ) -> NDArray[np.bool_]:
-    """Samples some known free voxel centre of map ``sm`` sees within the band and the incidence
+    """Samples some known free voxel centre of map ``sm`` at least ``min_standoff`` metres from
+    the mesh (a place a safe mission may put a camera) sees within the band and the incidence
     limit with a clear first ray hit, in any direction ``(S,) bool``.
 
     The candidate centres of a sample (in the band and the cone) are tried in a seeded random
@@ -361,7 +377,13 @@ def truth_inspectable(
     m = int(math.ceil(judge.far / res)) + 2
     k = keys_of(pts, res)
     dv = dense_box(sm, k.min(axis=0) - m, k.max(axis=0) + m)
-    free = np.ascontiguousarray(dv.state == STATE_FREE)
+    free = dv.state == STATE_FREE
+    if min_standoff > 0 and free.any():
+        idx = np.argwhere(free)
+        d = scene.compute_distance(_tensor(dv.centers(idx).astype(np.float32))).numpy()
+        near = idx[d < min_standoff]
+        free[near[:, 0], near[:, 1], near[:, 2]] = False
+    free = np.ascontiguousarray(free)
     origin = dv.origin_key.astype(np.float64)
     cos_max = math.cos(math.radians(judge.max_incidence_deg))
     offs = sphere_offsets(judge.far / res, seed)
@@ -386,7 +408,9 @@ def truth_inspectable(
     return out
 
 
-def leg_clearance(scene: Any, path: NDArray[np.float64], step: float = 0.1) -> NDArray[np.float64]:
+def leg_clearance(
+    scene: RaycastingScene, path: NDArray[np.float64], step: float = 0.1
+) -> NDArray[np.float64]:
     """Smallest distance ``(N-1,)`` from each leg of ``path (N, 3)`` to the mesh."""
     p = np.asarray(path, dtype=np.float64).reshape(-1, 3)
     if len(p) < 2:
@@ -404,7 +428,7 @@ def leg_clearance(scene: Any, path: NDArray[np.float64], step: float = 0.1) -> N
     return out
 
 
-def world_geo(world: Any) -> GeoHome | None:
+def world_geo(world: World) -> GeoHome | None:
     """The geo-reference of a simulated world (``meta.home`` is the WGS84 of ``meta.home_p_map``)."""
     home = world.meta.get("home")
     if not home:
@@ -420,8 +444,8 @@ def world_geo(world: Any) -> GeoHome | None:
 
 
 def score_mission_truth(
-    world: Any,
-    sm: Any,
+    world: World,
+    sm: SiteMap,
     photos: MissionPhotos,
     judge: Judge,
     spacing: float = 0.5,
