@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import GatsbiError
 
@@ -47,6 +47,7 @@ class GeoHome:
             )
 
     def to_json(self) -> dict[str, Any]:
+        """The home as stored in artifacts (degrees, ellipsoidal metres, the map point it sits at)."""
         return {
             "lat": self.lat,
             "lon": self.lon,
@@ -57,6 +58,7 @@ class GeoHome:
 
     @classmethod
     def from_json(cls, d: dict[str, Any] | None) -> GeoHome | None:
+        """The inverse of :meth:`to_json`; None stays None."""
         if d is None:
             return None
         x, y, z = (float(v) for v in d.get("p_map", (0.0, 0.0, 0.0)))
@@ -127,7 +129,7 @@ def _geoid_transformer() -> Any:
     )
 
 
-def geoid_undulation(lat: Any, lon: Any) -> NDArray[np.float64]:
+def geoid_undulation(lat: ArrayLike, lon: ArrayLike) -> NDArray[np.float64]:
     """EGM96 geoid height ``N`` (metres above the WGS84 ellipsoid) at ``lat``, ``lon`` degrees.
 
     ``h_ellipsoid = h_msl + N``. Arrays of any matching shape; returns float64 of that shape.
@@ -143,22 +145,36 @@ def geoid_undulation(lat: Any, lon: Any) -> NDArray[np.float64]:
     return out
 
 
-def ellipsoid_to_msl(lat: Any, lon: Any, h: Any) -> NDArray[np.float64]:
+def ellipsoid_to_msl(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
     """Ellipsoidal height -> EGM96 mean-sea-level altitude (metres)."""
     return np.asarray(h, dtype=np.float64) - geoid_undulation(lat, lon)
 
 
-def msl_to_ellipsoid(lat: Any, lon: Any, h: Any) -> NDArray[np.float64]:
+def msl_to_ellipsoid(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
     """EGM96 mean-sea-level altitude -> ellipsoidal height (metres)."""
     return np.asarray(h, dtype=np.float64) + geoid_undulation(lat, lon)
 
 
 def parse_home(text: str, alt_is_msl: bool = True) -> GeoHome:
-    """Parse ``LAT,LON,ALT`` (the ``--home`` option); ALT is metres above mean sea level (EGM96).
+    """Parse the ``--home`` option.
 
-    The returned :class:`GeoHome` holds the ellipsoidal height, like a NavSatFix.
-    ``alt_is_msl=False`` takes ALT as the ellipsoidal height itself (``gatsbi sim`` writes it
-    into the NavSatFix as given).
+    Parameters
+    ----------
+    text
+        ``LAT,LON,ALT``: WGS84 degrees; ALT metres above mean sea level (EGM96).
+    alt_is_msl
+        False takes ALT as the ellipsoidal height itself (``gatsbi sim`` writes it into the
+        NavSatFix as given).
+
+    Returns
+    -------
+    GeoHome
+        The home with its ellipsoidal height, like a NavSatFix.
+
+    Raises
+    ------
+    GatsbiError
+        Not three numbers, out of range, or the EGM96 grid is missing.
     """
     parts = text.split(",")
     try:

@@ -21,10 +21,10 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Union
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import SegmentError
 from gatsbi_cli.sitemap import (
@@ -38,6 +38,14 @@ from gatsbi_cli.sitemap import (
 )
 
 Vec3 = tuple[float, float, float]
+
+
+#: a box as the options give it: ``(lo, hi)`` or ``(lo, hi, yaw_deg)`` (or a :class:`Box`)
+BoxSpec = Union[
+    "Box",
+    tuple[Sequence[float], Sequence[float]],
+    tuple[Sequence[float], Sequence[float], "float | None"],
+]
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,7 @@ class Box:
             )
 
     @classmethod
-    def of(cls, spec: Box | Sequence[Any]) -> Box:
+    def of(cls, spec: BoxSpec) -> Box:
         """A Box from a Box or ``(lo, hi[, yaw_deg])``."""
         if isinstance(spec, Box):
             return spec
@@ -72,9 +80,10 @@ class Box:
 
     @property
     def center(self) -> NDArray[np.float64]:
+        """Centre of the box, map frame."""
         return (np.asarray(self.lo) + np.asarray(self.hi)) / 2.0
 
-    def contains(self, points: NDArray[np.floating[Any]]) -> NDArray[np.bool_]:
+    def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """Mask ``(N,)``: points ``(N, 3)`` inside the (closed) box."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3) - self.center
         half = (np.asarray(self.hi) - np.asarray(self.lo)) / 2.0
@@ -85,7 +94,8 @@ class Box:
             p = np.column_stack([x, y, p[:, 2]])
         return np.all(np.abs(p) <= half, axis=1)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, list[float] | float]:
+        """The box as recorded in the map (lo, hi, yaw in degrees)."""
         return {"lo": list(self.lo), "hi": list(self.hi), "yaw_deg": self.yaw_deg}
 
     def __str__(self) -> str:
@@ -105,11 +115,11 @@ class SegmentConfig:
     voxels; ``True`` requires it; ``False`` ignores it.
     """
 
-    boxes: Sequence[Any] = ()
-    exclude_boxes: Sequence[Any] = ()
+    boxes: Sequence[BoxSpec] = ()
+    exclude_boxes: Sequence[BoxSpec] = ()
     min_hits: float = 0.0
     use_bridge_grid: bool | str | None = None
-    inspected_boxes: Sequence[Any] = ()
+    inspected_boxes: Sequence[BoxSpec] = ()
 
     def __post_init__(self) -> None:
         if not (
@@ -127,6 +137,7 @@ class SegmentConfig:
                 Box.of(b)
 
     def box_list(self, which: str) -> list[Box]:
+        """The boxes of field ``which`` as :class:`Box` objects."""
         return [Box.of(b) for b in getattr(self, which)]
 
 
@@ -160,10 +171,26 @@ def _describe_bounds(sm: SiteMap) -> str:
 
 
 def segment_map(sm: SiteMap, cfg: SegmentConfig) -> SiteMap:
-    """Classify every known voxel of ``sm``; returns a new segmented map (``sm`` is not changed).
+    """Classify every known voxel of ``sm`` as bridge, inspected, obstacle or free.
 
-    Raises :class:`SegmentError` when nothing selects bridge voxels or zero voxels are selected,
-    with what the boxes / bridge grid contained.
+    Parameters
+    ----------
+    sm
+        The site map (not changed).
+    cfg
+        Bridge boxes, exclusion and already-inspected boxes, the hit threshold, and whether to
+        use the map's bridge grid.
+
+    Returns
+    -------
+    SiteMap
+        A new, segmented map.
+
+    Raises
+    ------
+    SegmentError
+        Nothing selects the bridge, or the selection holds no voxel (the message says what the
+        boxes and the bridge grid contained).
     """
     boxes = cfg.box_list("boxes")
     excl = cfg.box_list("exclude_boxes")

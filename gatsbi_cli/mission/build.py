@@ -17,6 +17,7 @@ route's home, else the take-off waypoint; ``--home`` gives the WGS84 position of
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -46,7 +47,7 @@ from gatsbi_cli.mission.model import (
     MissionItem,
     PhotoPoint,
 )
-from gatsbi_cli.route_file import RouteData, as_route_data
+from gatsbi_cli.route_file import JsonDict, Route, RouteData, as_route_data
 
 DEFAULT_SPEED = 3.0  # m/s, a careful inspection speed
 #: Waypoints may lie at most this far below the launch point (a river under a bridge): deeper
@@ -165,6 +166,7 @@ class MissionConfig:
     launch: tuple[float, float, float] | None = None  # map-frame launch point override
 
     def validate(self) -> None:
+        """Raise :class:`UsageError` for an option value outside its range or choices."""
         choices = {
             "firmware": ("px4", "ardupilot"),
             "gimbal": ("mount", "manager"),
@@ -198,6 +200,7 @@ class MissionConfig:
             raise UsageError(f"--launch {list(self.launch)!r} must be a finite map position")
 
     def to_json(self) -> dict[str, Any]:
+        """The configuration as recorded in ``params.json``."""
         d = asdict(self)
         d["home"] = self.home.to_json() if self.home else None
         d["launch"] = list(self.launch) if self.launch is not None else None
@@ -277,8 +280,31 @@ def _camera_item(cfg: MissionConfig) -> MissionItem:
     return MissionItem(CMD_DO_DIGICAM_CONTROL, FRAME_MISSION, [0, 0, 0, 0, 1, 0, 0])
 
 
-def build_mission(route: Any, cfg: MissionConfig | None = None) -> Mission:
-    """Build the :class:`Mission` of a route (path, JSON body, RouteData or Route)."""
+def build_mission(
+    route: RouteData | Route | JsonDict | str | os.PathLike[str], cfg: MissionConfig | None = None
+) -> Mission:
+    """Build the :class:`Mission` of a route.
+
+    Parameters
+    ----------
+    route
+        A ``.route`` path, its JSON body, a :class:`RouteData` or a :class:`Route`.
+    cfg
+        Firmware, gimbal, camera, speeds, geofence, altitude frame and home
+        (default :class:`MissionConfig`).
+
+    Returns
+    -------
+    Mission
+        Items in the order flown (take-off, path and photo points, return), geofence and rally.
+
+    Raises
+    ------
+    MissionError
+        The route has no photo point, no usable home, or positions outside WGS84 ranges.
+    UsageError
+        An option of ``cfg`` is out of range.
+    """
     cfg = cfg or MissionConfig()
     cfg.validate()
     rd = as_route_data(route)
