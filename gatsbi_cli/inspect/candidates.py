@@ -29,6 +29,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -327,22 +328,7 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
     timings["select_s"] = time.perf_counter() - t3
 
     args = (dv, bidx, bcluster, cfg, ~has, np.ascontiguousarray(passable).reshape(-1), stage)
-    needs_up = _seen_with_full_gimbal(5, tables[5], *args)
-    needs_down = _seen_with_full_gimbal(4, tables[4], *args)
-    reason: list[str] = []
-    for c in range(n_clusters):
-        if has[c]:
-            reason.append("")
-        elif not exposed_any[c]:
-            reason.append(REASON_BURIED)
-        elif needs_up[c]:
-            reason.append(REASON_UP)
-        elif needs_down[c]:
-            reason.append(REASON_DOWN)
-        elif reach[c] < 0:
-            reason.append(REASON_GIMBAL)
-        else:
-            reason.append(STAGE_REASONS[int(reach[c])])
+    reason = _cluster_reasons(has, exposed_any, reach, tables, args)
     fdir = face_dir[f_of[sel]]
     voxel = dv.centers(bidx[face_b[f_of[sel]]])
     t_sel = t_of[sel]
@@ -366,6 +352,33 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
         timings=timings,
         grid=dv,
     )
+
+
+def _cluster_reasons(
+    has: NDArray[np.bool_],
+    exposed_any: NDArray[np.bool_],
+    reach: NDArray[np.int64],
+    tables: list[OffsetTable],
+    args: tuple[Any, ...],
+) -> list[str]:
+    """Per cluster: '' when it has candidates, else the reason (see the module docstring)."""
+    needs_up = _seen_with_full_gimbal(5, tables[5], *args)
+    needs_down = _seen_with_full_gimbal(4, tables[4], *args)
+    reason: list[str] = []
+    for c in range(len(has)):
+        if has[c]:
+            reason.append("")
+        elif not exposed_any[c]:
+            reason.append(REASON_BURIED)
+        elif needs_up[c]:
+            reason.append(REASON_UP)
+        elif needs_down[c]:
+            reason.append(REASON_DOWN)
+        elif reach[c] < 0:
+            reason.append(REASON_GIMBAL)
+        else:
+            reason.append(STAGE_REASONS[int(reach[c])])
+    return reason
 
 
 def _seen_with_full_gimbal(

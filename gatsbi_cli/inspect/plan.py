@@ -106,15 +106,7 @@ def plan_paper(
 
     inspectable = np.array([r == "" for r in cand.reason], dtype=bool)
     if not inspectable.any():
-        why: dict[str, int] = {}
-        for r in cand.reason:
-            why[r] = why.get(r, 0) + 1
-        raise PlanError(
-            f"none of the {len(cand.reason)} bridge clusters can be inspected ("
-            + ", ".join(f"{k}: {v}" for k, v in why.items())
-            + "); try a wider --view band or --cone, --unknown-is-free, a smaller --clearance or "
-            "--gimbal-pitch -90:90"
-        )
+        raise _none_inspectable(cand.reason)
     new_id = np.cumsum(inspectable)  # bridge cluster -> set index (set 0 is the start)
     n_view = len(cand.position)
     n = n_view + 1
@@ -133,11 +125,6 @@ def plan_paper(
     inst = gtsp_instance(nm, sets, pos, comment)
     t2 = time.perf_counter()
 
-    by_reason = {r: 0 for r in REASONS}
-    for r in cand.reason:
-        if r:
-            by_reason[r] += 1
-    by_reason = {k: v for k, v in by_reason.items() if v}
     assert sm.classes is not None
     n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
     counts: dict[str, Any] = {
@@ -146,7 +133,7 @@ def plan_paper(
         "clusters_to_inspect": int(len(cand.reason)),
         "inspectable": int(inspectable.sum()),
         "uninspectable": int((~inspectable).sum()),
-        "uninspectable_by_reason": by_reason,
+        "uninspectable_by_reason": _by_reason(cand.reason),
         "inspectable_voxels": int(cand.cluster_voxels[inspectable].sum()),
         "candidates_found": int(cand.candidates_found),
         "sight_lines": int(cand.sight_lines),
@@ -213,6 +200,27 @@ def plan_paper(
         "counts": counts,
     }
     return Plan(inst, meta, counts)
+
+
+def _none_inspectable(reasons: list[str]) -> PlanError:
+    why: dict[str, int] = {}
+    for r in reasons:
+        why[r] = why.get(r, 0) + 1
+    return PlanError(
+        f"none of the {len(reasons)} bridge clusters can be inspected ("
+        + ", ".join(f"{k}: {v}" for k, v in why.items())
+        + "); try a wider --view band or --cone, --unknown-is-free, a smaller --clearance or "
+        "--gimbal-pitch -90:90"
+    )
+
+
+def _by_reason(reasons: list[str]) -> dict[str, int]:
+    """Clusters per reason, in the order of REASONS, reasons without clusters left out."""
+    by = {r: 0 for r in REASONS}
+    for r in reasons:
+        if r:
+            by[r] += 1
+    return {k: v for k, v in by.items() if v}
 
 
 def _rows(a: NDArray[np.float64]) -> list[list[float]]:
