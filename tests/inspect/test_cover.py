@@ -186,3 +186,67 @@ def test_camera_presets_gsd_and_parsing() -> None:
     assert ViewConfig(gsd=3.0).far == pytest.approx(d)
     with pytest.raises(UsageError, match="max-incidence"):
         ViewConfig(max_incidence=95)
+
+
+def test_truth_inspectable_needs_a_camera_spot_a_metre_off_the_mesh() -> None:
+    """A wall sample seen only from a 1.6 m slot in front of it: inspectable from any free
+    voxel, but not from the spots a safe mission may use (all < 1 m from one of the walls)."""
+    from gatsbi_cli.mission.score import Judge, truth_inspectable
+    from gatsbi_cli.sim import World
+    from gatsbi_cli.sitemap import SiteMap
+
+    quad = [[0, -10, -10], [0, 10, -10], [0, 10, 10], [0, -10, 10]]
+    v = np.array(quad + [[1.6, y, z] for _, y, z in quad], dtype=np.float64)
+    tri = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]])
+    w = World(v, tri, np.array([1, 1, 0, 0], dtype=np.uint8))
+    keys = np.array(
+        [(i, j, k) for i in range(3) for j in range(-8, 8) for k in range(-8, 8)], dtype=np.int32
+    )  # known free: the slot between the walls (centres x = 0.25, 0.75, 1.25)
+    sm = SiteMap(RES, keys, np.full(len(keys), -2.0, np.float32), classes=None, segmented=False)
+    pts, nrm = np.array([[0.0, 0.1, 0.2]]), np.array([[1.0, 0.0, 0.0]])
+    assert truth_inspectable(w.scene(), pts, nrm, sm, Judge(), min_standoff=0.0).all()
+    assert not truth_inspectable(w.scene(), pts, nrm, sm, Judge()).any()
+
+
+def test_reachable_spots_keep_the_start_component() -> None:
+    from gatsbi_cli.inspect.cover import reachable_spots
+
+    ok = np.zeros((9, 5, 5), dtype=bool)
+    ok[0:3] = True  # the start's block
+    ok[5:9] = True  # cut off by the empty slabs 3..4
+    ok[3, 0, 0] = True  # touches the start's block only
+    got = reachable_spots(ok, np.array([1, 2, 2]))
+    assert got[0:4].sum() == 3 * 25 + 1 and not got[4:].any()
+    assert reachable_spots(ok, np.array([8, 0, 0]))[5:].all()
+
+
+def test_alternatives_see_what_only_their_photo_sees() -> None:
+    from gatsbi_cli.inspect.cover import ALT_SHARE, Limits
+
+    sm = make_map(plate(0, 9), half=16)
+    cfg = ViewConfig(view_min=2, view_max=6, clearance=RES)
+    p = plan_viewpoints(sm, cfg)
+    v = p.meta["vertices"]
+    cl = np.asarray(v["cluster"])
+    assert p.counts["alternatives"] > 0 and len(cl) == p.counts["vertices"]
+    lim = Limits.of(cfg, RES)
+    surf = bridge_surface(sm, 7.0)
+    _, per = faces_seen(
+        surf, np.asarray(v["position"]), np.asarray(v["yaw"]), np.asarray(v["pitch"]),
+        lim.hfov_deg, lim.vfov_deg, lim.near_v * RES, lim.far_v * RES, lim.incidence_deg,
+    )  # fmt: skip
+    first = [int(np.flatnonzero(cl == k)[0]) for k in range(1, int(cl.max()) + 1)]
+    cnt = np.zeros(surf.n, dtype=int)
+    for i in first:
+        cnt[per[i]] += 1
+    checked = 0
+    for k, i in enumerate(first, start=1):
+        only = per[i][cnt[per[i]] == 1]
+        for a in np.flatnonzero(cl == k):
+            if a == i:
+                continue
+            got = surf.area[np.intersect1d(only, per[a])].sum()
+            assert got >= ALT_SHARE * surf.area[only].sum() - 1e-9
+            assert not np.allclose(v["position"][a], v["position"][i])
+            checked += 1
+    assert checked == p.counts["alternatives"]
