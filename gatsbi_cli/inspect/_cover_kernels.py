@@ -6,8 +6,47 @@ list (:func:`gatsbi_cli.inspect._surface_kernels.visibility_lists`) with orienta
 
 from __future__ import annotations
 
+import heapq
+import math
+
 import numpy as np
 from numba import njit
+
+
+@njit(cache=True)
+def _elevation_bounds(
+    axes: np.ndarray, tan_h: float, tan_v: float, n_edge: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(O,)`` on the z component of the unit directions inside each frustum: the
+    extremes of a linear function over a convex cone of directions lie on its boundary (the
+    four edges, sampled ``n_edge`` times each, with a margin) unless the cone holds the pole."""
+    n_o = axes.shape[0]
+    lo = np.empty(n_o)
+    hi = np.empty(n_o)
+    for o in range(n_o):
+        a = 2.0
+        b = -2.0
+        for e in range(4):
+            for k in range(n_edge + 1):
+                t = -1.0 + 2.0 * k / n_edge
+                x = tan_h * (t if e < 2 else (1.0 if e == 2 else -1.0))
+                y = tan_v * (t if e >= 2 else (1.0 if e == 0 else -1.0))
+                vz = axes[o, 0, 2] + x * axes[o, 1, 2] + y * axes[o, 2, 2]
+                vz /= math.sqrt(1.0 + x * x + y * y)
+                a = min(a, vz)
+                b = max(b, vz)
+        # the pole inside the cone: straight up/down seen from the camera's axes
+        for sgn in (-1.0, 1.0):
+            z = sgn * axes[o, 0, 2]
+            x = abs(sgn * axes[o, 1, 2])
+            if z > 0 and x <= tan_h * z and abs(sgn * axes[o, 2, 2]) <= tan_v * z:
+                if sgn < 0:
+                    a = -1.0
+                else:
+                    b = 1.0
+        lo[o] = a - 0.02
+        hi[o] = b + 0.02
+    return lo, hi
 
 
 @njit(cache=True)
@@ -20,68 +59,52 @@ def photo_lists(
     tan_v: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Faces in the frustum of every (position, orientation) photo: CSR over photo
-    ``i * O + o``: ``pptr (P*O+1,)``, ``pface (K,)``."""
+    ``i * O + o``: ``pptr (P*O+1,)``, ``pface (K,)``.
+
+    Only the orientations whose frustum spans the sight line's elevation
+    (:func:`_elevation_bounds`) are tested."""
     n_p = ptr.shape[0] - 1
     n_o = axes.shape[0]
-    counts = np.zeros(n_p * n_o, dtype=np.int64)
-    for i in range(n_p):
-        for q in range(ptr[i], ptr[i + 1]):
-            for o in range(n_o):
-                z = (
-                    dirs[q, 0] * axes[o, 0, 0]
-                    + dirs[q, 1] * axes[o, 0, 1]
-                    + dirs[q, 2] * axes[o, 0, 2]
-                )
-                if z <= 0:
-                    continue
-                x = (
-                    dirs[q, 0] * axes[o, 1, 0]
-                    + dirs[q, 1] * axes[o, 1, 1]
-                    + dirs[q, 2] * axes[o, 1, 2]
-                )
-                if abs(x) > tan_h * z:
-                    continue
-                y = (
-                    dirs[q, 0] * axes[o, 2, 0]
-                    + dirs[q, 1] * axes[o, 2, 1]
-                    + dirs[q, 2] * axes[o, 2, 2]
-                )
-                if abs(y) > tan_v * z:
-                    continue
-                counts[i * n_o + o] += 1
+    s_lo, s_hi = _elevation_bounds(axes, tan_h, tan_v)
     pptr = np.zeros(n_p * n_o + 1, dtype=np.int64)
-    for j in range(n_p * n_o):
-        pptr[j + 1] = pptr[j] + counts[j]
-    pface = np.empty(pptr[-1], dtype=np.int64)
-    fill = pptr[:-1].copy()
+    cap = max(1024, face.shape[0] * 4)
+    pface = np.empty(cap, dtype=np.int64)
+    n = 0
+    inside = np.zeros((0, n_o), dtype=np.bool_)
     for i in range(n_p):
-        for q in range(ptr[i], ptr[i + 1]):
+        m = ptr[i + 1] - ptr[i]
+        if inside.shape[0] < m:
+            inside = np.zeros((2 * m, n_o), dtype=np.bool_)
+        for t in range(m):
+            q = ptr[i] + t
+            dx = dirs[q, 0]
+            dy = dirs[q, 1]
+            dz = dirs[q, 2]
             for o in range(n_o):
-                z = (
-                    dirs[q, 0] * axes[o, 0, 0]
-                    + dirs[q, 1] * axes[o, 0, 1]
-                    + dirs[q, 2] * axes[o, 0, 2]
-                )
+                inside[t, o] = False
+                if dz < s_lo[o] or dz > s_hi[o]:
+                    continue
+                z = dx * axes[o, 0, 0] + dy * axes[o, 0, 1] + dz * axes[o, 0, 2]
                 if z <= 0:
                     continue
-                x = (
-                    dirs[q, 0] * axes[o, 1, 0]
-                    + dirs[q, 1] * axes[o, 1, 1]
-                    + dirs[q, 2] * axes[o, 1, 2]
-                )
+                x = dx * axes[o, 1, 0] + dy * axes[o, 1, 1] + dz * axes[o, 1, 2]
                 if abs(x) > tan_h * z:
                     continue
-                y = (
-                    dirs[q, 0] * axes[o, 2, 0]
-                    + dirs[q, 1] * axes[o, 2, 1]
-                    + dirs[q, 2] * axes[o, 2, 2]
-                )
+                y = dx * axes[o, 2, 0] + dy * axes[o, 2, 1] + dz * axes[o, 2, 2]
                 if abs(y) > tan_v * z:
                     continue
-                j = i * n_o + o
-                pface[fill[j]] = face[q]
-                fill[j] += 1
-    return pptr, pface
+                inside[t, o] = True
+        for o in range(n_o):
+            for t in range(m):
+                if inside[t, o]:
+                    if n >= pface.shape[0]:
+                        grown = np.empty(2 * pface.shape[0], dtype=np.int64)
+                        grown[:n] = pface[:n]
+                        pface = grown
+                    pface[n] = face[ptr[i] + t]
+                    n += 1
+            pptr[i * n_o + o + 1] = n
+    return pptr, pface[:n].copy()
 
 
 @njit(cache=True)
@@ -94,8 +117,10 @@ def greedy_sets(
     max_photos: int,
 ) -> np.ndarray:
     """Greedy weighted set cover over the photo lists of :func:`photo_lists`: take the photo with
-    the most uncovered weight until the best gain is below ``min_gain`` (gains kept exact through
-    a face -> photos index). ``covered (F,)`` is updated in place; returns the photo indices."""
+    the most uncovered weight (the lowest index among equals) until the best gain is below
+    ``min_gain``. Gains are kept exact through a face -> photos index and only decrease, so a
+    heap of possibly stale gains finds the best photo lazily. ``covered (F,)`` is updated in
+    place; returns the photo indices."""
     n_ph = pptr.shape[0] - 1
     n_f = weight.shape[0]
     fcount = np.zeros(n_f + 1, dtype=np.int64)
@@ -113,12 +138,16 @@ def greedy_sets(
             fill[f] += 1
             if not covered[f]:
                 gain[j] += weight[f]
+    heap = [(-gain[j], j) for j in range(n_ph) if gain[j] >= min_gain]
+    heapq.heapify(heap)
     out = np.empty(max_photos, dtype=np.int64)
     n = 0
-    while n < max_photos:
-        j = int(np.argmax(gain))
-        if gain[j] < min_gain:
-            break
+    while n < max_photos and len(heap) > 0:
+        key, j = heapq.heappop(heap)
+        if -key != gain[j]:  # stale: the photo lost gain since it was pushed
+            if gain[j] >= min_gain:
+                heapq.heappush(heap, (-gain[j], j))
+            continue
         out[n] = j
         n += 1
         for q in range(pptr[j], pptr[j + 1]):

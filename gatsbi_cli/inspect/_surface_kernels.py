@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 NORMALS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
@@ -309,7 +309,7 @@ def visibility_lists(
     return ptr, face, dirs
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def find_spots(
     passable: np.ndarray,
     spot_ok: np.ndarray,
@@ -334,7 +334,7 @@ def find_spots(
     t_n = todo.shape[0]
     found = np.zeros(t_n, dtype=np.bool_)
     spot = np.full((t_n, 3), -1, dtype=np.int64)
-    for t in range(t_n):
+    for t in prange(t_n):  # faces are independent: one thread each
         f = todo[t]
         e = fdir[f]
         g0 = int(math.floor(fc[f, 0] + 0.5 * NORMALS[e, 0]))
