@@ -111,6 +111,8 @@ def build_report(
             "uninspectable_by_reason": c.get("uninspectable_by_reason", {}),
             "inspectable_bridge_voxels": c.get("inspectable_voxels"),
             "viewpoints": sum(1 for k in kinds if k == "view"),
+            "photos": c.get("photos"),
+            "alternatives": c.get("alternatives", 0),
             "gtsp_vertices": c.get("vertices"),
             "gtsp_sets": c.get("clusters"),
         }
@@ -220,7 +222,11 @@ def report_table(doc: dict[str, Any]) -> str:
                 "  uninspectable",
                 f"{_fmt(p['uninspectable'])} ({_fmt(p['uninspectable_by_reason'])})",
             ),
-            ("photos planned" if cover else "viewpoints (candidates)", p["viewpoints"]),
+            (
+                ("photos planned (+ alternatives)", f"{p['photos']} (+ {p['alternatives']})")
+                if cover and p.get("photos") is not None
+                else ("photos planned" if cover else "viewpoints (candidates)", p["viewpoints"])
+            ),
             (
                 (
                     "view distance / max incidence",
@@ -301,7 +307,7 @@ def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
         return rows
     for key, label in (
         ("map", "surface coverage (map)"),
-        ("truth", "surface coverage (true mesh)"),
+        ("truth", "surface coverage (true mesh)"),  # spots >= 1 m off the mesh
     ):
         c = cov.get(key)
         if not isinstance(c, dict) or "fraction" not in c:
@@ -316,6 +322,17 @@ def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
                 f"{_pct(c.get('fraction_of_all_surface'))} of all bridge surface",
             )
         )
+        a = c.get("any_spot")
+        if isinstance(a, dict) and "fraction" in a:
+            ab = a.get("by_class") or {}
+            rows.append(
+                (
+                    "  spots < 1 m off the mesh too",
+                    f"{_pct(a.get('fraction'))} of {sum((a.get('inspectable_m2') or {}).values()):.0f}"
+                    f" m2 (top {_pct(ab.get('top'))}, sides {_pct(ab.get('side'))}, underside "
+                    f"{_pct(ab.get('underside'))})",
+                )
+            )
         if c.get("min_clearance_m") is not None:
             rows.append(
                 (

@@ -14,8 +14,11 @@ frame through a :class:`GeoHome`. Nothing is taken from the plan's bookkeeping.
   per ``spacing`` x ``spacing`` metres; a sample is seen by a photo when it lies in the frustum,
   in the band, faces the camera at an incidence within the limit, and the first hit of the ray
   from the camera towards it (open3d ``RaycastingScene``, the whole mesh) is the sample itself.
-  It is *inspectable* when some known free voxel centre of the map sees it so (any camera
-  orientation). Legs: the exact distance from points every 0.1 m along the mission's path
+  It is *inspectable* when some known free voxel centre of the map at least
+  :data:`SAFE_STANDOFF_M` (1 m) from the mesh sees it so (any camera orientation): a spot
+  closer than that is one no safe mission may fly to, by the same rule that fails a leg under
+  1 m. The share out of the surface seen from any known free voxel centre is reported beside it
+  (``any_spot``). Legs: the exact distance from points every 0.1 m along the mission's path
   (from the take-off waypoint on) to the whole true mesh.
 
 Both split the areas by the surface normal: ``top`` (up by more than 45 degrees), ``underside``
@@ -460,6 +463,15 @@ def score_mission_truth(
     w = np.full(len(pts), a)
     seen = truth_seen(scene, pts, nrm, photos, judge)
     insp = truth_inspectable(scene, pts, nrm, sm, judge, seed)
+    # the same count with camera spots at any distance from the mesh (where no safe mission
+    # may fly): a superset, so only the samples left out need the search
+    rest = np.flatnonzero(~insp)
+    any_spot = insp.copy()
+    any_spot[rest] = truth_inspectable(
+        scene, pts[rest], nrm[rest], sm, judge, seed, min_standoff=0.0
+    )
+    any_area = _by_class(orient, w, any_spot)
+    any_cov = _by_class(orient, w, any_spot & seen)
     legs = leg_clearance(scene, photos.path)
     return SurfaceScore(
         "truth",
@@ -471,7 +483,19 @@ def score_mission_truth(
         judge,
         min_clearance_m=float(legs.min()) if len(legs) else None,
         legs_under_1m=int((legs < 1.0).sum()),
-        extra={"samples": int(len(pts)), "spacing_m": spacing},
+        extra={
+            "samples": int(len(pts)),
+            "spacing_m": spacing,
+            "spot_standoff_m": SAFE_STANDOFF_M,
+            "any_spot": {
+                "fraction": round(sum(any_cov.values()) / max(sum(any_area.values()), 1e-12), 4),
+                "by_class": {
+                    k: round(any_cov[k] / any_area[k], 4) if any_area[k] > 0 else None
+                    for k in CLASSES
+                },
+                "inspectable_m2": {k: round(v, 3) for k, v in any_area.items()},
+            },
+        },
     )
 
 
