@@ -6,13 +6,17 @@ map, read back from the written mission), photos, tour length, flight time and w
     python bench/coverage.py --log X.mcap --truth X_truth.npz -- --bridge-label-field label --bridge-label 1
 
 Each model runs ``gatsbi run LOG --truth TRUTH --model M`` in a fresh process (numba caches warm
-after the first run); the figures come from its ``report.json``.
+after the first run); the figures come from its ``report.json``: ``truth`` and its classes count
+the true surface some known free voxel centre at least 1 m from the mesh can photograph, ``any``
+the share out of the surface seen from any known free voxel centre, ``map`` the map's faces. The
+load average is printed before and after (the machine may be shared).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -56,9 +60,10 @@ def row(name: str, model: str, r: dict[str, object]) -> str:
     def pct(v: object) -> str:
         return "   -  " if v is None else f"{100 * float(v):5.1f}%"  # type: ignore[arg-type]
 
+    any_spot = (t.get("any_spot") or {}).get("fraction")
     return (
         f"{name:<11} {model:<6} {pct(t['fraction'])} {pct(by['top'])} {pct(by['side'])} "
-        f"{pct(by['underside'])} {pct(m['fraction'])} {rep['route']['photos']:>6} "
+        f"{pct(by['underside'])} {pct(any_spot)} {pct(m['fraction'])} {rep['route']['photos']:>6} "
         f"{rep['route']['flown_length_m']:>8.0f} {rep['flight']['estimated_time_s'] / 60:>6.1f} "
         f"{t.get('min_clearance_m', float('nan')):>6.2f} {rep['stages_s'].get('plan', 0):>6.1f} "
         f"{float(r['wall_s']):>7.1f}"  # type: ignore[arg-type]
@@ -84,13 +89,15 @@ def main() -> None:
             jobs.append((s, log, truth, extra + list(a.extra)))
     print(
         f"{'bridge':<11} {'model':<6} {'truth':>6} {'top':>6} {'sides':>6} {'under':>6} "
-        f"{'map':>6} {'photos':>6} {'flown m':>8} {'min':>6} {'clr m':>6} {'plan s':>6} {'wall s':>7}"
+        f"{'any':>6} {'map':>6} {'photos':>6} {'flown m':>8} {'min':>6} {'clr m':>6} {'plan s':>6} {'wall s':>7}"
     )
+    print(f"load average {os.getloadavg()}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         for name, log, truth, extra in jobs:
             for model in a.models.split(","):
                 r = run(log, truth, extra, model, Path(tmp) / f"{name}_{model}")
                 print(row(name, model, r), flush=True)
+    print(f"load average {os.getloadavg()}")
 
 
 if __name__ == "__main__":
