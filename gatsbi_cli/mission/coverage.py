@@ -18,12 +18,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.errors import GatsbiError
+
+if TYPE_CHECKING:
+    from open3d.t.geometry import RaycastingScene
+
+    from gatsbi_cli.route_file import RouteData
+    from gatsbi_cli.sim.world import World
+    from gatsbi_cli.sitemap import SiteMap
 
 
 @dataclass(frozen=True)
@@ -107,7 +114,7 @@ def _pack(keys: NDArray[np.int64]) -> NDArray[np.int64]:
 
 def sample_surface(
     vertices: NDArray[np.float64],
-    triangles: NDArray[np.integer[Any]],
+    triangles: ArrayLike,
     spacing: float,
     seed: int = 0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -142,7 +149,7 @@ def camera_axes(
 
 
 def visible_mask(
-    scene: Any,
+    scene: RaycastingScene,
     cam: NDArray[np.float64],
     yaw: float,
     pitch_deg: float,
@@ -173,7 +180,7 @@ def visible_mask(
 
 
 def min_leg_clearance(
-    scene: Any, route_positions: NDArray[np.float64], step: float = 0.1
+    scene: RaycastingScene, route_positions: NDArray[np.float64], step: float = 0.1
 ) -> tuple[float | None, list[float]]:
     """Smallest distance from the route legs to the mesh, overall and per leg."""
 
@@ -191,12 +198,12 @@ def min_leg_clearance(
 
 def evaluate(
     vertices: NDArray[np.float64],
-    triangles: NDArray[np.integer[Any]],
-    labels: NDArray[np.integer[Any]],
+    triangles: ArrayLike,
+    labels: ArrayLike,
     photos: list[tuple[NDArray[np.float64], float, float]],
     cell_centers: NDArray[np.float64],
     cell_size: float,
-    voxel_keys: NDArray[np.integer[Any]],
+    voxel_keys: ArrayLike,
     res: float,
     route_positions: NDArray[np.float64] | None = None,
     model: CameraModel | None = None,
@@ -282,7 +289,7 @@ def evaluate(
 
 
 def inspectable_voxel_keys(
-    sm: Any, plan_meta: dict[str, Any]
+    sm: SiteMap, plan_meta: dict[str, Any]
 ) -> tuple[NDArray[np.float64], float, NDArray[np.int64]]:
     """The plan's inspectable cell centres ``(C, 3)``, cell size, and the map's bridge voxel keys
     ``(K, 3)`` inside those cells (the voxels the plan called inspectable)."""
@@ -308,7 +315,11 @@ def inspectable_voxel_keys(
 
 
 def evaluate_route(
-    world: Any, sm: Any, plan_meta: dict[str, Any], route: Any, model: CameraModel | None = None
+    world: World,
+    sm: SiteMap,
+    plan_meta: dict[str, Any],
+    route: RouteData,
+    model: CameraModel | None = None,
 ) -> CoverageResult:
     """:func:`evaluate` for a World (``vertices, triangles, labels``), a map, a plan sidecar and a RouteData."""
     cent, size, vkeys = inspectable_voxel_keys(sm, plan_meta)
