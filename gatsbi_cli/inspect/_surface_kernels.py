@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 NORMALS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
@@ -309,7 +309,7 @@ def visibility_lists(
     return ptr, face, dirs
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def find_spots(
     passable: np.ndarray,
     spot_ok: np.ndarray,
@@ -334,7 +334,7 @@ def find_spots(
     t_n = todo.shape[0]
     found = np.zeros(t_n, dtype=np.bool_)
     spot = np.full((t_n, 3), -1, dtype=np.int64)
-    for t in range(t_n):
+    for t in prange(t_n):  # faces are independent: one thread each
         f = todo[t]
         e = fdir[f]
         g0 = int(math.floor(fc[f, 0] + 0.5 * NORMALS[e, 0]))
@@ -384,247 +384,6 @@ def find_spots(
             if traced >= max_sight:
                 break
     return found, spot
-
-
-@njit(cache=True)
-def _gains(
-    ptr: np.ndarray,
-    face: np.ndarray,
-    dirs: np.ndarray,
-    i: int,
-    axes: np.ndarray,
-    tan_h: float,
-    tan_v: float,
-    weight: np.ndarray,
-    covered: np.ndarray,
-) -> tuple[float, int]:
-    """Best orientation of position ``i``: the uncovered face weight in its frustum, and its index."""
-    n_o = axes.shape[0]
-    best = 0.0
-    best_o = -1
-    for o in range(n_o):
-        g = 0.0
-        fx = axes[o, 0, 0]
-        fy = axes[o, 0, 1]
-        fz = axes[o, 0, 2]
-        rx = axes[o, 1, 0]
-        ry = axes[o, 1, 1]
-        rz = axes[o, 1, 2]
-        ux = axes[o, 2, 0]
-        uy = axes[o, 2, 1]
-        uz = axes[o, 2, 2]
-        for q in range(ptr[i], ptr[i + 1]):
-            f = face[q]
-            if covered[f]:
-                continue
-            z = dirs[q, 0] * fx + dirs[q, 1] * fy + dirs[q, 2] * fz
-            if z <= 0:
-                continue
-            if abs(dirs[q, 0] * rx + dirs[q, 1] * ry + dirs[q, 2] * rz) > tan_h * z:
-                continue
-            if abs(dirs[q, 0] * ux + dirs[q, 1] * uy + dirs[q, 2] * uz) > tan_v * z:
-                continue
-            g += weight[f]
-        if g > best:
-            best = g
-            best_o = o
-    return best, best_o
-
-
-@njit(cache=True)
-def in_frustum_list(
-    ptr: np.ndarray,
-    face: np.ndarray,
-    dirs: np.ndarray,
-    i: int,
-    ax: np.ndarray,
-    tan_h: float,
-    tan_v: float,
-) -> np.ndarray:
-    """Faces of position ``i``'s visibility list inside the frustum of axes ``ax (3, 3)``."""
-    out = np.empty(ptr[i + 1] - ptr[i], dtype=np.int64)
-    n = 0
-    for q in range(ptr[i], ptr[i + 1]):
-        z = dirs[q, 0] * ax[0, 0] + dirs[q, 1] * ax[0, 1] + dirs[q, 2] * ax[0, 2]
-        if z <= 0:
-            continue
-        if abs(dirs[q, 0] * ax[1, 0] + dirs[q, 1] * ax[1, 1] + dirs[q, 2] * ax[1, 2]) > tan_h * z:
-            continue
-        if abs(dirs[q, 0] * ax[2, 0] + dirs[q, 1] * ax[2, 1] + dirs[q, 2] * ax[2, 2]) > tan_v * z:
-            continue
-        out[n] = face[q]
-        n += 1
-    return out[:n].copy()
-
-
-@njit(cache=True)
-def greedy_cover(
-    ptr: np.ndarray,
-    face: np.ndarray,
-    dirs: np.ndarray,
-    axes: np.ndarray,
-    tan_h: float,
-    tan_v: float,
-    weight: np.ndarray,
-    covered: np.ndarray,
-    min_gain: float,
-    max_photos: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Lazy greedy set cover over (position, orientation) photos: repeatedly take the photo whose
-    frustum holds the most uncovered face weight, until the best gain is below ``min_gain``.
-
-    ``covered (F,) bool`` is updated in place. Returns the chosen positions and orientations.
-    """
-    n_p = ptr.shape[0] - 1
-    stale = np.zeros(n_p, dtype=np.float64)
-    for i in range(n_p):
-        g, _ = _gains(ptr, face, dirs, i, axes, tan_h, tan_v, weight, covered)
-        stale[i] = g
-    out_p = np.empty(max_photos, dtype=np.int64)
-    out_o = np.empty(max_photos, dtype=np.int64)
-    n = 0
-    while n < max_photos:
-        i = int(np.argmax(stale))
-        if stale[i] < min_gain:
-            break
-        g, o = _gains(ptr, face, dirs, i, axes, tan_h, tan_v, weight, covered)
-        stale[i] = g
-        if g < min_gain:
-            continue
-        if int(np.argmax(stale)) != i:
-            continue
-        seen = in_frustum_list(ptr, face, dirs, i, axes[o], tan_h, tan_v)
-        for f in seen:
-            covered[f] = True
-        out_p[n] = i
-        out_o[n] = o
-        n += 1
-        g2, _ = _gains(ptr, face, dirs, i, axes, tan_h, tan_v, weight, covered)
-        stale[i] = g2
-    return out_p[:n].copy(), out_o[:n].copy()
-
-
-@njit(cache=True)
-def photo_lists(
-    ptr: np.ndarray,
-    face: np.ndarray,
-    dirs: np.ndarray,
-    axes: np.ndarray,
-    tan_h: float,
-    tan_v: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Faces in the frustum of every (position, orientation) photo: CSR over photo
-    ``i * O + o``: ``pptr (P*O+1,)``, ``pface (K,)``."""
-    n_p = ptr.shape[0] - 1
-    n_o = axes.shape[0]
-    counts = np.zeros(n_p * n_o, dtype=np.int64)
-    for i in range(n_p):
-        for q in range(ptr[i], ptr[i + 1]):
-            for o in range(n_o):
-                z = (
-                    dirs[q, 0] * axes[o, 0, 0]
-                    + dirs[q, 1] * axes[o, 0, 1]
-                    + dirs[q, 2] * axes[o, 0, 2]
-                )
-                if z <= 0:
-                    continue
-                x = (
-                    dirs[q, 0] * axes[o, 1, 0]
-                    + dirs[q, 1] * axes[o, 1, 1]
-                    + dirs[q, 2] * axes[o, 1, 2]
-                )
-                if abs(x) > tan_h * z:
-                    continue
-                y = (
-                    dirs[q, 0] * axes[o, 2, 0]
-                    + dirs[q, 1] * axes[o, 2, 1]
-                    + dirs[q, 2] * axes[o, 2, 2]
-                )
-                if abs(y) > tan_v * z:
-                    continue
-                counts[i * n_o + o] += 1
-    pptr = np.zeros(n_p * n_o + 1, dtype=np.int64)
-    for j in range(n_p * n_o):
-        pptr[j + 1] = pptr[j] + counts[j]
-    pface = np.empty(pptr[-1], dtype=np.int64)
-    fill = pptr[:-1].copy()
-    for i in range(n_p):
-        for q in range(ptr[i], ptr[i + 1]):
-            for o in range(n_o):
-                z = (
-                    dirs[q, 0] * axes[o, 0, 0]
-                    + dirs[q, 1] * axes[o, 0, 1]
-                    + dirs[q, 2] * axes[o, 0, 2]
-                )
-                if z <= 0:
-                    continue
-                x = (
-                    dirs[q, 0] * axes[o, 1, 0]
-                    + dirs[q, 1] * axes[o, 1, 1]
-                    + dirs[q, 2] * axes[o, 1, 2]
-                )
-                if abs(x) > tan_h * z:
-                    continue
-                y = (
-                    dirs[q, 0] * axes[o, 2, 0]
-                    + dirs[q, 1] * axes[o, 2, 1]
-                    + dirs[q, 2] * axes[o, 2, 2]
-                )
-                if abs(y) > tan_v * z:
-                    continue
-                j = i * n_o + o
-                pface[fill[j]] = face[q]
-                fill[j] += 1
-    return pptr, pface
-
-
-@njit(cache=True)
-def greedy_sets(
-    pptr: np.ndarray,
-    pface: np.ndarray,
-    weight: np.ndarray,
-    covered: np.ndarray,
-    min_gain: float,
-    max_photos: int,
-) -> np.ndarray:
-    """Greedy weighted set cover over the photo lists of :func:`photo_lists`: take the photo with
-    the most uncovered weight until the best gain is below ``min_gain`` (gains kept exact through
-    a face -> photos index). ``covered (F,)`` is updated in place; returns the photo indices."""
-    n_ph = pptr.shape[0] - 1
-    n_f = weight.shape[0]
-    fcount = np.zeros(n_f + 1, dtype=np.int64)
-    for q in range(pface.shape[0]):
-        fcount[pface[q] + 1] += 1
-    for f in range(n_f):
-        fcount[f + 1] += fcount[f]
-    fphoto = np.empty(pface.shape[0], dtype=np.int64)
-    fill = fcount[:-1].copy()
-    gain = np.zeros(n_ph, dtype=np.float64)
-    for j in range(n_ph):
-        for q in range(pptr[j], pptr[j + 1]):
-            f = pface[q]
-            fphoto[fill[f]] = j
-            fill[f] += 1
-            if not covered[f]:
-                gain[j] += weight[f]
-    out = np.empty(max_photos, dtype=np.int64)
-    n = 0
-    while n < max_photos:
-        j = int(np.argmax(gain))
-        if gain[j] < min_gain:
-            break
-        out[n] = j
-        n += 1
-        for q in range(pptr[j], pptr[j + 1]):
-            f = pface[q]
-            if covered[f]:
-                continue
-            covered[f] = True
-            w = weight[f]
-            for r in range(fcount[f], fcount[f + 1]):
-                gain[fphoto[r]] -= w
-        gain[j] = 0.0
-    return out[:n].copy()
 
 
 @njit(cache=True)
@@ -690,40 +449,3 @@ def free_candidates(
             cnt[s] += 1
         cur[s] = m
     return out[:n].copy(), cnt, cur
-
-
-@njit(cache=True)
-def free_along_rays(
-    free: np.ndarray,
-    origin_key: np.ndarray,
-    res: float,
-    start: np.ndarray,
-    dirs: np.ndarray,
-    t_hit: np.ndarray,
-    owner: np.ndarray,
-    n_pts: int,
-    near: float,
-    far: float,
-    tol: float,
-) -> np.ndarray:
-    """Per point, whether some ray from it (``start (R, 3)``, unit ``dirs (R, 3)``, first hit at
-    ``t_hit (R,)``, point index ``owner (R,)``) passes through a known free voxel at a distance in
-    ``[near, min(far, t_hit - tol)]`` (tested every quarter voxel)."""
-    nx, ny, nz = free.shape
-    out = np.zeros(n_pts, dtype=np.bool_)
-    step = 0.25 * res
-    for r in range(start.shape[0]):
-        s = owner[r]
-        if out[s]:
-            continue
-        t1 = min(far, t_hit[r] - tol)
-        t = near
-        while t <= t1:
-            a = int(math.floor((start[r, 0] + t * dirs[r, 0]) / res - origin_key[0]))
-            b = int(math.floor((start[r, 1] + t * dirs[r, 1]) / res - origin_key[1]))
-            c = int(math.floor((start[r, 2] + t * dirs[r, 2]) / res - origin_key[2]))
-            if 0 <= a < nx and 0 <= b < ny and 0 <= c < nz and free[a, b, c]:
-                out[s] = True
-                break
-            t += step
-    return out
