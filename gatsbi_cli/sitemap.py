@@ -14,7 +14,10 @@ key minus 32768); voxel ``key`` covers ``[key * res, (key + 1) * res)`` and its 
   map time from bridge points (may be empty);
 - ``classes`` ``(K,) int8``: class per environment voxel (``CLASS_*``), all ``CLASS_UNSET``
   until ``gatsbi segment`` ran;
-- ``trajectory`` ``(T, 4) float64``: stamp, x, y, z of the sensor origin per scan.
+- ``trajectory`` ``(T, 4) float64``: stamp, x, y, z of the sensor origin per scan;
+- ``photos`` ``(P, 8) float64`` (optional, several flights): the photos flights took, one row
+  ``flight, index, stamp, x, y, z, yaw (rad ENU), pitch (deg)``; ``meta.flights`` lists the
+  flights (see :mod:`gatsbi_cli.flights`). The faces these photos saw are the inspected surface.
 """
 
 from __future__ import annotations
@@ -138,6 +141,8 @@ class SiteMap:
     segmented: bool = False
     segment: dict[str, Any] = field(default_factory=dict)
     threshold: float = DEFAULT_THRESHOLD_LOGODDS
+    photos: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, PHOTO_COLUMNS)))
+    flights: list[dict[str, Any]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not (self.res > 0):
@@ -153,6 +158,7 @@ class SiteMap:
         if self.classes is None:
             self.classes = np.zeros(len(self.keys), dtype=np.int8)
         self.classes = np.ascontiguousarray(self.classes, dtype=np.int8).reshape(-1)
+        self.photos = np.asarray(self.photos, dtype=np.float64).reshape(-1, PHOTO_COLUMNS)
 
     # -- queries -------------------------------------------------------------------------
     @property
@@ -230,6 +236,7 @@ class SiteMap:
             "segmented": self.segmented,
             "segment": self.segment,
             "threshold": self.threshold,
+            **({"flights": self.flights} if self.flights else {}),
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -244,6 +251,8 @@ class SiteMap:
             "classes": self.classes,
             "trajectory": np.asarray(self.trajectory, dtype=np.float64).reshape(-1, 4),
         }
+        if len(self.photos):
+            arrays["photos"] = self.photos
         buf = io.BytesIO()
         # savez_compressed uses zlib level 6: ~6x slower than level 1 for ~14 % smaller files.
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
@@ -265,6 +274,7 @@ class SiteMap:
             )
         meta, arrays = read_gmap_archive(p)
         kw: dict[str, Any] = {**check_meta(meta, str(path)), **arrays}
+        kw["photos"] = read_photos_member(p)
         return cls(**kw)
 
     @classmethod
@@ -289,6 +299,31 @@ class SiteMap:
             source=p.name,
             threshold=tree.threshold,
         )
+
+
+#: Columns of the ``photos`` array: flight, index, stamp, x, y, z, yaw (rad), pitch (deg).
+PHOTO_COLUMNS = 8
+
+
+def read_photos_member(p: Path) -> NDArray[np.float64]:
+    """The optional ``photos`` array of a ``.gmap`` ``(P, 8)`` (empty when absent), checked."""
+    path = str(p)
+    with zipfile.ZipFile(p) as zf:
+        if "photos.npy" not in zf.namelist():
+            return np.zeros((0, PHOTO_COLUMNS))
+        dt, shape, nbytes = _member_header(zf, "photos.npy", path)
+        if dt.str != "<f8" or len(shape) != 2 or shape[1] != PHOTO_COLUMNS:
+            raise _bad_map(path, f"photos is {dt} {shape}, not (P, {PHOTO_COLUMNS}) float64")
+        if nbytes > LOAD_MEMORY_SHARE * available_memory():
+            raise _bad_map(path, f"photos declares {gib(nbytes)}")
+        try:
+            with zf.open("photos.npy") as fh:
+                a = np.lib.format.read_array(fh, allow_pickle=False)
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise _bad_map(path, f"photos cannot be read ({type(exc).__name__})") from None
+    if a.size and not np.all(np.isfinite(a)):
+        raise _bad_map(path, "photos holds non-finite values (NaN or infinity)")
+    return np.asarray(a, dtype=np.float64)
 
 
 #: Arrays of a ``.gmap`` archive: name -> (dtype, trailing shape, length group).
@@ -459,6 +494,9 @@ def check_meta(meta: dict[str, Any], path: str) -> dict[str, Any]:
     threshold: Any = meta.get("threshold", DEFAULT_THRESHOLD_LOGODDS)
     if not _finite(threshold):
         raise _bad_map(path, f"threshold {threshold!r} is not a finite log-odds value")
+    flights = meta.get("flights", [])
+    if not (isinstance(flights, list) and all(isinstance(f, dict) for f in flights)):
+        raise _bad_map(path, f"flights {flights!r} is not a list of JSON objects")
     home_doc = meta.get("home")
     try:
         home = GeoHome.from_json(home_doc) if home_doc is not None else None
@@ -478,4 +516,5 @@ def check_meta(meta: dict[str, Any], path: str) -> dict[str, Any]:
         "segmented": bool(meta.get("segmented", False)),
         "segment": dict(meta.get("segment", {})),
         "threshold": float(threshold),
+        "flights": [dict(f) for f in flights],
     }

@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from gatsbi_cli.cli.common import echo_json, note, progress
+from gatsbi_cli.cli.flight_options import flight_options, flights_config
 from gatsbi_cli.cli.options import map_config, map_options
 from gatsbi_cli.cli.progress import first_run_note
 from gatsbi_cli.wording import plural
@@ -22,12 +23,15 @@ from gatsbi_cli.wording import plural
     help="Map file: .gmap (default, <LOG stem>.gmap), or .bt/.ot to write an OctoMap file instead.",
 )
 @map_options()
+@flight_options()
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 def cmd(log: tuple[str, ...], output: str | None, as_json: bool, **o: Any) -> None:
     """Build the occupancy map of LOG (.bag, ROS2 bag directory, .db3, .mcap; several split
     .bag files are read as one recording): OctoMap's sensor model and ray semantics, every
     point into the environment grid, bridge points (--bridge-topic or --bridge-label-field)
-    into the bridge grid that 'gatsbi segment' uses."""
+    into the bridge grid that 'gatsbi segment' uses. With --into MAP, LOG is a later flight of
+    the same site: its scans are inserted into MAP's grids and its photos recorded (the result
+    is unsegmented: run 'gatsbi segment' on it before 'gatsbi plan')."""
     from gatsbi_cli.errors import UsageError
     from gatsbi_cli.fileio import check_output
     from gatsbi_cli.grid.mapping import MapStats, build_map
@@ -38,11 +42,26 @@ def cmd(log: tuple[str, ...], output: str | None, as_json: bool, **o: Any) -> No
     out = Path(output) if output else Path(Path(log[0]).name).with_suffix(".gmap")
     if str(out) == "-":
         raise UsageError("-o - is not supported: the map is a binary file; give a path")
-    check_output(out, log)
+    fcfg = flights_config(o)
+    check_output(out, [*log, *(fcfg.inputs() if fcfg else [])])
     st = MapStats()
     if all(Path(src).exists() for src in log):  # a wrong path gets its error line first
         first_run_note("map")
-    sm = build_map(list(log) if len(log) > 1 else log[0], cfg, progress=progress, stats=st)
+    src_log = list(log) if len(log) > 1 else log[0]
+    if fcfg is not None:
+        from gatsbi_cli.flights import map_next_flight
+
+        if len(log) > 1:
+            raise UsageError("--into inserts one flight; give one LOG")
+        sm = map_next_flight(log[0], cfg, fcfg, progress=progress, stats=st)
+        f = sm.flights[-1]
+        note(
+            f"flight {f['flight']} inserted into {fcfg.into}: {plural(f['photos'], 'photo')} from "
+            f"the {f['photo_source']}, frame shift {f['frame_shift_m']} m, "
+            f"{100 * f['overlap']:.0f} % of its voxels on the map's"
+        )
+    else:
+        sm = build_map(src_log, cfg, progress=progress, stats=st)
     if out.suffix in (".bt", ".ot"):
         from gatsbi_cli.grid.octomap_io import write_bt, write_ot
 

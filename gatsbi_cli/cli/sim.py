@@ -10,6 +10,9 @@ from gatsbi_cli.cli.common import echo_json, note, parse_floats, progress
 from gatsbi_cli.errors import GatsbiError, UsageError
 
 KIND_NAMES = ("arch", "box_girder", "covered", "iron_truss", "steel")
+#: Closest approach a mission flight may make to the world by default (its legs keep 1 m from
+#: the map; the survey default of 2 m would refuse close photos), metres.
+MISSION_MIN_CLEARANCE = 0.5
 
 
 def _heights(text: str | None) -> tuple[float, ...] | None:
@@ -33,7 +36,28 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
     epilog="Example: gatsbi sim --bridge arch --out arch.mcap --truth arch_truth.npz --seed 1 --decimate 5",
 )
 @click.option(
-    "--bridge", "kind", type=click.Choice(KIND_NAMES), required=True, help="Bridge kind to build."
+    "--bridge",
+    "kind",
+    type=click.Choice(KIND_NAMES),
+    default=None,
+    help="Bridge kind to build (or --world with --fly-mission).",
+)
+@click.option(
+    "--fly-mission",
+    "fly_mission",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Fly this mission (.plan / .waypoints) instead of a survey: climb at home, fly every "
+    "point with its heading and gimbal pitch, hover its hold time, log a "
+    "mavros_msgs/CameraImageCaptured event per photo, return and land (--duration cuts it short).",
+)
+@click.option(
+    "--world",
+    "world_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="With --fly-mission: the world to fly in, a --truth .npz of an earlier 'gatsbi sim' "
+    "[default: rebuilt from --bridge and the world options].",
 )
 @click.option(
     "-o",
@@ -206,44 +230,7 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
     help="Refuse flights passing closer than this to any geometry, metres.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-def cmd(
-    kind: str,
-    out: str,
-    truth: str | None,
-    seed: int,
-    fmt: str,
-    compression: str,
-    span: float | None,
-    width: float | None,
-    deck_height: float | None,
-    offset: str | None,
-    heading: float,
-    obstacles: bool,
-    terrain: float,
-    standoff: float,
-    heights: str | None,
-    laps: int,
-    speed: float,
-    climb_speed: float,
-    duration: float | None,
-    return_home: bool,
-    azimuth_step: float,
-    rate: float,
-    max_range: float,
-    noise: float,
-    dropout: float,
-    keep_misses: bool,
-    extrinsic: str,
-    motion_distortion: bool,
-    decimate: int,
-    pose_rate: float,
-    fix_rate: float,
-    home: str,
-    start_time: float,
-    bridge_topic: str,
-    min_clearance: float,
-    as_json: bool,
-) -> None:
+def cmd(**o: Any) -> None:
     """Simulate a LiDAR survey flight around a synthetic bridge and write a ROS log.
 
     The world is a labelled triangle mesh (1 bridge, 0 other obstacles, 2 ground) in the map frame
@@ -251,74 +238,32 @@ def cmd(
     from the deck edge at each survey height facing the bridge, returns and lands. A 16-beam
     LiDAR (+-15 deg) is cast with open3d's RaycastingScene. Topics: /lidar/points (PointCloud2:
     x,y,z,intensity,time,ring,label), /tf, /tf_static, /pose, /fix, and with
-    --bridge-topic on also /lidar/bridge_points.
+    --bridge-topic on also /lidar/bridge_points. With --fly-mission the drone flies a written
+    mission instead and the log also holds /mavros/camera/image_captured (one event per photo).
     """
-    from gatsbi_cli.geo import parse_home
-    from gatsbi_cli.sim.flight import FlightConfig
-    from gatsbi_cli.sim.lidar import LidarConfig
-    from gatsbi_cli.sim.run import simulate_to_log
-
-    off = parse_floats(offset, 3, "--offset", "30,20,0") if offset is not None else None
-    ext = parse_floats(extrinsic, 6, "--extrinsic", "0.1,0,-0.12,90,0,0")
-    try:
-        h = parse_home(home, alt_is_msl=False)  # written into /fix as given (ellipsoidal)
-    except GatsbiError as exc:
-        raise UsageError(str(exc)) from None
     from gatsbi_cli.errors import SimError
 
+    if o["fly_mission"] is None and o["kind"] is None:
+        raise UsageError("give --bridge KIND (or --fly-mission MISSION with --world or --bridge)")
+    if o["world_file"] is not None and o["fly_mission"] is None:
+        raise UsageError("--world is the world of a mission flight; give --fly-mission too")
     try:  # every sim parameter is an option: a value out of range is a usage error
-        lidar = LidarConfig(
-            azimuth_step_deg=azimuth_step,
-            rate_hz=rate,
-            max_range=max_range,
-            noise=noise,
-            dropout=dropout,
-            extrinsic=(ext[0], ext[1], ext[2], ext[3], ext[4], ext[5]),
-        )
-        flight = FlightConfig(
-            speed=speed,
-            climb_speed=climb_speed,
-            standoff=standoff,
-            heights=_heights(heights),
-            laps=laps,
-            duration=duration,
-            return_home=return_home,
-            decimate=decimate,
-            pose_rate=pose_rate,
-            fix_rate=fix_rate,
-            motion_distortion=motion_distortion,
-            keep_misses=keep_misses,
-            min_clearance=min_clearance,
-            seed=seed,
-            start_time=start_time,
-            home=(h.lat, h.lon, h.alt),
-            lidar=lidar,
-        )
+        flight = _flight_config(o)
         world_args: dict[str, Any] = {
-            "span": span,
-            "width": width,
-            "height": deck_height,
-            "seed": seed,
-            "offset": off,
-            "heading_deg": heading,
-            "obstacles": obstacles,
-            "terrain": terrain,
+            "span": o["span"],
+            "width": o["width"],
+            "height": o["deck_height"],
+            "seed": o["seed"],
+            "offset": parse_floats(o["offset"], 3, "--offset", "30,20,0") if o["offset"] else None,
+            "heading_deg": o["heading"],
+            "obstacles": o["obstacles"],
+            "terrain": o["terrain"],
         }
 
         def bar(items: Any, length: int) -> Any:
             return progress(items, "simulating sweeps", length)
 
-        summary = simulate_to_log(
-            kind,
-            out,
-            world_args,
-            flight,
-            truth=truth,
-            fmt=None if fmt == "auto" else fmt,
-            bridge_topic=bridge_topic == "on",
-            compression=compression,
-            progress=bar,
-        )
+        summary = _simulate(o, flight, world_args, bar)
     except SimError as exc:
         raise UsageError(str(exc)) from None
     note(
@@ -327,8 +272,95 @@ def cmd(
         f"{summary['poses']} poses, {summary['fixes']} fixes, {summary['duration_s']:.0f} s flight, "
         f"heights {', '.join(f'{v:g}' for v in summary['heights'])} m, "
         f"closest approach {summary['min_clearance_m']} m"
+        + (f", {summary['photos']} photos" if "photos" in summary else "")
     )
-    if truth is not None:
-        note(f"wrote {truth} (truth world: {summary['world']['triangles']} triangles)")
-    if as_json:
+    if o["truth"] is not None:
+        note(f"wrote {o['truth']} (truth world: {summary['world']['triangles']} triangles)")
+    if o["as_json"]:
         echo_json(summary)
+
+
+def _flight_config(o: dict[str, Any]) -> Any:
+    from gatsbi_cli.geo import parse_home
+    from gatsbi_cli.sim.flight import FlightConfig
+    from gatsbi_cli.sim.lidar import LidarConfig
+
+    ext = parse_floats(o["extrinsic"], 6, "--extrinsic", "0.1,0,-0.12,90,0,0")
+    try:
+        h = parse_home(o["home"], alt_is_msl=False)  # written into /fix as given (ellipsoidal)
+    except GatsbiError as exc:
+        raise UsageError(str(exc)) from None
+    lidar = LidarConfig(
+        azimuth_step_deg=o["azimuth_step"],
+        rate_hz=o["rate"],
+        max_range=o["max_range"],
+        noise=o["noise"],
+        dropout=o["dropout"],
+        extrinsic=(ext[0], ext[1], ext[2], ext[3], ext[4], ext[5]),
+    )
+    min_clearance = o["min_clearance"]
+    if o["fly_mission"] is not None and not _given("min_clearance"):
+        min_clearance = MISSION_MIN_CLEARANCE
+    return FlightConfig(
+        speed=o["speed"],
+        climb_speed=o["climb_speed"],
+        standoff=o["standoff"],
+        heights=_heights(o["heights"]),
+        laps=o["laps"],
+        duration=o["duration"],
+        return_home=o["return_home"],
+        decimate=o["decimate"],
+        pose_rate=o["pose_rate"],
+        fix_rate=o["fix_rate"],
+        motion_distortion=o["motion_distortion"],
+        keep_misses=o["keep_misses"],
+        min_clearance=min_clearance,
+        seed=o["seed"],
+        start_time=o["start_time"],
+        home=(h.lat, h.lon, h.alt),
+        lidar=lidar,
+    )
+
+
+def _given(name: str) -> bool:
+    src = click.get_current_context().get_parameter_source(name)
+    return src == click.core.ParameterSource.COMMANDLINE
+
+
+def _simulate(o: dict[str, Any], flight: Any, world_args: dict[str, Any], bar: Any) -> Any:
+    fmt = None if o["fmt"] == "auto" else o["fmt"]
+    if o["fly_mission"] is None:
+        from gatsbi_cli.sim.run import simulate_to_log
+
+        return simulate_to_log(
+            o["kind"],
+            o["out"],
+            world_args,
+            flight,
+            truth=o["truth"],
+            fmt=fmt,
+            bridge_topic=o["bridge_topic"] == "on",
+            compression=o["compression"],
+            progress=bar,
+        )
+    from gatsbi_cli.sim import World, make_world
+    from gatsbi_cli.sim.mission_flight import fly_mission_to_log
+
+    if o["truth"] is not None:
+        raise UsageError("--truth writes a survey's world; a mission flight flies in --world")
+    if o["world_file"] is not None:
+        world = World.load(o["world_file"])
+    else:
+        world = make_world(o["kind"], **world_args)
+    summary = fly_mission_to_log(
+        o["fly_mission"],
+        o["out"],
+        world,
+        flight,
+        fmt=fmt,
+        bridge_topic=o["bridge_topic"] == "on",
+        compression=o["compression"],
+        progress=bar,
+    )
+    summary["world"] = {"triangles": len(world.triangles)}
+    return summary

@@ -10,6 +10,7 @@ both grids.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -277,8 +278,12 @@ def build_map(
     cfg: MapConfig,
     progress: ProgressFn | None = None,
     stats: MapStats | None = None,
+    shift: tuple[float, float, float] | None = None,
 ) -> SiteMap:
     """Map a log: every scan into the environment grid, bridge points into the bridge grid.
+
+    ``shift``: added to every point, sensor origin and pose (a later flight whose local frame
+    lies elsewhere in the map frame; see :mod:`gatsbi_cli.flights`).
 
     ``progress(iterable, label, length)`` wraps the scan iterator (e.g. ``cli.common.progress``);
     ``stats`` (optional) receives counts. Raises :class:`LogError` (from the log reader) when no
@@ -293,6 +298,7 @@ def build_map(
     env = OccupancyGrid(cfg.res, sensor, cfg.max_range, cfg.min_range)
     bridge = OccupancyGrid(cfg.res, sensor, cfg.max_range, cfg.min_range)
     traj: list[tuple[float, float, float, float]] = []
+    dp = np.zeros(3) if shift is None else np.asarray(shift, dtype=np.float64).reshape(3)
     frame = "map"
     paths = [log_path] if isinstance(log_path, (str, os.PathLike)) else list(log_path)
     source = ", ".join(Path(p).name for p in paths)
@@ -309,8 +315,8 @@ def build_map(
         )
         budget = MEMORY_SHARE * available_memory()
         for scan in wrap(scans, "mapping scans", _scan_count(src, cloud_topic)):
-            pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3)
-            origin = np.asarray(scan.origin, dtype=np.float64).reshape(3)
+            pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
+            origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
             check_origin(origin, cfg.res)
             if not traj:  # before the first insertion: can this grid fit at all?
                 _check_memory(estimate_scan_bytes(pts, origin, cfg), budget, "one scan", cfg)
@@ -351,8 +357,8 @@ def build_map(
                 "mapping bridge scans",
                 _scan_count(src, cfg.bridge_topic),
             ):
-                pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3)
-                origin = np.asarray(scan.origin, dtype=np.float64).reshape(3)
+                pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
+                origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
                 check_origin(origin, cfg.res)
                 bridge.insert_scan(pts, origin)
                 _check_memory(
@@ -361,7 +367,10 @@ def build_map(
                 st.bridge_points += len(pts)
                 st.bridge_scans += 1
         home = src.geo_home(cfg.pose_topic)
-        takeoff = src.first_position(cfg.pose_topic)
+        takeoff = src.first_position(cfg.pose_topic) + dp
+        if home is not None and shift is not None:
+            hp = np.asarray(home.p_map) + dp
+            home = dataclasses.replace(home, p_map=(float(hp[0]), float(hp[1]), float(hp[2])))
         frame = str(getattr(src, "map_frame", "map") or "map")
     st.clipped = int(env.counts[2])
     keys, lo = env.to_arrays()

@@ -133,6 +133,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
 
     t1 = time.perf_counter()
     insp, _ = inspectable_faces(surf, near, far, cfg.max_incidence)
+    done = _photographed_before(sm, surf, cfg, insp)
     timings["inspectable_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -163,7 +164,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     sz = lists.dirs[:, 2].astype(np.float64)
     reach = np.zeros(surf.n, dtype=bool)
     reach[lists.face[(sz >= sin_lo - 1e-9) & (sz <= sin_hi + 1e-9)]] = True
-    todo = np.flatnonzero(insp & ~reach)
+    todo = np.flatnonzero(insp & ~reach & ~done)
     n_fill = 0
     if len(todo):
         from gatsbi_cli.inspect.surface import sphere_offsets
@@ -181,7 +182,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     t3 = time.perf_counter()
     o_yaw, o_pitch = orientations(gimbal)
     axes = camera_axes_array(o_yaw, o_pitch)
-    weight = np.where(insp, surf.area, 0.0)
+    weight = np.where(insp & ~done, surf.area, 0.0)
     covered = np.zeros(surf.n, dtype=np.bool_)
     covered[weight <= 0] = True
     min_gain = MIN_GAIN_M2
@@ -259,6 +260,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
         "surface_area_m2": _round_dict(area_all),
         "inspectable_area_m2": _round_dict(area_insp),
         "planned_area_m2": _round_dict(area_plan),
+        "photographed_before_area_m2": _round_dict(surf.class_area(insp & done)),
         "planned_fraction": round(
             float(sum(area_plan.values()) / max(sum(area_insp.values()), 1e-12)), 4
         ),
@@ -333,6 +335,22 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
         "counts": counts,
     }
     return Plan(inst, meta, counts)
+
+
+def _photographed_before(
+    sm: SiteMap, surf: Surface, cfg: ViewConfig, insp: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """Faces earlier flights' photos saw (:mod:`gatsbi_cli.inspect.inspected`); refuses a map
+    on which they saw every inspectable face."""
+    from gatsbi_cli.inspect.inspected import faces_photographed
+
+    done = faces_photographed(sm, surf, cfg)
+    if len(sm.photos) and insp.any() and not (insp & ~done).any():
+        raise PlanError(
+            f"nothing left to inspect: the {len(sm.photos)} photos of the earlier flights saw all "
+            f"{int(insp.sum())} inspectable bridge faces of the map"
+        )
+    return done
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:

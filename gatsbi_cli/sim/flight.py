@@ -281,6 +281,26 @@ class SimScan:
 
 
 @dataclass
+class Shots:
+    """Photos taken in flight: ``t (P,)`` epoch s, ``p (P, 3)`` camera position (map), ``yaw (P,)``
+    rad ENU, ``pitch (P,)`` deg (the mission's heading and gimbal pitch at each photo point)."""
+
+    t: NDArray[np.float64]
+    p: NDArray[np.float64]
+    yaw: NDArray[np.float64]
+    pitch: NDArray[np.float64]
+
+    def quaternions(self) -> NDArray[np.float64]:
+        """Camera orientations ``(P, 4)`` x, y, z, w: camera x forward, y left, z up, in ENU."""
+        from scipy.spatial.transform import Rotation
+
+        if len(self.t) == 0:
+            return np.zeros((0, 4))
+        ang = np.column_stack([self.yaw, -np.radians(self.pitch)])
+        return np.asarray(Rotation.from_euler("ZY", ang).as_quat(), dtype=np.float64)
+
+
+@dataclass
 class Flight:
     """A simulated flight: sweeps plus the pose and GNSS streams.
 
@@ -300,6 +320,7 @@ class Flight:
     config: FlightConfig
     world_meta: dict[str, Any]
     min_clearance: float = math.inf
+    shots: Shots | None = None
 
     def summary(self) -> dict[str, Any]:
         n = np.array([len(s) for s in self.scans])
@@ -317,6 +338,7 @@ class Flight:
             "min_clearance_m": round(self.min_clearance, 2)
             if math.isfinite(self.min_clearance)
             else None,
+            **({"photos": len(self.shots.t)} if self.shots is not None else {}),
         }
 
 
@@ -358,6 +380,18 @@ def simulate_flight(world: World, cfg: FlightConfig, progress: Any = None) -> Fl
     """
     cfg.validate()
     traj = build_trajectory(world, cfg)
+    return fly(world, traj, cfg, progress)
+
+
+def fly(
+    world: World,
+    traj: Trajectory,
+    cfg: FlightConfig,
+    progress: Any = None,
+    shots: Shots | None = None,
+) -> Flight:
+    """The LiDAR sweeps, poses and fixes of ``traj`` flown in ``world`` (a survey or a mission;
+    ``shots``: its photos, times in seconds from take-off)."""
     clearance = check_clearance(world, traj, cfg.min_clearance)
     rng = np.random.default_rng(cfg.seed)
     lid = cfg.lidar
@@ -394,6 +428,8 @@ def simulate_flight(world: World, cfg: FlightConfig, progress: Any = None) -> Fl
     home = GeoHome(*cfg.home, p_map=(0.0, 0.0, cfg.rest_height), source="sim")
     fix_p, _ = traj.at(fix_t)
     fix_lla = home.map_to_geodetic(fix_p)
+    if shots is not None:
+        shots = Shots(shots.t + cfg.start_time, shots.p, shots.yaw, shots.pitch)
     return Flight(
         scans=scans,
         pose_t=pose_t + cfg.start_time,
@@ -407,4 +443,5 @@ def simulate_flight(world: World, cfg: FlightConfig, progress: Any = None) -> Fl
         config=cfg,
         world_meta=dict(world.meta),
         min_clearance=clearance,
+        shots=shots,
     )

@@ -11,6 +11,10 @@ firing, so exact placement needs the pose at ``stamp + time``. ``/tf`` map -> ba
 ``/pose`` geometry_msgs/PoseStamped (frame map) at the pose rate, ``/tf_static`` base_link -> lidar
 once (latched / transient-local), ``/fix`` sensor_msgs/NavSatFix (frame base_link). Clouds are
 recorded when their sweep ends (record time = stamp + sweep period), everything else at its stamp.
+A flight with photos (``gatsbi sim --fly-mission``) also writes ``/mavros/camera/image_captured``
+mavros_msgs/CameraImageCaptured, one per photo: ``geo`` the camera's WGS84 position (altitude
+above the ellipsoid, as mavros publishes it), ``orientation`` the camera (x forward, y left, z
+up) in ENU, ``relative_alt`` metres above the take-off pose, ``capture_result`` 1.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from gatsbi_cli.errors import SimError
 from gatsbi_cli.sim.flight import Flight, SimScan, matrix_to_quat
 
 CLOUD_TOPIC = "/lidar/points"
+PHOTO_TOPIC = "/mavros/camera/image_captured"
 BRIDGE_TOPIC = "/lidar/bridge_points"
 FORMATS = ("ros1", "ros2", "mcap")
 
@@ -82,6 +87,9 @@ def _typestore(ros1: bool) -> Any:
                 "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
             )
         )
+    from gatsbi_cli.logs.photos import register_photo_types
+
+    register_photo_types(ts)
     return ts
 
 
@@ -177,6 +185,26 @@ class _Msgs:
             position_covariance_type=2,
         )
 
+    def photo(self, stamp: float, flight: Flight, i: int, topic: str) -> Any:
+        T = self.T
+        sh = flight.shots
+        assert sh is not None
+        lla = flight.home.map_to_geodetic(sh.p[i : i + 1])[0]
+        q = sh.quaternions()[i]
+        return T["mavros_msgs/msg/CameraImageCaptured"](
+            header=self.header(stamp, "map", topic),
+            orientation=T["geometry_msgs/msg/Quaternion"](
+                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+            ),
+            geo=T["geographic_msgs/msg/GeoPoint"](
+                latitude=float(lla[0]), longitude=float(lla[1]), altitude=float(lla[2])
+            ),
+            relative_alt=float(sh.p[i, 2] - flight.home.p_map[2]),
+            image_index=i,
+            capture_result=1,
+            file_url=f"photo_{i:05d}.jpg",
+        )
+
     def serialize(self, msg: Any) -> bytes:
         if self.ros1:
             return bytes(self.ts.serialize_ros1(msg, msg.__msgtype__))
@@ -200,6 +228,8 @@ def _events(flight: Flight, bridge_topic: bool) -> list[tuple[int, int, str, Any
         ev.append((ns, 4, "/pose", i))
     for i, t in enumerate(flight.fix_t):
         ev.append((int(round(float(t) * 1e9)), 5, "/fix", i))
+    for i, t in enumerate(flight.shots.t if flight.shots is not None else []):
+        ev.append((int(round(float(t) * 1e9)), 6, PHOTO_TOPIC, i))
     ev.sort(key=lambda e: (e[0], e[1], e[3] if isinstance(e[3], int) else -1))
     return ev
 
@@ -231,6 +261,9 @@ def _payloads(flight: Flight, m: _Msgs, bridge_topic: bool) -> Any:
             )
         elif topic == "/pose":
             msg = m.pose(float(flight.pose_t[i]), flight.pose_p[i], flight.pose_q[i], topic)
+        elif topic == PHOTO_TOPIC:
+            assert flight.shots is not None
+            msg = m.photo(float(flight.shots.t[i]), flight, i, topic)
         else:
             msg = m.fix(float(flight.fix_t[i]), flight.fix_lla[i], topic)
         yield ns, topic, msg
@@ -243,7 +276,17 @@ _TYPES = {
     "/tf_static": "tf2_msgs/msg/TFMessage",
     "/pose": "geometry_msgs/msg/PoseStamped",
     "/fix": "sensor_msgs/msg/NavSatFix",
+    PHOTO_TOPIC: "mavros_msgs/msg/CameraImageCaptured",
 }
+
+
+def _topics(flight: Flight, bridge_topic: bool) -> dict[str, str]:
+    """The topics (name -> type) of ``flight``'s log."""
+    return {
+        t: typ
+        for t, typ in _TYPES.items()
+        if (t != BRIDGE_TOPIC or bridge_topic) and (t != PHOTO_TOPIC or flight.shots is not None)
+    }
 
 
 def _write_ros1(flight: Flight, path: Path, bridge_topic: bool, compression: str) -> None:
@@ -258,9 +301,7 @@ def _write_ros1(flight: Flight, path: Path, bridge_topic: bool, compression: str
         w.set_compression(Writer.CompressionFormat.BZ2)
     with w:
         conns = {}
-        for topic, typ in _TYPES.items():
-            if topic == BRIDGE_TOPIC and not bridge_topic:
-                continue
+        for topic, typ in _topics(flight, bridge_topic).items():
             conns[topic] = w.add_connection(
                 topic,
                 typ,
@@ -303,9 +344,7 @@ def _write_ros2(flight: Flight, path: Path, bridge_topic: bool, compression: str
         w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     with w:
         conns = {}
-        for topic, typ in _TYPES.items():
-            if topic == BRIDGE_TOPIC and not bridge_topic:
-                continue
+        for topic, typ in _topics(flight, bridge_topic).items():
             qos = (latched,) if topic == "/tf_static" else ()
             conns[topic] = w.add_connection(topic, typ, typestore=ts, offered_qos_profiles=qos)
         for ns, topic, msg in _payloads(flight, m, bridge_topic):
@@ -360,7 +399,7 @@ def write_log(
         {
             "path": str(target),
             "format": kind,
-            "topics": [t for t in _TYPES if bridge_topic or t != BRIDGE_TOPIC],
+            "topics": list(_topics(flight, bridge_topic)),
             "compression": compression,
             "bytes": _size(target),
         }
