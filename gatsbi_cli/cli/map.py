@@ -8,8 +8,8 @@ from typing import Any
 import click
 
 from gatsbi_cli.cli.common import echo_json, note, progress
-from gatsbi_cli.cli.flight_options import flight_options, flights_config
-from gatsbi_cli.cli.options import map_config, map_options
+from gatsbi_cli.cli.options import flight_options, flights_config
+from gatsbi_cli.cli.options_map import map_config, map_options
 from gatsbi_cli.cli.progress import first_run_note
 from gatsbi_cli.wording import plural
 
