@@ -30,16 +30,21 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import GatsbiError, UsageError
 from gatsbi_cli.sitemap import KEY_HALF, PHOTO_COLUMNS, SiteMap
+
+if TYPE_CHECKING:
+    from gatsbi_cli.grid.mapping import MapConfig, MapStats
+    from gatsbi_cli.mission.score import Judge, MissionPhotos
+    from gatsbi_cli.sim.world import World
 
 #: Logs whose geo-references lie further apart than this are from two sites (km).
 SITE_MAX_KM = 2.0
@@ -81,7 +86,7 @@ class FlightsConfig:
         """Files the run reads (never to be overwritten by its outputs)."""
         return [p for p in (self.into, self.flown_mission) if p]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, str | None]:
         return dataclasses.asdict(self)
 
 
@@ -216,11 +221,11 @@ def merge_maps(prev: SiteMap, new: SiteMap) -> SiteMap:
 
 def map_next_flight(
     log: str | os.PathLike[str],
-    map_cfg: Any,
+    map_cfg: MapConfig,
     cfg: FlightsConfig,
     prev: SiteMap | None = None,
-    progress: Callable[..., Any] | None = None,
-    stats: Any = None,
+    progress: Callable[[Iterable[object], str, int | None], Iterable[object]] | None = None,
+    stats: MapStats | None = None,
 ) -> SiteMap:
     """The earlier map with flight ``log``'s scans inserted and its photos recorded
     (``prev``: the earlier map when already loaded; ``stats``: the mapping's MapStats)."""
@@ -263,7 +268,7 @@ def map_next_flight(
     return dataclasses.replace(merged, photos=np.vstack([prev.photos, rows]), flights=flights)
 
 
-def photo_sets(sm: SiteMap) -> list[tuple[dict[str, Any], Any]]:
+def _photo_sets(sm: SiteMap) -> list[tuple[dict[str, Any], MissionPhotos]]:
     """Per flight of ``sm``: its ``meta.flights`` entry and its photos as ``MissionPhotos``."""
     from gatsbi_cli.mission.score import MissionPhotos
 
@@ -274,7 +279,7 @@ def photo_sets(sm: SiteMap) -> list[tuple[dict[str, Any], Any]]:
     return out
 
 
-def _concat(sets: list[Any]) -> Any:
+def _concat(sets: list[MissionPhotos]) -> MissionPhotos:
     from gatsbi_cli.mission.score import MissionPhotos
 
     if not sets:
@@ -298,8 +303,11 @@ def _fractions(
 
 
 def flights_coverage(
-    sm: SiteMap, plan_meta: dict[str, Any], plan_photos: Any = None, world: Any = None
-) -> dict[str, Any]:
+    sm: SiteMap,
+    plan_meta: dict[str, object],
+    plan_photos: MissionPhotos | None = None,
+    world: World | None = None,
+) -> dict[str, object]:
     """Coverage of each flight's photos, of the flights together (``flown``) and of the flights
     plus ``plan_photos`` (``with_plan``: the next mission as written), on the map's surface and
     (with ``world``) on the true mesh, with the report's camera and limits."""
@@ -307,7 +315,7 @@ def flights_coverage(
     from gatsbi_cli.mission.score import judge_of
 
     judge, _ = judge_of(plan_meta)
-    sets = photo_sets(sm)
+    sets = _photo_sets(sm)
     named = [(f"flight {f['flight']}", f, p) for f, p in sets]
     flown = _concat([p for _, p in sets])
     groups = [*((n, p) for n, _, p in named), ("flown", flown)]
@@ -332,7 +340,11 @@ def flights_coverage(
 
 
 def _truth(
-    world: Any, sm: SiteMap, judge: Any, groups: list[tuple[str, Any]], res: dict[str, Any]
+    world: World,
+    sm: SiteMap,
+    judge: Judge,
+    groups: list[tuple[str, MissionPhotos]],
+    res: dict[str, Any],
 ) -> None:
     from gatsbi_cli.mission.score import truth_inspectable, truth_samples, truth_seen
 
@@ -344,8 +356,9 @@ def _truth(
         res[name]["truth"] = _fractions(w, insp, truth_seen(scene, pts, nrm, p, judge))
 
 
-def flights_table(doc: dict[str, Any]) -> str:
-    """The coverage per flight and cumulative as a plain-text table."""
+def flights_table(report: dict[str, object]) -> str:
+    """The coverage per flight and cumulative (:func:`flights_coverage`) as a plain-text table."""
+    doc: Any = report
     rows = [("", "photos", "map", "true mesh")]
 
     def pct(d: dict[str, Any], k: str) -> str:
@@ -383,5 +396,4 @@ __all__ = [
     "map_next_flight",
     "merge_maps",
     "overlap",
-    "photo_sets",
 ]

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import LogError, MapError, UsageError
 from gatsbi_cli.fileio import available_memory, gib
+from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.grid.occupancy import BLOCK, BLOCK_VOXELS, TREE_MAX, OccupancyGrid, SensorModel
 from gatsbi_cli.sitemap import SiteMap
 
@@ -273,6 +274,16 @@ def _map_params(
     }
 
 
+def _shifted(
+    home: GeoHome | None, takeoff: NDArray[np.float64], dp: NDArray[np.float64]
+) -> tuple[GeoHome | None, NDArray[np.float64]]:
+    """The geo-reference and take-off of a log whose frame is shifted by ``dp (3,)``."""
+    if home is not None and dp.any():
+        hp = np.asarray(home.p_map) + dp
+        home = dataclasses.replace(home, p_map=(float(hp[0]), float(hp[1]), float(hp[2])))
+    return home, takeoff + dp
+
+
 def build_map(
     log_path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     cfg: MapConfig,
@@ -366,11 +377,9 @@ def build_map(
                 )
                 st.bridge_points += len(pts)
                 st.bridge_scans += 1
-        home = src.geo_home(cfg.pose_topic)
-        takeoff = src.first_position(cfg.pose_topic) + dp
-        if home is not None and shift is not None:
-            hp = np.asarray(home.p_map) + dp
-            home = dataclasses.replace(home, p_map=(float(hp[0]), float(hp[1]), float(hp[2])))
+        home, takeoff = _shifted(
+            src.geo_home(cfg.pose_topic), src.first_position(cfg.pose_topic), dp
+        )
         frame = str(getattr(src, "map_frame", "map") or "map")
     st.clipped = int(env.counts[2])
     keys, lo = env.to_arrays()

@@ -12,6 +12,7 @@ acceleration as a multirotor's does.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -387,7 +388,7 @@ def fly(
     world: World,
     traj: Trajectory,
     cfg: FlightConfig,
-    progress: Any = None,
+    progress: Callable[[list[int], int], Iterable[int]] | None = None,
     shots: Shots | None = None,
 ) -> Flight:
     """The LiDAR sweeps, poses and fixes of ``traj`` flown in ``world`` (a survey or a mission;

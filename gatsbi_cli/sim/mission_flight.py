@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from gatsbi_cli.sim.flight import (
     Trajectory,
     _gauss_smooth,
 )
+from gatsbi_cli.sim.world import World
 
 ACCEL = 1.0  # m/s^2
 DT = 0.01  # s
@@ -174,12 +176,12 @@ def _trajectory(
 def fly_mission_to_log(
     mission: str | os.PathLike[str],
     out: str | os.PathLike[str],
-    world: object,
+    world: World,
     cfg: FlightConfig,
     fmt: str | None = None,
     bridge_topic: bool = False,
     compression: str = "auto",
-    progress: object = None,
+    progress: Callable[[list[int], int], Iterable[int]] | None = None,
 ) -> dict[str, object]:
     """Fly ``mission`` in ``world`` (a :class:`~gatsbi_cli.sim.world.World`) with the sensors of
     ``cfg`` and write the log with its photo events to ``out``; returns the write summary."""
@@ -191,7 +193,7 @@ def fly_mission_to_log(
     geo = GeoHome(*cfg.home, p_map=(0.0, 0.0, cfg.rest_height), source="sim")
     route = read_route(mission, geo)
     traj, shots = mission_trajectory(route, cfg)
-    flight = fly(world, traj, cfg, progress, shots)  # type: ignore[arg-type]
+    flight = fly(world, traj, cfg, progress, shots)
     summary = write_log(flight, out, fmt=fmt, bridge_topic=bridge_topic, compression=compression)
     summary["mission"] = str(mission)
     summary["photo_points"] = int(route.photo.sum())
