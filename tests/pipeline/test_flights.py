@@ -99,8 +99,8 @@ def test_mission_flight_logs_one_camera_event_per_photo(site: dict[str, Path]) -
     assert np.allclose(ph.pitch, [s[3] for s in SHOTS], atol=1e-6)
     assert np.allclose(np.cos(ph.yaw - math.pi / 2), 1.0)  # heading 0 deg = north
     # the same photos from the flown poses and the mission's photo points (no photo topic used)
-    from gatsbi_cli.logs.photos import _from_flown_mission, _mission_photos, _Poses
     from gatsbi_cli.logs import open_log
+    from gatsbi_cli.logs.photos import _from_flown_mission, _mission_photos, _Poses
 
     with open_log(site["full"]) as src:
         fm = _from_flown_mission(
@@ -124,7 +124,9 @@ def test_map_into_adds_scans_and_photos(site: dict[str, Path]) -> None:
     have = dict(zip(_pack(full.keys).tolist(), full.logodds.tolist(), strict=True))
     codes = _pack(survey.keys).tolist()
     assert all(c in have for c in codes)
-    same = sum(math.isclose(have[c], v, abs_tol=1e-6) for c, v in zip(codes, survey.logodds))
+    same = sum(
+        math.isclose(have[c], v, abs_tol=1e-6) for c, v in zip(codes, survey.logodds, strict=True)
+    )
     assert 0 < same < len(codes)  # flight 2 updated part of the map, not all of it
 
 
