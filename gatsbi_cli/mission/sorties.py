@@ -25,14 +25,31 @@ to hold exactly its photos.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, cast
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import MissionError, RouteError, UsageError
 from gatsbi_cli.mission.route_io import RouteData
+from gatsbi_cli.mission.sortie_split import (
+    FlightModel,
+    TourOrder,
+    leg_estimates,
+    partition,
+    plen,
+    segment_costs,
+    split_order,
+    tour_order,
+)
+
+if TYPE_CHECKING:
+    from gatsbi_cli.mission.build import MissionConfig
+    from gatsbi_cli.sitemap import SiteMap
 
 #: Rounds of split -> route -> re-split before giving up.
 MAX_ROUNDS = 12
@@ -48,35 +65,6 @@ def parse_reserve(text: str | float) -> float:
     if not (math.isfinite(v) and 0.0 <= v <= 0.9):
         raise UsageError(f"--reserve {text!r} must lie between 0% and 90%")
     return v
-
-
-@dataclass
-class FlightModel:
-    """Flight time of a sortie: flown length / cruise + climb / climb speed + descent / descent
-    speed + hover seconds per photo. With climb and descent at the cruise speed this is the
-    report's rule (:func:`gatsbi_cli.report.flight_time_s`)."""
-
-    cruise: float = 3.0  # m/s
-    climb: float | None = None  # m/s, None = cruise
-    descent: float | None = None  # m/s, None = cruise
-    hold_s: float = 1.0  # hover per photo
-
-    def check(self) -> None:
-        for name, v in (
-            ("speed", self.cruise),
-            ("climb-speed", self.climb),
-            ("descent-speed", self.descent),
-        ):
-            if v is not None and not (math.isfinite(v) and 0 < v <= 30):
-                raise UsageError(f"--{name} {v!r} m/s must be in (0, 30]")
-        if not (math.isfinite(self.hold_s) and 0 <= self.hold_s <= 600):
-            raise UsageError(f"--hold {self.hold_s!r} s must be in [0, 600]")
-
-    def time_s(self, flown_m: float, climb_m: float, photos: int) -> float:
-        up = self.climb or self.cruise
-        down = self.descent or self.cruise
-        c = max(climb_m, 0.0)
-        return flown_m / self.cruise + c / up + c / down + photos * self.hold_s
 
 
 @dataclass
@@ -110,7 +98,7 @@ class SortieConfig:
             return math.inf
         return self.endurance_min * 60.0 * (1.0 - self.reserve)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, float | int | None]:
         return {
             "endurance_min": self.endurance_min,
             "reserve": self.reserve,
@@ -122,163 +110,6 @@ class SortieConfig:
             "hold_s": self.model.hold_s,
             "seed": self.seed,
         }
-
-
-# ------------------------------------------------------------------------------ the tour order
-
-
-@dataclass
-class TourOrder:
-    """The route's photos in tour order with the route's own flown legs.
-
-    home: ``(3,)`` take-off waypoint; photos: ``(n, 3)``; wp: waypoint index of each photo;
-    inner: ``(n-1,)`` flown length from photo k to k+1; out0 / back: flown length take-off ->
-    first photo and last photo -> land; climb_m: take-off waypoint above the launch point.
-    """
-
-    home: NDArray[np.float64]
-    photos: NDArray[np.float64]
-    wp: list[int]
-    inner: NDArray[np.float64]
-    out0: float
-    back: float
-    climb_m: float
-    flown_m: float
-
-    @property
-    def n(self) -> int:
-        return len(self.photos)
-
-
-def _plen(p: NDArray[np.float64]) -> float:
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
-
-
-def tour_order(rd: RouteData, launch: tuple[float, float, float]) -> TourOrder:
-    """Read the photo order and flown legs of ``rd`` (launch = map-frame launch point)."""
-    wp = rd.photo_indices
-    if not wp:
-        raise MissionError(f"route {rd.source!r} has no photo points; nothing to split")
-    pos = rd.positions
-    inner = np.array([_plen(pos[a : b + 1]) for a, b in zip(wp[:-1], wp[1:], strict=True)])
-    return TourOrder(
-        home=pos[0].copy(),
-        photos=pos[wp].copy(),
-        wp=list(wp),
-        inner=inner.reshape(-1),
-        out0=_plen(pos[: wp[0] + 1]),
-        back=_plen(pos[wp[-1] :]),
-        climb_m=float(pos[0, 2] - launch[2]),
-        flown_m=_plen(pos),
-    )
-
-
-def leg_estimates(t: TourOrder) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Out (take-off -> photo k) and back (photo k -> take-off) lengths ``(n,)``: straight lines,
-    except the route's own first and last legs."""
-    d = np.linalg.norm(t.photos - t.home[None, :], axis=1)
-    out, back = d.copy(), d.copy()
-    out[0] = max(out[0], t.out0)
-    back[-1] = max(back[-1], t.back)
-    return out, back
-
-
-def segment_costs(
-    t: TourOrder, model: FlightModel, out: NDArray[np.float64], back: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """``C (n, n)``: seconds of the sortie serving photos ``i..j`` in order (inf for j < i)."""
-    n = t.n
-    cum = np.concatenate([[0.0], np.cumsum(t.inner)])  # cum[k] = flown from photo 0 to photo k
-    i = np.arange(n)[:, None]
-    j = np.arange(n)[None, :]
-    flown = out[:, None] + (cum[None, :] - cum[:, None]) + back[None, :]
-    fixed = model.time_s(0.0, t.climb_m, 0)
-    c = flown / model.cruise + fixed + (j - i + 1) * model.hold_s
-    return np.where(j >= i, c, np.inf)
-
-
-# ------------------------------------------------------------------------------------ splitting
-
-
-def cover_table(
-    c: NDArray[np.float64], budget: float, starts: int | None = None
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """``G (A, n+1)``: least total seconds to serve photos ``a..k-1`` with sorties each within
-    ``budget`` (G[a, a] = 0), for the first ``A = starts`` (default n) start positions, and the
-    start of the last sortie of each optimum. A DP over split points, vectorised over ``a``."""
-    n = c.shape[0]
-    a_n = n if starts is None else starts
-    cc = np.where(c <= budget, c, np.inf)
-    g = np.full((a_n, n + 1), np.inf)
-    last = np.full((a_n, n + 1), -1, dtype=np.int64)
-    rows = np.arange(a_n)
-    g[rows, rows] = 0.0
-    for b in range(n):
-        # sortie i..b after covering a..i-1, for every a at once
-        tot = g[:, : b + 1] + cc[: b + 1, b][None, :]
-        k = np.argmin(tot, axis=1)
-        g[:, b + 1] = tot[rows, k]
-        last[:, b + 1] = k
-        if b + 1 < a_n:  # the empty cover of a start further on stays free
-            g[b + 1, b + 1] = 0.0
-            last[b + 1, b + 1] = -1
-    return g, last
-
-
-def _unwind(last: NDArray[np.int64], a: int, end: int) -> list[tuple[int, int]]:
-    segs = []
-    k = end
-    while k > a:
-        i = int(last[a, k])
-        segs.append((i, k - 1))
-        k = i
-    return segs[::-1]
-
-
-def split_order(c: NDArray[np.float64], budget: float) -> list[tuple[int, int]]:
-    """Optimal split of photos ``0..n-1`` into sorties ``[(i, j), ...]`` (inclusive) each within
-    ``budget`` seconds, least total time. Raises :class:`MissionError` when none exists."""
-    g, last = cover_table(c, budget, starts=1)
-    if not math.isfinite(g[0, -1]):
-        raise MissionError("no split of the tour fits the endurance")
-    return _unwind(last, 0, c.shape[0])
-
-
-def partition(c: NDArray[np.float64], budget: float, k: int) -> list[list[tuple[int, int]]]:
-    """Photos ``0..n-1`` cut into ``k`` contiguous non-empty parts, each split into sorties,
-    minimising the longest part's total time (ties: the least total). Returns the sorties per
-    part."""
-    n = c.shape[0]
-    if k > n:
-        raise UsageError(f"--drones {k} is more than the route's {n} photos")
-    g, last = cover_table(c, budget)
-    g_full = np.full((n + 1, n + 1), np.inf)
-    g_full[:n] = g
-    # h[m, b]: best (max, sum) over m parts covering 0..b-1
-    h = np.full((k + 1, n + 1), np.inf)
-    hs = np.full((k + 1, n + 1), np.inf)
-    cut = np.full((k + 1, n + 1), -1, dtype=np.int64)
-    h[0, 0] = hs[0, 0] = 0.0
-    for m in range(1, k + 1):
-        for b in range(m, n + 1):
-            a = np.arange(m - 1, b)
-            mx = np.maximum(h[m - 1, a], g_full[a, b])
-            sm = hs[m - 1, a] + g_full[a, b]
-            best = np.min(mx)
-            if not math.isfinite(best):
-                continue
-            ok = np.flatnonzero(mx <= best * (1 + 1e-12))
-            w = ok[np.argmin(sm[ok])]
-            h[m, b], hs[m, b], cut[m, b] = best, sm[w], a[w]
-    if not math.isfinite(h[k, n]):
-        raise MissionError("no split of the tour fits the endurance")
-    parts = []
-    b = n
-    for m in range(k, 0, -1):
-        a_ = int(cut[m, b])
-        parts.append(_unwind(last, a_, b))
-        b = a_
-    return parts[::-1]
 
 
 # -------------------------------------------------------------------------------------- routing
@@ -340,14 +171,14 @@ class MapRouter:
 
     def __init__(
         self,
-        sm: Any,
-        route_params: dict[str, Any],
+        sm: SiteMap,
+        route_params: Mapping[str, object],
         seed: int = 1,
-        progress: Any = None,
-        keep_out: list[Any] | None = None,
+        progress: Callable[[str], None] | None = None,
+        keep_out: Sequence[Sequence[Sequence[float]]] | None = None,
     ) -> None:
         self.sm = sm
-        self.p = dict(route_params)
+        self.p: dict[str, Any] = dict(route_params)
         if self.p.get("clearance") is None and sm is not None:
             from gatsbi_cli.clearance import default_clearance
 
@@ -490,7 +321,7 @@ class MapRouter:
             raise RouteError(
                 f"sortie of photos {idx[0] + 1}..{idx[-1] + 1} fails the safety check: {rep.message()}"
             )
-        flown = _plen(route.positions())
+        flown = plen(route.positions())
         route.summary = {
             "flown_length_m": round(flown, 3),
             "min_clearance_m": round(rep.min_clearance_m, 4),
@@ -579,7 +410,7 @@ def plan_sorties(
     launch: tuple[float, float, float],
     cfg: SortieConfig,
     router: SortieRouter,
-    progress: Any = None,
+    progress: Callable[[str], None] | None = None,
 ) -> SortiePlan:
     """Split ``rd`` into sorties (see the module docstring). Raises :class:`UsageError` when the
     endurance cannot hold even one photo and the way back."""
@@ -678,8 +509,9 @@ def sortie_route_data(plan: SortiePlan, s: Sortie, rd: RouteData) -> RouteData:
     return out
 
 
-def sortie_table(doc: dict[str, Any]) -> str:
+def sortie_table(report: dict[str, object]) -> str:
     """The sorties of :meth:`SortiePlan.to_json` as an aligned text table."""
+    doc: Any = report
     rows = [("drone", "sortie", "photos", "length m", "time", "battery", "file")]
     for s in doc["sorties"]:
         t = s["estimated_time_s"]
@@ -710,12 +542,14 @@ def sortie_table(doc: dict[str, Any]) -> str:
 
 
 def write_sorties(
-    plan: SortiePlan, rd: RouteData, mcfg: Any, folder: Any, stem: str = "mission"
-) -> list[Any]:
+    plan: SortiePlan,
+    rd: RouteData,
+    mcfg: MissionConfig,
+    folder: str | os.PathLike[str],
+    stem: str = "mission",
+) -> list[Path]:
     """Build every sortie's QGC mission first (any error leaves nothing written), then write
     ``stem_1.plan`` ... (``stem_d1_s1.plan`` ... for several drones) into ``folder``."""
-    from pathlib import Path
-
     from gatsbi_cli.mission.build import build_mission
     from gatsbi_cli.mission.writers import write_mission
 
