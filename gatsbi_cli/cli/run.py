@@ -10,6 +10,8 @@ import click
 from gatsbi_cli.cli.common import echo_json, note, progress, verbosity
 from gatsbi_cli.cli.options import (
     clearance_option,
+    flight_options,
+    flights_config,
     route_config,
     route_options,
     seed_option,
@@ -89,6 +91,7 @@ from gatsbi_cli.wording import plural
     "--alt-frame", type=click.Choice(["relative", "amsl"]), default="relative", show_default=True
 )
 @sortie_options()
+@flight_options(for_run=True)
 @click.option(
     "--formats",
     default="plan,wpl,kml,geojson,csv",
@@ -154,6 +157,7 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
         pictures=not o["no_pictures"],
         truth=o["truth"],
         sorties=sortie_config(o, o["speed"], o["hold_s"], o["seed"]),
+        flights=flights_config(o),
     )
     cfg.mission.validate()
     from gatsbi_cli.logs.home import check_home_against_log
@@ -184,4 +188,8 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
             from gatsbi_cli.mission.sorties import sortie_table
 
             click.echo(sortie_table(res.report["sorties"]))
+        if "flights" in res.report:
+            from gatsbi_cli.flights import flights_table
+
+            click.echo(flights_table(res.report["flights"]))
     note(f"wrote {plural(len(res.files), 'file')} to {outdir}")
