@@ -47,6 +47,7 @@ class GeoHome:
             )
 
     def to_json(self) -> dict[str, Any]:
+        """The home as stored in artifacts (degrees, ellipsoidal metres, the map point it sits at)."""
         return {
             "lat": self.lat,
             "lon": self.lon,
@@ -57,6 +58,7 @@ class GeoHome:
 
     @classmethod
     def from_json(cls, d: dict[str, Any] | None) -> GeoHome | None:
+        """The inverse of :meth:`to_json`; None stays None."""
         if d is None:
             return None
         x, y, z = (float(v) for v in d.get("p_map", (0.0, 0.0, 0.0)))
@@ -154,11 +156,25 @@ def msl_to_ellipsoid(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np
 
 
 def parse_home(text: str, alt_is_msl: bool = True) -> GeoHome:
-    """Parse ``LAT,LON,ALT`` (the ``--home`` option); ALT is metres above mean sea level (EGM96).
+    """Parse the ``--home`` option.
 
-    The returned :class:`GeoHome` holds the ellipsoidal height, like a NavSatFix.
-    ``alt_is_msl=False`` takes ALT as the ellipsoidal height itself (``gatsbi sim`` writes it
-    into the NavSatFix as given).
+    Parameters
+    ----------
+    text
+        ``LAT,LON,ALT``: WGS84 degrees; ALT metres above mean sea level (EGM96).
+    alt_is_msl
+        False takes ALT as the ellipsoidal height itself (``gatsbi sim`` writes it into the
+        NavSatFix as given).
+
+    Returns
+    -------
+    GeoHome
+        The home with its ellipsoidal height, like a NavSatFix.
+
+    Raises
+    ------
+    GatsbiError
+        Not three numbers, out of range, or the EGM96 grid is missing.
     """
     parts = text.split(",")
     try:
