@@ -88,9 +88,10 @@ def stdout_is_terminal() -> bool:
 )
 @click.option(
     "--home",
-    default=None,
+    multiple=True,
     help="WGS84 LAT,LON and ALT in metres above mean sea level (EGM96) of the launch point "
-    "[default: the route's geo-reference from the log's NavSatFix].",
+    "[default: the route's geo-reference from the log's NavSatFix]; with --drones K, once per "
+    "drone (the first is drone 1's).",
 )
 @click.option(
     "--force",
@@ -191,7 +192,7 @@ def cmd(
     output: str | None,
     fmt: str | None,
     drone: str | None,
-    home: str | None,
+    home: tuple[str, ...],
     force: bool,
     launch: str | None,
     firmware: str,
@@ -219,7 +220,7 @@ def cmd(
     output = _output_or_stdout(output, as_json, route)
     f = _checked_format(click.get_current_context(), output, fmt, alt_frame, drone, no_geofence)
     drone_name = drone or "m350"
-    scfg, map_path = _sortie_setup(sortie, speed, hold_s, f, output, map_path, route)
+    scfg, map_path = _sortie_setup(sortie, speed, hold_s, f, output, map_path, route, home)
     launch_xyz = parse_floats(launch, 3, "--launch", "0,0,0.2") if launch else None
     cfg = MissionConfig(
         firmware=firmware,
@@ -233,7 +234,7 @@ def cmd(
         rally=rally,
         alt_frame=alt_frame,
         end=end,
-        home=home_option(home) if home else None,
+        home=home_option(home[0]) if home else None,
         launch=(launch_xyz[0], launch_xyz[1], launch_xyz[2]) if launch_xyz else None,
     )
     rd = load_route(route)
@@ -332,6 +333,7 @@ def _sortie_setup(
     output: str,
     map_path: str | None,
     route: str,
+    homes: tuple[str, ...] = (),
 ) -> tuple[Any, str | None]:
     """(SortieConfig or None, the site map for the sorties' legs) from the sortie options."""
     from pathlib import Path
@@ -339,7 +341,7 @@ def _sortie_setup(
     from gatsbi_cli.cli.options import sortie_config
     from gatsbi_cli.errors import UsageError
 
-    scfg = sortie_config(sortie, speed, hold_s)
+    scfg = sortie_config(sortie, speed, hold_s, homes=homes)
     if scfg is None and map_path is not None:
         raise UsageError("--map is for sorties: give --endurance or --drones")
     if scfg is None:
@@ -377,10 +379,17 @@ def _export_sorties(
     from gatsbi_cli.cli.common import verbosity
     from gatsbi_cli.fileio import check_output
     from gatsbi_cli.mission.build import resolve_geo
-    from gatsbi_cli.mission.sorties import MapRouter, plan_sorties, sortie_table, write_sorties
+    from gatsbi_cli.mission.sorties import (
+        MapRouter,
+        plan_sorties,
+        sortie_table,
+        with_launches,
+        write_sorties,
+    )
     from gatsbi_cli.sitemap import SiteMap
 
-    _geo, launch, _notes = resolve_geo(rd, cfg)
+    geo, launch, _notes = resolve_geo(rd, cfg)
+    scfg = with_launches(scfg, geo)
     sm = SiteMap.load(map_path)
     say = note if verbosity() >= 1 else None
     router = MapRouter(sm, rd.params, seed=int(rd.params.get("seed") or 1), progress=say)

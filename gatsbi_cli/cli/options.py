@@ -407,7 +407,13 @@ def sortie_options() -> Callable[[F], F]:
     )
 
 
-def sortie_config(o: dict[str, Any], speed: float | None, hold_s: float, seed: int = 1) -> Any:
+def sortie_config(
+    o: dict[str, Any],
+    speed: float | None,
+    hold_s: float,
+    seed: int = 1,
+    homes: tuple[str, ...] = (),
+) -> Any:
     """SortieConfig from the parsed sortie options, or None when no sortie option was given."""
     from gatsbi_cli.mission.build import DEFAULT_SPEED
     from gatsbi_cli.mission.sorties import FlightModel, SortieConfig, parse_reserve
@@ -416,6 +422,7 @@ def sortie_config(o: dict[str, Any], speed: float | None, hold_s: float, seed: i
         for name in ("reserve", "climb_speed", "descent_speed"):
             if o[name] is not None:
                 raise UsageError(f"--{name.replace('_', '-')} needs --endurance or --drones")
+        _drone_homes(homes, None)
         return None
     if o["reserve"] is not None and o["endurance"] is None:
         raise UsageError("--reserve needs --endurance")
@@ -430,9 +437,26 @@ def sortie_config(o: dict[str, Any], speed: float | None, hold_s: float, seed: i
             hold_s=hold_s,
         ),
         seed=seed,
+        homes=_drone_homes(homes, o["drones"]),
     )
     cfg.check()
     return cfg
+
+
+def _drone_homes(
+    homes: tuple[str, ...], drones: int | None
+) -> tuple[tuple[float, float, float], ...]:
+    """Several ``--home``: one per drone (WGS84, the altitude made ellipsoidal)."""
+    if len(homes) <= 1:
+        return ()
+    from gatsbi_cli.mission.build import home_option
+
+    if drones is None or len(homes) != drones:
+        raise UsageError(
+            f"{len(homes)} --home values need --drones {len(homes)} (one --home per drone)"
+        )
+    parsed = [home_option(h) for h in homes]
+    return tuple((h.lat, h.lon, h.alt) for h in parsed)
 
 
 # --------------------------------------------------------------------------- several flights

@@ -53,9 +53,9 @@ from gatsbi_cli.wording import plural
 # mission
 @click.option(
     "--home",
-    default=None,
+    multiple=True,
     help="WGS84 LAT,LON and ALT above mean sea level (EGM96) of the take-off point "
-    "[default: from the log's NavSatFix].",
+    "[default: from the log's NavSatFix]; with --drones K, once per drone (the first is drone 1's).",
 )
 @click.option(
     "--force", is_flag=True, help="Accept a --home more than 5 km from the log's NavSatFix."
@@ -148,7 +148,7 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
             geofence_margin=None if o["no_geofence"] else o["geofence_margin"],
             rally=o["rally"],
             alt_frame=o["alt_frame"],
-            home=home_option(o["home"]) if o["home"] else None,
+            home=home_option(o["home"][0]) if o["home"] else None,
         ),
         solve_mode=o["mode"],
         solve_time=o["time_limit"],
@@ -156,7 +156,7 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
         formats=formats,
         pictures=not o["no_pictures"],
         truth=o["truth"],
-        sorties=sortie_config(o, o["speed"], o["hold_s"], o["seed"]),
+        sorties=sortie_config(o, o["speed"], o["hold_s"], o["seed"], o["home"]),
         flights=flights_config(o),
     )
     cfg.mission.validate()

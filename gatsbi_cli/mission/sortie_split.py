@@ -168,16 +168,23 @@ def split_order(c: NDArray[np.float64], budget: float) -> list[tuple[int, int]]:
     return _unwind(last, 0, c.shape[0])
 
 
-def partition(c: NDArray[np.float64], budget: float, k: int) -> list[list[tuple[int, int]]]:
+def partition(
+    c: NDArray[np.float64] | list[NDArray[np.float64]], budget: float, k: int
+) -> list[list[tuple[int, int]]]:
     """Photos ``0..n-1`` cut into ``k`` contiguous non-empty parts, each split into sorties,
     minimising the longest part's total time (ties: the least total). Returns the sorties per
-    part."""
-    n = c.shape[0]
+    part. ``c``: one cost matrix for all drones, or one per drone (drones taking off at different
+    points; part ``m`` is flown by drone ``m``)."""
+    cs = list(c) if isinstance(c, list) else [c] * k
+    n = cs[0].shape[0]
     if k > n:
         raise UsageError(f"--drones {k} is more than the route's {n} photos")
-    g, last = cover_table(c, budget)
-    g_full = np.full((n + 1, n + 1), np.inf)
-    g_full[:n] = g
+    tables = [cover_table(cm, budget) for cm in cs] if isinstance(c, list) else []
+    if not tables:
+        tables = [cover_table(cs[0], budget)] * k
+    g_full = np.full((k, n + 1, n + 1), np.inf)
+    for m, (g, _) in enumerate(tables):
+        g_full[m, :n] = g
     # h[m, b]: best (max, sum) over m parts covering 0..b-1
     h = np.full((k + 1, n + 1), np.inf)
     hs = np.full((k + 1, n + 1), np.inf)
@@ -186,8 +193,8 @@ def partition(c: NDArray[np.float64], budget: float, k: int) -> list[list[tuple[
     for m in range(1, k + 1):
         for b in range(m, n + 1):
             a = np.arange(m - 1, b)
-            mx = np.maximum(h[m - 1, a], g_full[a, b])
-            sm = hs[m - 1, a] + g_full[a, b]
+            mx = np.maximum(h[m - 1, a], g_full[m - 1, a, b])
+            sm = hs[m - 1, a] + g_full[m - 1, a, b]
             best = np.min(mx)
             if not math.isfinite(best):
                 continue
@@ -200,6 +207,6 @@ def partition(c: NDArray[np.float64], budget: float, k: int) -> list[list[tuple[
     b = n
     for m in range(k, 0, -1):
         a_ = int(cut[m, b])
-        parts.append(_unwind(last, a_, b))
+        parts.append(_unwind(tables[m - 1][1], a_, b))
         b = a_
     return parts[::-1]

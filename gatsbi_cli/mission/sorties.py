@@ -24,6 +24,7 @@ to hold exactly its photos.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -48,6 +49,7 @@ from gatsbi_cli.mission.sortie_split import (
 )
 
 if TYPE_CHECKING:
+    from gatsbi_cli.geo import GeoHome
     from gatsbi_cli.mission.build import MissionConfig
     from gatsbi_cli.sitemap import SiteMap
 
@@ -76,6 +78,10 @@ class SortieConfig:
     drones: int = 1
     model: FlightModel = field(default_factory=FlightModel)
     seed: int = 1
+    #: map-frame launch point of each drone (``--home`` once per drone); empty: one launch
+    launches: tuple[tuple[float, float, float], ...] = ()
+    #: the WGS84 ``--home`` of each drone (lat, lon, alt above the ellipsoid), see :func:`with_launches`
+    homes: tuple[tuple[float, float, float], ...] = ()
 
     def check(self) -> None:
         e = self.endurance_min
@@ -90,6 +96,11 @@ class SortieConfig:
         ):
             raise UsageError(f"--drones {self.drones!r} must be an integer in 1..64")
         self.model.check()
+        n = len(self.launches) or len(self.homes)
+        if n and n != self.drones:
+            raise UsageError(
+                f"{n} --home values for --drones {self.drones}: give one --home, or one per drone"
+            )
 
     @property
     def budget_s(self) -> float:
@@ -98,7 +109,7 @@ class SortieConfig:
             return math.inf
         return self.endurance_min * 60.0 * (1.0 - self.reserve)
 
-    def to_json(self) -> dict[str, float | int | None]:
+    def to_json(self) -> dict[str, float | int | None | list[list[float]]]:
         return {
             "endurance_min": self.endurance_min,
             "reserve": self.reserve,
@@ -109,6 +120,7 @@ class SortieConfig:
             "descent_m_s": self.model.descent or self.model.cruise,
             "hold_s": self.model.hold_s,
             "seed": self.seed,
+            **({"homes": [list(h) for h in self.homes]} if self.homes else {}),
         }
 
 
@@ -344,6 +356,7 @@ class Sortie:
     battery: float | None  # share of the endurance, None without one
     route: dict[str, Any]
     how: str
+    launch: tuple[float, float, float] | None = None  # map frame; None: the route's launch
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -356,6 +369,7 @@ class Sortie:
             "estimated_time_s": round(self.time_s, 1),
             "battery_used": None if self.battery is None else round(self.battery, 4),
             "order": self.how,
+            **({"launch": [round(v, 3) for v in self.launch]} if self.launch else {}),
         }
 
 
@@ -405,6 +419,40 @@ class SortiePlan:
         }
 
 
+def with_launches(cfg: SortieConfig, geo: GeoHome) -> SortieConfig:
+    """``cfg`` with each drone's launch point in the map frame of ``geo`` from its ``homes``
+    (unchanged without them); a home more than 5 km from the geo-reference is refused."""
+    if not cfg.homes:
+        return cfg
+    from gatsbi_cli.geo import HOME_MAX_KM, distance_m
+
+    for i, (lat, lon, _alt) in enumerate(cfg.homes, start=1):
+        d = distance_m(lat, lon, geo.lat, geo.lon)
+        if d > HOME_MAX_KM * 1000.0:
+            raise UsageError(
+                f"--home of drone {i} ({lat:.6f},{lon:.6f}) is {d / 1000:.1f} km from the "
+                f"mission's geo-reference; more than {HOME_MAX_KM:g} km is refused"
+            )
+    p = geo.geodetic_to_map(np.asarray(cfg.homes, dtype=np.float64))
+    launches = tuple((float(r[0]), float(r[1]), float(r[2])) for r in p)
+    return dataclasses.replace(cfg, launches=launches)
+
+
+def drone_tours(
+    t: TourOrder, launch: tuple[float, float, float], cfg: SortieConfig
+) -> list[TourOrder]:
+    """The tour order as each drone flies it: one shared order without ``cfg.launches``; else
+    per drone the same photos with its own take-off waypoint (its launch point raised as high
+    as the route's take-off waypoint is above ``launch``; legs to and from it are estimated)."""
+    if not cfg.launches:
+        return [t]
+    up = t.home - np.asarray(launch, dtype=np.float64)
+    return [
+        dataclasses.replace(t, home=np.asarray(lp, dtype=np.float64) + up, out0=0.0, back=0.0)
+        for lp in cfg.launches
+    ]
+
+
 def plan_sorties(
     rd: RouteData,
     launch: tuple[float, float, float],
@@ -417,40 +465,35 @@ def plan_sorties(
     cfg.check()
     say = progress or (lambda _m: None)
     t = tour_order(rd, launch)
+    tours = drone_tours(t, launch, cfg)
     m = cfg.model
-    out, back = leg_estimates(t)
-    c = segment_costs(t, m, out, back)
+    legs = [leg_estimates(tm) for tm in tours]
+    real = [segment_costs(tm, m, out, back) for tm, (out, back) in zip(tours, legs, strict=True)]
     budget = cfg.budget_s
-    alone = np.diag(c)
-    k = int(np.argmax(alone))
-    if alone[k] > budget:
-        raise UsageError(
-            f"--endurance {cfg.endurance_min:g} min with {100 * cfg.reserve:g}% reserve leaves "
-            f"{budget:.0f} s per sortie, but photo {k + 1} alone needs {alone[k]:.0f} s (climb, "
-            f"there and back at {m.cruise:g} m/s, hover, descent); raise --endurance"
-        )
-    known: dict[tuple[int, int], RoutedSortie] = {}
-    real = c.copy()
+    _check_one_photo(np.min([np.diag(c) for c in real], axis=0), budget, cfg)
+    known: dict[tuple[int, int, int], RoutedSortie] = {}
     for rnd in range(1, MAX_ROUNDS + 1):
-        parts = (
-            [split_order(real, budget)] if cfg.drones == 1 else partition(real, budget, cfg.drones)
-        )
+        if cfg.drones == 1:
+            parts = [split_order(real[0], budget)]
+        else:
+            parts = partition(real if len(real) > 1 else real[0], budget, cfg.drones)
         fits = True
-        for segs in parts:
+        for d, segs in enumerate(parts):
+            dt = d if len(tours) > 1 else 0
             for i, j in segs:
-                if (i, j) in known:
+                if (dt, i, j) in known:
                     continue
-                rs = router.route(t, rd, list(range(i, j + 1)))
+                rs = router.route(tours[dt], rd, list(range(i, j + 1)))
                 if sorted(rs.order) != list(range(i, j + 1)):
                     raise RouteError(
                         f"sortie of photos {i + 1}..{j + 1} came back with other photos"
                     )
-                known[(i, j)] = rs
+                known[(dt, i, j)] = rs
                 tt = m.time_s(rs.flown_m, t.climb_m, j - i + 1)
                 say(
                     f"round {rnd}: sortie of photos {i + 1}..{j + 1}: {rs.flown_m:.1f} m, {tt:.0f} s ({rs.how})"
                 )
-                real[i, j] = tt
+                real[dt][i, j] = tt
                 if tt > budget:
                     fits = False
         if fits:
@@ -460,33 +503,19 @@ def plan_sorties(
             f"no split into sorties of {budget:.0f} s found within {MAX_ROUNDS} rounds: legs to and "
             "from the take-off keep needing detours; raise --endurance"
         )
-    sorties: list[Sortie] = []
-    for d, segs in enumerate(parts, start=1):
-        for s, (i, j) in enumerate(segs, start=1):
-            rs = known[(i, j)]
-            tt = float(real[i, j])
-            sorties.append(
-                Sortie(
-                    d,
-                    s,
-                    rs.order,
-                    rs.flown_m,
-                    tt,
-                    None if cfg.endurance_min is None else tt / (cfg.endurance_min * 60.0),
-                    rs.route,
-                    rs.how,
-                )
-            )
+    sorties = _sorties(parts, known, real, cfg, len(tours) > 1)
     seen = [p for s in sorties for p in s.photos]
     if sorted(seen) != list(range(t.n)):
         raise MissionError("internal: the sorties do not serve every photo exactly once")
     ref = t.flown_m
-    for segs in parts:
+    for d, segs in enumerate(parts):
+        out, back = legs[d if len(tours) > 1 else 0]
         for (_, j), (i2, _) in zip(segs[:-1], segs[1:], strict=True):
             ref += back[j] + out[i2] - t.inner[j]
-    for a, b in zip(parts[:-1], parts[1:], strict=True):
+    for d, (a, b) in enumerate(zip(parts[:-1], parts[1:], strict=True)):
         j, i2 = a[-1][1], b[0][0]
-        ref += back[j] + out[i2] - t.inner[j]
+        ref += legs[d if len(tours) > 1 else 0][1][j] + legs[d + 1 if len(tours) > 1 else 0][0][i2]
+        ref -= t.inner[j]
     plan = SortiePlan(sorties, cfg, t.flown_m, m.time_s(t.flown_m, t.climb_m, t.n), float(ref), rnd)
     total = sum(s.flown_m for s in sorties)
     if total > 1.1 * ref:
@@ -498,12 +527,42 @@ def plan_sorties(
     return plan
 
 
+def _check_one_photo(alone: NDArray[np.float64], budget: float, cfg: SortieConfig) -> None:
+    k = int(np.argmax(alone))
+    if alone[k] > budget:
+        m = cfg.model
+        raise UsageError(
+            f"--endurance {cfg.endurance_min:g} min with {100 * cfg.reserve:g}% reserve leaves "
+            f"{budget:.0f} s per sortie, but photo {k + 1} alone needs {alone[k]:.0f} s (climb, "
+            f"there and back at {m.cruise:g} m/s, hover, descent); raise --endurance"
+        )
+
+
+def _sorties(
+    parts: list[list[tuple[int, int]]],
+    known: dict[tuple[int, int, int], RoutedSortie],
+    real: list[NDArray[np.float64]],
+    cfg: SortieConfig,
+    own_launch: bool,
+) -> list[Sortie]:
+    out: list[Sortie] = []
+    for d, segs in enumerate(parts, start=1):
+        dt = d - 1 if own_launch else 0
+        for s, (i, j) in enumerate(segs, start=1):
+            rs = known[(dt, i, j)]
+            tt = float(real[dt][i, j])
+            battery = None if cfg.endurance_min is None else tt / (cfg.endurance_min * 60.0)
+            launch = cfg.launches[d - 1] if own_launch else None
+            out.append(Sortie(d, s, rs.order, rs.flown_m, tt, battery, rs.route, rs.how, launch))
+    return out
+
+
 def sortie_route_data(plan: SortiePlan, s: Sortie, rd: RouteData) -> RouteData:
     """The sortie as :class:`RouteData` for the mission builder (keeps the take-off ground)."""
     from gatsbi_cli.mission.route_io import route_from_json
 
     out = route_from_json(s.route, f"{rd.source} sortie {s.drone}.{s.number}")
-    out.takeoff_ground = rd.takeoff_ground
+    out.takeoff_ground = s.launch if s.launch is not None else rd.takeoff_ground
     out.summary = {"flown_length_m": round(s.flown_m, 3), "sortie": s.to_json()}
     out.params = dict(rd.params, sorties=plan.config.to_json())
     return out
@@ -556,7 +615,10 @@ def write_sorties(
     missions = [
         (
             Path(folder) / plan.file_name(s, stem),
-            build_mission(sortie_route_data(plan, s, rd), mcfg),
+            build_mission(
+                sortie_route_data(plan, s, rd),
+                mcfg if s.launch is None else dataclasses.replace(mcfg, launch=s.launch),
+            ),
         )
         for s in plan.sorties
     ]

@@ -202,6 +202,33 @@ def test_two_drones_on_a_line_halve_the_longest_flight(line_map, tmp_path: Path)
     assert sorted(p.name for p in files) == ["mission_d1_s1.plan", "mission_d2_s1.plan"]
 
 
+def test_each_drone_takes_off_from_its_own_home(line_map, tmp_path: Path):
+    from gatsbi_cli.geo import GeoHome
+    from gatsbi_cli.mission.reader import read_mission
+    from gatsbi_cli.mission.sorties import with_launches
+
+    rd = line_route()
+    geo = GeoHome(HOME["lat"], HOME["lon"], HOME["alt"], p_map=LAUNCH)
+    far = (40.0, 4.0, 0.3)  # drone 2 stands at the far end of the line
+    homes = tuple(tuple(r) for r in geo.map_to_geodetic(np.array([LAUNCH, far])).tolist())
+    base = SortieConfig(drones=2, model=FlightModel(3.0, hold_s=1.0), homes=homes)
+    cfg = with_launches(base, geo)
+    assert np.allclose(cfg.launches, [LAUNCH, far], atol=1e-6)
+    plan = plan_sorties(rd, LAUNCH, cfg, MapRouter(line_map, rd.params))
+    d1, d2 = (d[0] for d in plan.drones)
+    assert not set(d1.photos) & set(d2.photos) and len(d1.photos) + len(d2.photos) == 20
+    for s, lp in ((d1, LAUNCH), (d2, far)):
+        wps = s.route["waypoints"]
+        assert np.allclose(wps[0]["position"][:2], lp[:2]) and np.allclose(
+            wps[-1]["position"][:2], lp[:2]
+        )
+    files = write_sorties(plan, rd, MissionConfig(), tmp_path)
+    h1, h2 = (read_mission(p).home for p in files)
+    assert h1 is not None and h2 is not None and abs(h2[1] - h1[1]) * 78000 > 15  # ~18 m east
+    with pytest.raises(UsageError, match="3 --home values for --drones 2"):
+        SortieConfig(drones=2, homes=homes + homes[:1]).check()
+
+
 def test_endurance_too_short_is_a_usage_error():
     rd = line_route()
     cfg = SortieConfig(endurance_min=0.1, reserve=0.25)
