@@ -95,6 +95,25 @@ def load_previous(cfg: FlightsConfig) -> SiteMap:
     return SiteMap.load(cfg.map_path())
 
 
+def check_flights(cfg: FlightsConfig, outdir: str | os.PathLike[str]) -> None:
+    """Every check of the earlier flights a run can make before mapping: the ``--previous``
+    folder whole (:func:`gatsbi_cli.runfolder.check_run_folder`) and not the output folder,
+    its map readable, the flown mission present."""
+    path = cfg.map_path()
+    if cfg.previous is not None:
+        from gatsbi_cli.runfolder import check_run_folder
+
+        if Path(cfg.previous).resolve() == Path(outdir).resolve():
+            raise UsageError(
+                f"-o {str(outdir)!r} is the --previous folder; write the new run into another "
+                "folder (the earlier run stays as it was)"
+            )
+        check_run_folder(cfg.previous)
+    SiteMap.load(path)
+    if cfg.flown_mission is not None and not Path(cfg.flown_mission).is_file():
+        raise UsageError(f"--flown-mission {cfg.flown_mission!r} does not exist")
+
+
 def _flights_of(sm: SiteMap) -> list[dict[str, Any]]:
     if sm.flights:
         return [dict(f) for f in sm.flights]
@@ -339,6 +358,21 @@ def flights_coverage(
     return out
 
 
+def flights_coverage_of_mission(
+    sm: SiteMap,
+    plan_meta: dict[str, object],
+    mission: str | os.PathLike[str],
+    launch: tuple[float, float, float],
+    world: World | None = None,
+) -> dict[str, object]:
+    """:func:`flights_coverage` with the photos of the written ``mission`` file (placed through
+    its planned home at the map-frame ``launch``, as the report reads it back)."""
+    from gatsbi_cli.mission.score import mission_photos, readback_geo
+
+    photos = mission_photos(mission, readback_geo(mission, launch))
+    return flights_coverage(sm, plan_meta, photos, world)
+
+
 def _truth(
     world: World,
     sm: SiteMap,
@@ -389,6 +423,8 @@ def flights_table(report: dict[str, object]) -> str:
 
 __all__ = [
     "FlightsConfig",
+    "check_flights",
+    "flights_coverage_of_mission",
     "flights_coverage",
     "flights_table",
     "frame_shift",

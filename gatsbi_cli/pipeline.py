@@ -46,6 +46,7 @@ from gatsbi_cli.runfolder import locked as _locked
 from gatsbi_cli.wording import plural
 
 if TYPE_CHECKING:
+    from gatsbi_cli.flights import FlightsConfig
     from gatsbi_cli.grid.mapping import MapConfig, ProgressFn
     from gatsbi_cli.gtsp.result import SolveResult
     from gatsbi_cli.inspect.plan import Plan
@@ -80,6 +81,7 @@ class RunConfig:
     pictures: bool = True
     truth: str | None = None
     sorties: SortieConfig | None = None  #: battery-sized sorties / several drones (mission_*.plan)
+    flights: FlightsConfig | None = None  #: the earlier flights of the site (--previous / --into)
 
 
 @dataclass
@@ -121,6 +123,7 @@ def effective_params(log: str | os.PathLike[str], cfg: RunConfig) -> dict[str, A
         "formats": list(cfg.formats),
         "truth": cfg.truth,
         "sorties": cfg.sorties.to_json() if cfg.sorties is not None else None,
+        "flights": cfg.flights.to_json() if cfg.flights is not None else None,
     }
 
 
@@ -206,6 +209,10 @@ def validate_run(
     if not Path(log).exists():
         raise GatsbiError(f"log {str(log)!r} does not exist")
     check_output(outdir, [log, cfg.truth], option="-o", folder=True)
+    if cfg.flights is not None:
+        from gatsbi_cli.flights import check_flights
+
+        check_flights(cfg.flights, outdir)
     if cfg.solve_time is not None and not (math.isfinite(cfg.solve_time) and cfg.solve_time > 0):
         raise UsageError(f"--time-limit {cfg.solve_time!r} must be a positive number of seconds")
     if isinstance(cfg.seed, bool) or not 0 <= int(cfg.seed) < 2**63:
@@ -345,7 +352,12 @@ class _Run:
 
     def map_and_segment(self) -> None:
         cfg, log = self.cfg, self.log
-        sm = self.st["map"].build_map(log, cfg.map, progress=self.progress)
+        if cfg.flights is not None:  # a later flight: its scans into the earlier flights' map
+            from gatsbi_cli.flights import map_next_flight
+
+            sm = map_next_flight(log, cfg.map, cfg.flights, progress=self.progress)
+        else:
+            sm = self.st["map"].build_map(log, cfg.map, progress=self.progress)
         if sm.home is None and cfg.mission.home is None:
             raise MissionError(
                 f"log {str(log)!r} has no NavSatFix to geo-reference the mission; "
@@ -459,6 +471,12 @@ class _Run:
                 f", {100 * ct['fraction']:.1f} % (true mesh), min clearance "
                 f"{ct.get('min_clearance_m', float('nan')):.2f} m"
             )
+        if self.cfg.flights is not None:
+            from gatsbi_cli.flights import flights_coverage_of_mission
+
+            self.flights = flights_coverage_of_mission(
+                self.sm, self.plan.meta, self.mpath, self.launch, self.truth
+            )
         self.clock.done("coverage", line)
 
     def sorties_stage(self) -> None:
@@ -508,6 +526,8 @@ class _Run:
             source=Path(self.log).name,
         )
         doc["run_id"] = run_id
+        if self.cfg.flights is not None:
+            doc["flights"] = self.flights
         if self.sorties is not None:
             doc["sorties"] = self.sorties
         if cfg.pictures:
