@@ -95,10 +95,15 @@ def load_previous(cfg: FlightsConfig) -> SiteMap:
     return SiteMap.load(cfg.map_path())
 
 
-def check_flights(cfg: FlightsConfig, outdir: str | os.PathLike[str]) -> None:
+def check_flights(
+    cfg: FlightsConfig,
+    outdir: str | os.PathLike[str],
+    log: str | os.PathLike[str],
+    pose_topic: str | None = None,
+) -> None:
     """Every check of the earlier flights a run can make before mapping: the ``--previous``
     folder whole (:func:`gatsbi_cli.runfolder.check_run_folder`) and not the output folder,
-    its map readable, the flown mission present."""
+    its map readable, the flown mission present, ``log`` in the map's frame (:func:`frame_shift`)."""
     path = cfg.map_path()
     if cfg.previous is not None:
         from gatsbi_cli.runfolder import check_run_folder
@@ -109,9 +114,10 @@ def check_flights(cfg: FlightsConfig, outdir: str | os.PathLike[str]) -> None:
                 "folder (the earlier run stays as it was)"
             )
         check_run_folder(cfg.previous)
-    SiteMap.load(path)
+    prev = SiteMap.load(path)
     if cfg.flown_mission is not None and not Path(cfg.flown_mission).is_file():
         raise UsageError(f"--flown-mission {cfg.flown_mission!r} does not exist")
+    frame_shift(prev, log, pose_topic)
 
 
 def _flights_of(sm: SiteMap) -> list[dict[str, Any]]:

@@ -212,7 +212,7 @@ def validate_run(
     if cfg.flights is not None:
         from gatsbi_cli.flights import check_flights
 
-        check_flights(cfg.flights, outdir)
+        check_flights(cfg.flights, outdir, log, cfg.map.pose_topic)
     if cfg.solve_time is not None and not (math.isfinite(cfg.solve_time) and cfg.solve_time > 0):
         raise UsageError(f"--time-limit {cfg.solve_time!r} must be a positive number of seconds")
     if isinstance(cfg.seed, bool) or not 0 <= int(cfg.seed) < 2**63:

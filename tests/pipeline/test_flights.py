@@ -161,19 +161,45 @@ def test_next_plan_skips_what_the_photos_saw(site: dict[str, Path]) -> None:
     assert len(new) == plan.counts["photos"] and min(new) > 0.0  # no photo of seen faces only
 
 
-def test_another_site_or_bridge_is_refused(site: dict[str, Path], tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def others(site: dict[str, Path]) -> dict[str, Path]:
+    """Short surveys of another bridge: 5 km away, and at the same site (the same home)."""
     from gatsbi_cli.sim import FlightConfig, LidarConfig, make_world, simulate_flight, write_log
 
+    d = site["dir"]
     lid = LidarConfig(azimuth_step_deg=2.0)
     w = make_world("arch", span=12.0, width=4.0, height=6.0, seed=4, obstacles=False,
                    terrain=0.0, offset=(30.0, -20.0, 0.0), ground_margin=20.0)  # fmt: skip
     far = FlightConfig(decimate=10, seed=1, standoff=6.0, lidar=lid, duration=25.0,
                        home=(39.05, -76.9378, 40.0))  # fmt: skip
-    write_log(simulate_flight(w, far), tmp_path / "far.mcap")
+    write_log(simulate_flight(w, far), d / "far.mcap")
     here = FlightConfig(decimate=10, seed=1, standoff=6.0, lidar=lid, duration=40.0)
-    write_log(simulate_flight(w, here), tmp_path / "other.mcap")
+    write_log(simulate_flight(w, here), d / "other.mcap")
+    prev = d / "prev"  # a run folder made by hand: the survey's map
+    prev.mkdir()
+    (prev / "site.gmap").write_bytes((d / "survey.gmap").read_bytes())
+    return {"far": d / "far.mcap", "other": d / "other.mcap", "prev": prev}
+
+
+def test_another_site_or_bridge_is_refused(
+    site: dict[str, Path], others: dict[str, Path], tmp_path: Path
+) -> None:
     survey = site["dir"] / "survey.gmap"
     out = tmp_path / "o.gmap"
-    for log, text in (("far.mcap", "km from the earlier map"), ("other.mcap", "does not match")):
-        refused(["map", tmp_path / log, *LABELS, "--into", survey, "-o", out], 1, text,
-                [tmp_path / log, survey, out])  # fmt: skip
+    for log, text in (
+        (others["far"], "km from the earlier map"),
+        (others["other"], "does not match"),
+    ):
+        refused(["map", log, *LABELS, "--into", survey, "-o", out], 1, text, [log, survey, out])
+
+
+def test_run_refuses_before_writing(
+    site: dict[str, Path], others: dict[str, Path], tmp_path: Path
+) -> None:
+    prev = others["prev"]
+    out = tmp_path / "out2"
+    out.mkdir()
+    base = ["run", *LABELS, "--previous", prev]
+    watch = [prev, out, site["full"], others["far"], others["other"]]
+    refused([*base, site["full"], "-o", prev], 2, "is the --previous folder", watch)
+    refused([*base, others["other"], "-o", out], 1, "does not match the earlier map", watch)
