@@ -23,11 +23,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# this worktree's gatsbi_cli, not bench/coverage.py as 'coverage' (numba imports coverage)
+sys.path[:] = [str(ROOT), *(p for p in sys.path if Path(p or ".").resolve() != ROOT / "bench")]
 SENSOR = ["--decimate", "10", "--azimuth-step", "1.0", "--seed", "1"]
 LABELS = ["--bridge-label-field", "label", "--bridge-label", "1"]
 
 
 def gatsbi(*args: str) -> float:
+    """Run gatsbi (skipped when its ``-o`` output exists already: a re-run reuses the stages)."""
+    if Path(args[-1]).exists():
+        return 0.0
     t = time.perf_counter()
     r = subprocess.run(
         [sys.executable, "-m", "gatsbi_cli", *args], cwd=ROOT, capture_output=True, text=True
@@ -65,10 +70,16 @@ def main() -> None:
     ap.add_argument("--span", default="10")
     ap.add_argument("--width", default="4")
     ap.add_argument("--height", default="6")
+    ap.add_argument("--survey", type=Path, default=None, help="a survey log with its --truth world")
+    ap.add_argument("--truth", type=Path, default=None)
     a = ap.parse_args()
     d = a.out
     d.mkdir(parents=True, exist_ok=True)
     world = ["--span", a.span, "--width", a.width, "--deck-height", a.height, "--no-obstacles"]
+    if a.survey is not None:  # e.g. sample_data/box_girder.mcap + box_girder_truth.npz
+        for src, name in ((a.survey, "survey.mcap"), (a.truth, "truth.npz")):
+            if not (d / name).exists():
+                (d / name).write_bytes(Path(src).read_bytes())
     t = {"survey": gatsbi("sim", "--bridge", a.kind, *world, "--standoff", "6", *SENSOR,
                           "--truth", str(d / "truth.npz"), "-o", str(d / "survey.mcap"))}  # fmt: skip
     run = [*LABELS, "--truth", str(d / "truth.npz"), "--no-pictures"]
