@@ -203,3 +203,59 @@ def test_run_refuses_before_writing(
     watch = [prev, out, site["full"], others["far"], others["other"]]
     refused([*base, site["full"], "-o", prev], 2, "is the --previous folder", watch)
     refused([*base, others["other"], "-o", out], 1, "does not match the earlier map", watch)
+
+
+def _hover_log(d: Path, fmt: str, targets: list[tuple[float, float, float]], images: bool) -> Path:
+    """Poses (10 Hz) hovering 4 s at each target facing north, moving 6 s between; with
+    ``images`` a CompressedImage in the middle of each hover."""
+    from tests.logs.logbuilder import LogSpec, header, pose_msg, quat_yaw, write_log
+
+    t0 = 1_700_000_000.0
+    knots = [(0.0, (0.0, 0.0, 0.3))]
+    for k, p in enumerate(targets):
+        knots += [(10.0 * k + 6.0, p), (10.0 * k + 10.0, p)]
+    tk = np.array([k[0] for k in knots])
+    pk = np.array([k[1] for k in knots])
+    spec = LogSpec()
+    q = quat_yaw(math.pi / 2)
+    for t in np.arange(0.0, tk[-1] + 1e-9, 0.1):
+        p = [float(np.interp(t, tk, pk[:, i])) for i in range(3)]
+        spec.add("/pose", "geometry_msgs/msg/PoseStamped", int((t0 + t) * 1e9),
+                 lambda ts, t=t, p=p: pose_msg(ts, t0 + t, "map", p, q))  # fmt: skip
+    if images:
+        for k in range(len(targets)):
+            t = t0 + 10.0 * k + 8.0
+
+            def img(ts: Any, t: float = t) -> Any:
+                return ts.types["sensor_msgs/msg/CompressedImage"](
+                    header=header(ts, t, "camera"), format="jpeg", data=np.zeros(4, np.uint8)
+                )
+
+            spec.add(
+                "/camera/image/compressed", "sensor_msgs/msg/CompressedImage", int(t * 1e9), img
+            )
+    return write_log(spec, fmt, d)
+
+
+def test_photos_from_image_stamps_or_the_flown_mission(
+    site: dict[str, Path], tmp_path: Path
+) -> None:
+    from gatsbi_cli.errors import UsageError
+    from gatsbi_cli.geo import GeoHome
+    from gatsbi_cli.logs.photos import read_photos
+    from gatsbi_cli.sim.flight import DEFAULT_HOME
+
+    geo = GeoHome(*DEFAULT_HOME, p_map=(0.0, 0.0, 0.3))
+    pts = [s[:3] for s in SHOTS]
+    log = _hover_log(tmp_path / "img", "ros2-mcap", pts, images=True)
+    ph = read_photos(log, geo, flown_mission=site["plan"])
+    assert ph.source == "image stamps of /camera/image/compressed" and len(ph) == 3
+    assert np.allclose(ph.position, pts, atol=1e-6) and np.allclose(ph.pitch, [s[3] for s in SHOTS])
+    assert np.allclose(np.cos(ph.yaw - math.pi / 2), 1.0)
+    with pytest.raises(UsageError, match="need --flown-mission"):
+        read_photos(log, geo)
+    # no photo topic: the photo points the poses passed within 1 m (the third one missed by 3 m)
+    missed = [*pts[:2], (pts[2][0], pts[2][1] - 3.0, pts[2][2])]
+    fm = read_photos(_hover_log(tmp_path / "fm", "ros1", missed, images=False), geo,
+                     flown_mission=site["plan"])  # fmt: skip
+    assert len(fm) == 2 and fm.skipped == 1 and np.allclose(fm.position, pts[:2], atol=0.02)
