@@ -8,12 +8,14 @@ incidence limit on the current map, are inspected: the planner covers only the r
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from numpy.typing import NDArray
 
-from gatsbi_cli.inspect.surface import Surface, faces_seen
+from gatsbi_cli.inspect.surface import Surface, bridge_surface, faces_seen
 from gatsbi_cli.inspect.view import ViewConfig
-from gatsbi_cli.sitemap import SiteMap
+from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, KEY_HALF, SiteMap
 
 
 def faces_photographed(sm: SiteMap, surf: Surface, cfg: ViewConfig) -> NDArray[np.bool_]:
@@ -36,4 +38,29 @@ def faces_photographed(sm: SiteMap, surf: Surface, cfg: ViewConfig) -> NDArray[n
     return seen
 
 
-__all__ = ["faces_photographed"]
+def _pack(keys: NDArray[np.integer]) -> NDArray[np.int64]:
+    k = np.asarray(keys, dtype=np.int64).reshape(-1, 3) + KEY_HALF
+    return (k[:, 0] << 32) | (k[:, 1] << 16) | k[:, 2]
+
+
+def mark_inspected_voxels(sm: SiteMap, cfg: ViewConfig) -> SiteMap:
+    """``sm`` with every bridge voxel whose exposed faces the recorded photos all saw classed
+    ``CLASS_INSPECTED`` (V_BI, the paper model's unit); ``sm`` itself without photos."""
+    if len(sm.photos) == 0 or not sm.segmented:
+        return sm
+    surf = bridge_surface(sm, float(cfg.far) + 1.0, cfg.unknown_is_free)
+    seen = faces_photographed(sm, surf, cfg)
+    vox = surf.fvox + surf.grid.origin_key
+    uniq, inv = np.unique(vox, axis=0, return_inverse=True)
+    all_seen = np.ones(len(uniq), dtype=bool)
+    np.logical_and.at(all_seen, inv.reshape(-1), seen)
+    done = uniq[all_seen]
+    assert sm.classes is not None
+    classes = sm.classes.copy()
+    if len(done):
+        hit = np.isin(_pack(sm.keys), _pack(done)) & (classes == CLASS_BRIDGE)
+        classes[hit] = CLASS_INSPECTED
+    return dataclasses.replace(sm, classes=classes)
+
+
+__all__ = ["faces_photographed", "mark_inspected_voxels"]

@@ -33,4 +33,6 @@ def plan_viewpoints(
         if progress is not None:
             progress("covering model: exposed faces, camera footprints, set cover")
         return plan_cover(sm, cfg, name or _name_of(sm))  # type: ignore[no-any-return]
-    return plan_paper(sm, cfg, name, progress)
+    from gatsbi_cli.inspect.inspected import mark_inspected_voxels
+
+    return plan_paper(mark_inspected_voxels(sm, cfg), cfg, name, progress)

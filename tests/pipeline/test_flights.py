@@ -159,6 +159,15 @@ def test_next_plan_skips_what_the_photos_saw(site: dict[str, Path]) -> None:
                         cam.hfov_deg, cam.vfov_deg, view.view_min, view.far, view.max_incidence)  # fmt: skip
     new = [float(surf.area[fs[~done[fs]]].sum()) for fs in per]
     assert len(new) == plan.counts["photos"] and min(new) > 0.0  # no photo of seen faces only
+    # the paper model's unit: voxels whose every exposed face the photos saw are V_BI
+    from gatsbi_cli.inspect.inspected import mark_inspected_voxels
+    from gatsbi_cli.sitemap import CLASS_INSPECTED
+
+    vbi = mark_inspected_voxels(sm, view).class_keys(CLASS_INSPECTED)
+    vox = surf.fvox + surf.grid.origin_key
+    assert len(vbi) > 0
+    for k in vbi[:: max(1, len(vbi) // 50)]:
+        assert done[np.all(vox == k, axis=1)].all()
 
 
 @pytest.fixture(scope="module")
