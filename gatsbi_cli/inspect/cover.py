@@ -132,8 +132,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     timings["surface_s"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    insp, _ = inspectable_faces(surf, near, far, cfg.max_incidence)
-    done = _photographed_before(sm, surf, cfg, insp)
+    insp, done = _photographed_before(sm, surf, cfg, near, far)
     timings["inspectable_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -338,10 +337,11 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
 
 
 def _photographed_before(
-    sm: SiteMap, surf: Surface, cfg: ViewConfig, insp: NDArray[np.bool_]
-) -> NDArray[np.bool_]:
-    """Faces earlier flights' photos saw (:mod:`gatsbi_cli.inspect.inspected`); refuses a map
-    on which they saw every inspectable face."""
+    sm: SiteMap, surf: Surface, cfg: ViewConfig, near: float, far: float
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The inspectable faces (step 1) and those earlier flights' photos saw
+    (:mod:`gatsbi_cli.inspect.inspected`); refuses a map on which they saw every one."""
+    insp, _ = inspectable_faces(surf, near, far, cfg.max_incidence)
     from gatsbi_cli.inspect.inspected import faces_photographed
 
     done = faces_photographed(sm, surf, cfg)
@@ -350,7 +350,7 @@ def _photographed_before(
             f"nothing left to inspect: the {len(sm.photos)} photos of the earlier flights saw all "
             f"{int(insp.sum())} inspectable bridge faces of the map"
         )
-    return done
+    return insp, done
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
