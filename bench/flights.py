@@ -72,7 +72,10 @@ def main() -> None:
     ap.add_argument("--height", default="6")
     ap.add_argument("--survey", type=Path, default=None, help="a survey log with its --truth world")
     ap.add_argument("--truth", type=Path, default=None)
+    ap.add_argument("--decimate", default="10", help="of the mission flights' LiDAR sweeps")
+    ap.add_argument("--cases", default="full,cut", help="full, cut or both")
     a = ap.parse_args()
+    SENSOR[1] = a.decimate
     d = a.out
     d.mkdir(parents=True, exist_ok=True)
     world = ["--span", a.span, "--width", a.width, "--deck-height", a.height, "--no-obstacles"]
@@ -87,6 +90,8 @@ def main() -> None:
     dur = json.loads((d / "out1" / "report.json").read_text())
     print(f"mission 1: {dur['mission']['items']} items; run 1 {t['run 1']:.0f} s")
     for case, extra in (("full", []), ("cut", ["--duration", "half"])):
+        if case not in a.cases.split(","):
+            continue
         if extra:
             est = float(dur["flight"]["estimated_time_s"])
             extra = ["--duration", f"{0.5 * est:.0f}"]

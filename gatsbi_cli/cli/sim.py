@@ -57,7 +57,8 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
     type=click.Path(dir_okay=False),
     default=None,
     help="With --fly-mission: the world to fly in, a --truth .npz of an earlier 'gatsbi sim' "
-    "[default: rebuilt from --bridge and the world options].",
+    "(its home is the take-off unless --home is given) [default: rebuilt from --bridge and the "
+    "world options].",
 )
 @click.option(
     "-o",
@@ -350,6 +351,10 @@ def _simulate(o: dict[str, Any], flight: Any, world_args: dict[str, Any], bar: A
         raise UsageError("--truth writes a survey's world; a mission flight flies in --world")
     if o["world_file"] is not None:
         world = World.load(o["world_file"])
+        if world.meta.get("home") and not _given("home"):  # fly where the survey flew
+            import dataclasses
+
+            flight = dataclasses.replace(flight, home=tuple(float(v) for v in world.meta["home"]))
     else:
         world = make_world(o["kind"], **world_args)
     summary = fly_mission_to_log(

@@ -2,10 +2,11 @@
 
 The mission's take-off, path and photo points (:func:`gatsbi_cli.mission.reader.mission_points`)
 are placed in the world frame through the simulator's home (the WGS84 of the take-off pose).
-The drone climbs from home to the take-off point, flies each leg stop to stop with a trapezoid
-speed profile (``speed`` horizontally, ``climb_speed`` vertically, 1 m/s^2), turns to the next
-point's heading (MAVLink param 4; unset: the travel direction) and gimbal pitch while it flies,
-hovers the point's hold time (param 1) and takes the photo in the middle of the hover, returns
+The drone climbs from home to the take-off point, flies through path points and stops at each
+photo point (a trapezoid speed profile over the polyline between stops: ``speed``, or
+``climb_speed`` for mostly vertical runs, 1 m/s^2), turns to the photo point's heading (MAVLink
+param 4; unset: the travel direction) while it flies, hovers the point's hold time (param 1)
+with the gimbal at the mission's pitch and takes the photo in the middle of the hover, returns
 above home and lands. A ``duration`` cuts the flight short (photos after the cut are not
 taken): a flight stopped early.
 """
@@ -31,6 +32,8 @@ from gatsbi_cli.sim.flight import (
 from gatsbi_cli.sim.world import World
 
 ACCEL = 1.0  # m/s^2
+#: a mission point further than this from the home is refused (another site), metres
+MAX_REACH_M = 5000.0
 DT = 0.01  # s
 
 
@@ -55,6 +58,12 @@ def read_route(path: str | os.PathLike[str], geo: GeoHome) -> MissionRoute:
     if not pts:
         raise SimError(f"--fly-mission {str(path)!r} has no waypoint to fly")
     xyz = points_to_map(pts, geo)
+    far = float(np.linalg.norm(xyz[:, :2], axis=1).max())
+    if far > MAX_REACH_M:
+        raise SimError(
+            f"--fly-mission {str(path)!r} reaches {far / 1000:.1f} km from the simulator's home "
+            f"({geo.lat:.6f},{geo.lon:.6f}); was it planned for another site? give --home or --world"
+        )
     photo = np.array([p.kind == "photo" for p in pts])
     hold = np.array([max(0.0, float(np.nan_to_num(mf.items[p.item_index].params[0]))) for p in pts])
     hold[~photo] = 0.0
@@ -94,52 +103,65 @@ def _turn(a: float, b: float, f: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def mission_trajectory(route: MissionRoute, cfg: FlightConfig) -> tuple[Trajectory, Shots]:
-    """The flown trajectory and the photos (times from take-off) of ``route``."""
+    """The flown trajectory and the photos (times from take-off) of ``route``: through path
+    points without stopping, stopping at each photo point (and the end)."""
     home = np.array([0.0, 0.0, cfg.rest_height])
     targets = [route.points[0] * [0, 0, 1] + home * [1, 1, 0], *route.points]
     yaw_t = [math.nan, *route.yaw]
     pitch_t = [math.nan, *route.pitch]
     hold = [0.0, *route.hold]
-    photo = [False, *route.photo]
+    photo = [True, *route.photo]  # stop above home before flying off
     if cfg.return_home:
         targets += [np.array([0.0, 0.0, route.points[-1][2]]), home]
         yaw_t += [math.nan, math.nan]
         pitch_t += [math.nan, math.nan]
         hold += [0.0, 0.0]
-        photo += [False, False]
+        photo += [True, True]
+    photo[-1] = True
     ts: list[NDArray[np.float64]] = [np.zeros(1)]
     ps: list[NDArray[np.float64]] = [home[None, :]]
     ys: list[NDArray[np.float64]] = [np.zeros(1)]
-    gs: list[NDArray[np.float64]] = [np.zeros(1)]
     shots: list[tuple[float, NDArray[np.float64], float, float]] = []
-    t, p, yaw, pitch = 0.0, home.copy(), 0.0, 0.0
-    for b, yb, gb, hb, ph in zip(targets, yaw_t, pitch_t, hold, photo, strict=True):
-        d = np.asarray(b, dtype=np.float64) - p
-        length = float(np.linalg.norm(d))
-        vert = abs(d[2]) / length if length > 0 else 0.0
+    t, yaw, pitch = 0.0, 0.0, 0.0
+    run: list[NDArray[np.float64]] = [home]
+    for k, b in enumerate(targets):
+        run.append(np.asarray(b, dtype=np.float64))
+        if not photo[k]:
+            continue  # a path point: flown through
+        pts = np.array(run)
+        run = [pts[-1]]
+        d = np.diff(pts, axis=0)
+        seg = np.linalg.norm(d, axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        length = float(cum[-1])
+        vert = float(np.abs(d[:, 2]).sum()) / length if length > 0 else 0.0
         s = _leg_times(length, cfg.speed + (cfg.climb_speed - cfg.speed) * vert)
         f = s / length if length > 0 else np.ones_like(s)
-        goal = yb
+        goal = yaw_t[k]
         if not math.isfinite(goal):
-            goal = math.atan2(d[1], d[0]) if math.hypot(d[0], d[1]) > 0.5 else yaw
-        g_goal = gb if math.isfinite(gb) else pitch
+            last = d[-1] if len(d) else np.zeros(3)
+            goal = math.atan2(last[1], last[0]) if math.hypot(last[0], last[1]) > 0.5 else yaw
         n = len(s)
         ts.append(t + DT * np.arange(1, n + 1, dtype=np.float64))
-        ps.append(np.asarray(p + f[:, None] * d, dtype=np.float64))
+        ps.append(np.column_stack([np.interp(s, cum, pts[:, i]) for i in range(3)]))
         ys.append(_turn(yaw, goal, f))
-        gs.append(np.asarray(pitch + f * (g_goal - pitch), dtype=np.float64))
         t += DT * n
-        p, yaw, pitch = np.asarray(b, dtype=np.float64), float(ys[-1][-1]), float(g_goal)
-        if hb > 0 or ph:
-            k = max(1, int(round(hb / DT)))
-            ts.append(t + DT * np.arange(1, k + 1, dtype=np.float64))
-            ps.append(np.repeat(p[None, :], k, axis=0))
-            ys.append(np.full(k, yaw))
-            gs.append(np.full(k, pitch))
-            if ph:
-                shots.append((t + 0.5 * DT * k, p.copy(), yaw, pitch))
-            t += DT * k
+        yaw = float(ys[-1][-1])
+        pitch = pitch_t[k] if math.isfinite(pitch_t[k]) else pitch
+        m = max(1, int(round(hold[k] / DT))) if (hold[k] > 0 or route_photo(k, route)) else 0
+        if m:
+            ts.append(t + DT * np.arange(1, m + 1, dtype=np.float64))
+            ps.append(np.repeat(pts[-1][None, :], m, axis=0))
+            ys.append(np.full(m, yaw))
+            if route_photo(k, route):
+                shots.append((t + 0.5 * DT * m, pts[-1].copy(), yaw, pitch))
+            t += DT * m
     return _trajectory(ts, ps, ys, route, cfg, shots)
+
+
+def route_photo(k: int, route: MissionRoute) -> bool:
+    """Whether target ``k`` of :func:`mission_trajectory` (0 = above home) is a photo point."""
+    return 1 <= k <= len(route.photo) and bool(route.photo[k - 1])
 
 
 def _trajectory(
