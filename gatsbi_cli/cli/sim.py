@@ -47,9 +47,10 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
     "fly_mission",
     type=click.Path(dir_okay=False),
     default=None,
-    help="Fly this mission (.plan / .waypoints) instead of a survey: climb at home, fly every "
-    "point with its heading and gimbal pitch, hover its hold time, log a "
-    "mavros_msgs/CameraImageCaptured event per photo, return and land (--duration cuts it short).",
+    help="Fly this mission (.plan / .waypoints) instead of a survey: climb at home, fly through "
+    "its path points, stop at each photo point with its heading and gimbal pitch, hover its hold "
+    "time, log a mavros_msgs/CameraImageCaptured event per photo, return and land (--duration "
+    "cuts it short).",
 )
 @click.option(
     "--world",
