@@ -407,7 +407,13 @@ def sortie_options() -> Callable[[F], F]:
     )
 
 
-def sortie_config(o: dict[str, Any], speed: float | None, hold_s: float, seed: int = 1) -> Any:
+def sortie_config(
+    o: dict[str, Any],
+    speed: float | None,
+    hold_s: float,
+    seed: int = 1,
+    homes: tuple[str, ...] = (),
+) -> Any:
     """SortieConfig from the parsed sortie options, or None when no sortie option was given."""
     from gatsbi_cli.mission.build import DEFAULT_SPEED
     from gatsbi_cli.mission.sorties import FlightModel, SortieConfig, parse_reserve
@@ -416,6 +422,7 @@ def sortie_config(o: dict[str, Any], speed: float | None, hold_s: float, seed: i
         for name in ("reserve", "climb_speed", "descent_speed"):
             if o[name] is not None:
                 raise UsageError(f"--{name.replace('_', '-')} needs --endurance or --drones")
+        _drone_homes(homes, None)
         return None
     if o["reserve"] is not None and o["endurance"] is None:
         raise UsageError("--reserve needs --endurance")
@@ -430,6 +437,87 @@ def sortie_config(o: dict[str, Any], speed: float | None, hold_s: float, seed: i
             hold_s=hold_s,
         ),
         seed=seed,
+        homes=_drone_homes(homes, o["drones"]),
     )
     cfg.check()
+    return cfg
+
+
+def _drone_homes(
+    homes: tuple[str, ...], drones: int | None
+) -> tuple[tuple[float, float, float], ...]:
+    """Several ``--home``: one per drone (WGS84, the altitude made ellipsoidal)."""
+    if len(homes) <= 1:
+        return ()
+    from gatsbi_cli.mission.build import home_option
+
+    if drones is None or len(homes) != drones:
+        raise UsageError(
+            f"{len(homes)} --home values need --drones {len(homes)} (one --home per drone)"
+        )
+    parsed = [home_option(h) for h in homes]
+    return tuple((h.lat, h.lon, h.alt) for h in parsed)
+
+
+# --------------------------------------------------------------------------- several flights
+
+
+def flight_options(for_run: bool = False) -> Callable[[F], F]:
+    """``--into`` (and ``--previous`` for run), ``--photo-topic``, ``--flown-mission``."""
+    opts = []
+    if for_run:
+        opts.append(
+            click.option(
+                "--previous",
+                type=click.Path(file_okay=False),
+                default=None,
+                metavar="OUTDIR",
+                help="Output folder of the earlier 'gatsbi run' of this site: insert LOG's scans "
+                "into its map, mark what LOG's photos saw as inspected, plan only the rest.",
+            )
+        )
+    opts += [
+        click.option(
+            "--into",
+            type=click.Path(dir_okay=False),
+            default=None,
+            metavar="MAP",
+            help="Site map (.gmap) of the earlier flights: LOG's scans are inserted into it and "
+            "LOG's photos recorded (one frame through NavSatFix; another site is refused).",
+        ),
+        click.option(
+            "--photo-topic",
+            default=None,
+            help="The photo events of LOG: a mavros_msgs/CameraImageCaptured topic, or a "
+            "sensor_msgs/Image / CompressedImage topic (with --flown-mission) [default: the only one].",
+        ),
+        click.option(
+            "--flown-mission",
+            type=click.Path(dir_okay=False),
+            default=None,
+            metavar="MISSION",
+            help="The mission LOG flew (.plan / .waypoints): gimbal pitch for image stamps, or, "
+            "without photo events, its photo points the flight passed within their acceptance "
+            "radius.",
+        ),
+    ]
+    return _apply(opts)
+
+
+def flights_config(o: dict[str, Any]) -> Any:
+    """FlightsConfig from the parsed options, or None without ``--previous`` / ``--into``."""
+    from gatsbi_cli.errors import UsageError
+    from gatsbi_cli.flights import FlightsConfig
+
+    prev, into = o.get("previous"), o.get("into")
+    if prev is None and into is None:
+        for name in ("photo_topic", "flown_mission"):
+            if o.get(name) is not None:
+                opt = "--previous or --into" if "previous" in o else "--into"
+                raise UsageError(f"--{name.replace('_', '-')} needs {opt} (the earlier flights)")
+        return None
+    if prev is not None and into is not None:
+        raise UsageError("--previous and --into exclude each other; give one")
+    cfg = FlightsConfig(prev, into, o.get("photo_topic"), o.get("flown_mission"))
+    cfg.map_path()
     return cfg

@@ -10,6 +10,8 @@ import click
 from gatsbi_cli.cli.common import echo_json, note, progress, verbosity
 from gatsbi_cli.cli.options import (
     clearance_option,
+    flight_options,
+    flights_config,
     route_config,
     route_options,
     seed_option,
@@ -51,9 +53,9 @@ from gatsbi_cli.wording import plural
 # mission
 @click.option(
     "--home",
-    default=None,
+    multiple=True,
     help="WGS84 LAT,LON and ALT above mean sea level (EGM96) of the take-off point "
-    "[default: from the log's NavSatFix].",
+    "[default: from the log's NavSatFix]; with --drones K, once per drone (the first is drone 1's).",
 )
 @click.option(
     "--force", is_flag=True, help="Accept a --home more than 5 km from the log's NavSatFix."
@@ -89,6 +91,7 @@ from gatsbi_cli.wording import plural
     "--alt-frame", type=click.Choice(["relative", "amsl"]), default="relative", show_default=True
 )
 @sortie_options()
+@flight_options(for_run=True)
 @click.option(
     "--formats",
     default="plan,wpl,kml,geojson,csv",
@@ -145,7 +148,7 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
             geofence_margin=None if o["no_geofence"] else o["geofence_margin"],
             rally=o["rally"],
             alt_frame=o["alt_frame"],
-            home=home_option(o["home"]) if o["home"] else None,
+            home=home_option(o["home"][0]) if o["home"] else None,
         ),
         solve_mode=o["mode"],
         solve_time=o["time_limit"],
@@ -153,7 +156,8 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
         formats=formats,
         pictures=not o["no_pictures"],
         truth=o["truth"],
-        sorties=sortie_config(o, o["speed"], o["hold_s"], o["seed"]),
+        sorties=sortie_config(o, o["speed"], o["hold_s"], o["seed"], o["home"]),
+        flights=flights_config(o),
     )
     cfg.mission.validate()
     from gatsbi_cli.logs.home import check_home_against_log
@@ -184,4 +188,8 @@ def cmd(log: str, outdir: str, **o: Any) -> None:
             from gatsbi_cli.mission.sorties import sortie_table
 
             click.echo(sortie_table(res.report["sorties"]))
+        if "flights" in res.report:
+            from gatsbi_cli.flights import flights_table
+
+            click.echo(flights_table(res.report["flights"]))
     note(f"wrote {plural(len(res.files), 'file')} to {outdir}")

@@ -317,17 +317,17 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     timings["surface_s"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    insp, _ = inspectable_faces(surf, lim.near, lim.far, cfg.max_incidence)
+    insp, done = _photographed_before(sm, surf, cfg, lim.near, lim.far)
     timings["inspectable_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
     step_m = lattice if lattice is not None else max(res, (lim.far - lim.near) / 4.0)
-    lists, stride, n_lat, n_fill = candidate_positions(surf, spot_ok, insp, lim, step_m)
+    lists, stride, n_lat, n_fill = candidate_positions(surf, spot_ok, insp & ~done, lim, step_m)
     timings["visibility_s"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
     o_yaw, o_pitch = orientations(lim.gimbal)
-    weight = np.where(insp, surf.area, 0.0)
+    weight = np.where(insp & ~done, surf.area, 0.0)
     ch = choose_photos(lists, weight, camera_axes_array(o_yaw, o_pitch), lim)
     if len(ch.photo) == 0:
         raise PlanError(
@@ -350,6 +350,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
         lattice_m=round(stride * res, 4), lattice_positions=n_lat, fill_positions=n_fill,
         orientations=len(o_yaw), candidates_found=len(lists.pos), sight_lines=len(lists.face),
     )  # fmt: skip
+    counts["photographed_before_area_m2"] = _round_dict(surf.class_area(insp & done))
     counts["time_s"] = {
         **{k: round(v, 4) for k, v in timings.items()},
         "total_s": round(time.perf_counter() - t0, 4),
@@ -477,6 +478,23 @@ def _meta(
         "uninspectable": [],
         "counts": counts,
     }  # fmt: skip
+
+
+def _photographed_before(
+    sm: SiteMap, surf: Surface, cfg: ViewConfig, near: float, far: float
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The inspectable faces (step 1) and those earlier flights' photos saw
+    (:mod:`gatsbi_cli.inspect.inspected`); refuses a map on which they saw every one."""
+    insp, _ = inspectable_faces(surf, near, far, cfg.max_incidence)
+    from gatsbi_cli.inspect.inspected import faces_photographed
+
+    done = faces_photographed(sm, surf, cfg)
+    if len(sm.photos) and insp.any() and not (insp & ~done).any():
+        raise PlanError(
+            f"nothing left to inspect: the {len(sm.photos)} photos of the earlier flights saw all "
+            f"{int(insp.sum())} inspectable bridge faces of the map"
+        )
+    return insp, done
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:

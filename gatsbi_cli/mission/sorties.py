@@ -24,15 +24,33 @@ to hold exactly its photos.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol, cast
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import MissionError, RouteError, UsageError
 from gatsbi_cli.mission.route_io import RouteData
+from gatsbi_cli.mission.sortie_route import MapRouter, RoutedSortie, SortieRouter
+from gatsbi_cli.mission.sortie_split import (
+    FlightModel,
+    TourOrder,
+    leg_estimates,
+    partition,
+    segment_costs,
+    split_order,
+    tour_order,
+)
+
+if TYPE_CHECKING:
+    from gatsbi_cli.geo import GeoHome
+    from gatsbi_cli.mission.build import MissionConfig
 
 #: Rounds of split -> route -> re-split before giving up.
 MAX_ROUNDS = 12
@@ -51,35 +69,6 @@ def parse_reserve(text: str | float) -> float:
 
 
 @dataclass
-class FlightModel:
-    """Flight time of a sortie: flown length / cruise + climb / climb speed + descent / descent
-    speed + hover seconds per photo. With climb and descent at the cruise speed this is the
-    report's rule (:func:`gatsbi_cli.report.flight_time_s`)."""
-
-    cruise: float = 3.0  # m/s
-    climb: float | None = None  # m/s, None = cruise
-    descent: float | None = None  # m/s, None = cruise
-    hold_s: float = 1.0  # hover per photo
-
-    def check(self) -> None:
-        for name, v in (
-            ("speed", self.cruise),
-            ("climb-speed", self.climb),
-            ("descent-speed", self.descent),
-        ):
-            if v is not None and not (math.isfinite(v) and 0 < v <= 30):
-                raise UsageError(f"--{name} {v!r} m/s must be in (0, 30]")
-        if not (math.isfinite(self.hold_s) and 0 <= self.hold_s <= 600):
-            raise UsageError(f"--hold {self.hold_s!r} s must be in [0, 600]")
-
-    def time_s(self, flown_m: float, climb_m: float, photos: int) -> float:
-        up = self.climb or self.cruise
-        down = self.descent or self.cruise
-        c = max(climb_m, 0.0)
-        return flown_m / self.cruise + c / up + c / down + photos * self.hold_s
-
-
-@dataclass
 class SortieConfig:
     """``--endurance MIN --reserve 25% --drones K`` and the flight-time model."""
 
@@ -88,6 +77,10 @@ class SortieConfig:
     drones: int = 1
     model: FlightModel = field(default_factory=FlightModel)
     seed: int = 1
+    #: map-frame launch point of each drone (``--home`` once per drone); empty: one launch
+    launches: tuple[tuple[float, float, float], ...] = ()
+    #: the WGS84 ``--home`` of each drone (lat, lon, alt above the ellipsoid), see :func:`with_launches`
+    homes: tuple[tuple[float, float, float], ...] = ()
 
     def check(self) -> None:
         e = self.endurance_min
@@ -102,6 +95,11 @@ class SortieConfig:
         ):
             raise UsageError(f"--drones {self.drones!r} must be an integer in 1..64")
         self.model.check()
+        n = len(self.launches) or len(self.homes)
+        if n and n != self.drones:
+            raise UsageError(
+                f"{n} --home values for --drones {self.drones}: give one --home, or one per drone"
+            )
 
     @property
     def budget_s(self) -> float:
@@ -110,7 +108,7 @@ class SortieConfig:
             return math.inf
         return self.endurance_min * 60.0 * (1.0 - self.reserve)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, float | int | None | list[list[float]]]:
         return {
             "endurance_min": self.endurance_min,
             "reserve": self.reserve,
@@ -121,381 +119,8 @@ class SortieConfig:
             "descent_m_s": self.model.descent or self.model.cruise,
             "hold_s": self.model.hold_s,
             "seed": self.seed,
+            **({"homes": [list(h) for h in self.homes]} if self.homes else {}),
         }
-
-
-# ------------------------------------------------------------------------------ the tour order
-
-
-@dataclass
-class TourOrder:
-    """The route's photos in tour order with the route's own flown legs.
-
-    home: ``(3,)`` take-off waypoint; photos: ``(n, 3)``; wp: waypoint index of each photo;
-    inner: ``(n-1,)`` flown length from photo k to k+1; out0 / back: flown length take-off ->
-    first photo and last photo -> land; climb_m: take-off waypoint above the launch point.
-    """
-
-    home: NDArray[np.float64]
-    photos: NDArray[np.float64]
-    wp: list[int]
-    inner: NDArray[np.float64]
-    out0: float
-    back: float
-    climb_m: float
-    flown_m: float
-
-    @property
-    def n(self) -> int:
-        return len(self.photos)
-
-
-def _plen(p: NDArray[np.float64]) -> float:
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
-
-
-def tour_order(rd: RouteData, launch: tuple[float, float, float]) -> TourOrder:
-    """Read the photo order and flown legs of ``rd`` (launch = map-frame launch point)."""
-    wp = rd.photo_indices
-    if not wp:
-        raise MissionError(f"route {rd.source!r} has no photo points; nothing to split")
-    pos = rd.positions
-    inner = np.array([_plen(pos[a : b + 1]) for a, b in zip(wp[:-1], wp[1:], strict=True)])
-    return TourOrder(
-        home=pos[0].copy(),
-        photos=pos[wp].copy(),
-        wp=list(wp),
-        inner=inner.reshape(-1),
-        out0=_plen(pos[: wp[0] + 1]),
-        back=_plen(pos[wp[-1] :]),
-        climb_m=float(pos[0, 2] - launch[2]),
-        flown_m=_plen(pos),
-    )
-
-
-def leg_estimates(t: TourOrder) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Out (take-off -> photo k) and back (photo k -> take-off) lengths ``(n,)``: straight lines,
-    except the route's own first and last legs."""
-    d = np.linalg.norm(t.photos - t.home[None, :], axis=1)
-    out, back = d.copy(), d.copy()
-    out[0] = max(out[0], t.out0)
-    back[-1] = max(back[-1], t.back)
-    return out, back
-
-
-def segment_costs(
-    t: TourOrder, model: FlightModel, out: NDArray[np.float64], back: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """``C (n, n)``: seconds of the sortie serving photos ``i..j`` in order (inf for j < i)."""
-    n = t.n
-    cum = np.concatenate([[0.0], np.cumsum(t.inner)])  # cum[k] = flown from photo 0 to photo k
-    i = np.arange(n)[:, None]
-    j = np.arange(n)[None, :]
-    flown = out[:, None] + (cum[None, :] - cum[:, None]) + back[None, :]
-    fixed = model.time_s(0.0, t.climb_m, 0)
-    c = flown / model.cruise + fixed + (j - i + 1) * model.hold_s
-    return np.where(j >= i, c, np.inf)
-
-
-# ------------------------------------------------------------------------------------ splitting
-
-
-def cover_table(
-    c: NDArray[np.float64], budget: float, starts: int | None = None
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """``G (A, n+1)``: least total seconds to serve photos ``a..k-1`` with sorties each within
-    ``budget`` (G[a, a] = 0), for the first ``A = starts`` (default n) start positions, and the
-    start of the last sortie of each optimum. A DP over split points, vectorised over ``a``."""
-    n = c.shape[0]
-    a_n = n if starts is None else starts
-    cc = np.where(c <= budget, c, np.inf)
-    g = np.full((a_n, n + 1), np.inf)
-    last = np.full((a_n, n + 1), -1, dtype=np.int64)
-    rows = np.arange(a_n)
-    g[rows, rows] = 0.0
-    for b in range(n):
-        # sortie i..b after covering a..i-1, for every a at once
-        tot = g[:, : b + 1] + cc[: b + 1, b][None, :]
-        k = np.argmin(tot, axis=1)
-        g[:, b + 1] = tot[rows, k]
-        last[:, b + 1] = k
-        if b + 1 < a_n:  # the empty cover of a start further on stays free
-            g[b + 1, b + 1] = 0.0
-            last[b + 1, b + 1] = -1
-    return g, last
-
-
-def _unwind(last: NDArray[np.int64], a: int, end: int) -> list[tuple[int, int]]:
-    segs = []
-    k = end
-    while k > a:
-        i = int(last[a, k])
-        segs.append((i, k - 1))
-        k = i
-    return segs[::-1]
-
-
-def split_order(c: NDArray[np.float64], budget: float) -> list[tuple[int, int]]:
-    """Optimal split of photos ``0..n-1`` into sorties ``[(i, j), ...]`` (inclusive) each within
-    ``budget`` seconds, least total time. Raises :class:`MissionError` when none exists."""
-    g, last = cover_table(c, budget, starts=1)
-    if not math.isfinite(g[0, -1]):
-        raise MissionError("no split of the tour fits the endurance")
-    return _unwind(last, 0, c.shape[0])
-
-
-def partition(c: NDArray[np.float64], budget: float, k: int) -> list[list[tuple[int, int]]]:
-    """Photos ``0..n-1`` cut into ``k`` contiguous non-empty parts, each split into sorties,
-    minimising the longest part's total time (ties: the least total). Returns the sorties per
-    part."""
-    n = c.shape[0]
-    if k > n:
-        raise UsageError(f"--drones {k} is more than the route's {n} photos")
-    g, last = cover_table(c, budget)
-    g_full = np.full((n + 1, n + 1), np.inf)
-    g_full[:n] = g
-    # h[m, b]: best (max, sum) over m parts covering 0..b-1
-    h = np.full((k + 1, n + 1), np.inf)
-    hs = np.full((k + 1, n + 1), np.inf)
-    cut = np.full((k + 1, n + 1), -1, dtype=np.int64)
-    h[0, 0] = hs[0, 0] = 0.0
-    for m in range(1, k + 1):
-        for b in range(m, n + 1):
-            a = np.arange(m - 1, b)
-            mx = np.maximum(h[m - 1, a], g_full[a, b])
-            sm = hs[m - 1, a] + g_full[a, b]
-            best = np.min(mx)
-            if not math.isfinite(best):
-                continue
-            ok = np.flatnonzero(mx <= best * (1 + 1e-12))
-            w = ok[np.argmin(sm[ok])]
-            h[m, b], hs[m, b], cut[m, b] = best, sm[w], a[w]
-    if not math.isfinite(h[k, n]):
-        raise MissionError("no split of the tour fits the endurance")
-    parts = []
-    b = n
-    for m in range(k, 0, -1):
-        a_ = int(cut[m, b])
-        parts.append(_unwind(last, a_, b))
-        b = a_
-    return parts[::-1]
-
-
-# -------------------------------------------------------------------------------------- routing
-
-
-@dataclass
-class RoutedSortie:
-    """A sortie's flight: ``route`` (a ``gatsbi-route`` body starting and ending at the take-off),
-    its photo indices into the tour order, in flown order, and its flown length."""
-
-    route: dict[str, Any]
-    order: list[int]
-    flown_m: float
-    how: str  # "re-optimised" | "tour order"
-
-
-class SortieRouter(Protocol):
-    """Turns photos ``idx`` (indices into the tour order) into a collision-free sortie."""
-
-    def route(self, t: TourOrder, rd: RouteData, idx: list[int]) -> RoutedSortie: ...
-
-
-def _wp(p: Any, kind: str, src: RouteData | None = None, i: int | None = None) -> dict[str, Any]:
-    w: dict[str, Any] = {
-        "position": [float(v) for v in p],
-        "kind": kind,
-        "yaw": None,
-        "pitch": None,
-        "vertex": None,
-        "target": None,
-    }
-    if src is not None and i is not None:
-        w["yaw"] = float(src.yaw[i])
-        w["pitch"] = float(src.pitch[i])
-        w["vertex"] = src.vertex[i]
-        tg = src.targets[i]
-        w["target"] = None if tg is None else [float(v) for v in tg]
-    return w
-
-
-@dataclass
-class _SortieInput:
-    """What ``route_tour`` needs of a plan, for one sortie (vertex 0 = the take-off)."""
-
-    instance: Any
-    meta: dict[str, Any]
-
-
-class MapRouter:
-    """Sorties routed on the site map with the route stage's own rules.
-
-    The order of each sortie is re-optimised by the GTSP solver (start: the tour order; costs:
-    straight lines, the route's flown lengths between tour neighbours), then ``route_tour`` plans
-    every leg with the route's clearance rule and checks the result independently. Should the
-    planner lose a photo (no leg found within its time), the sortie is flown in tour order along
-    the route's own legs, with only the legs to and from the take-off planned, and checked with
-    :func:`gatsbi_cli.motion.safety.check_route`.
-    """
-
-    def __init__(
-        self,
-        sm: Any,
-        route_params: dict[str, Any],
-        seed: int = 1,
-        progress: Any = None,
-        keep_out: list[Any] | None = None,
-    ) -> None:
-        self.sm = sm
-        self.p = dict(route_params)
-        if self.p.get("clearance") is None and sm is not None:
-            from gatsbi_cli.clearance import default_clearance
-
-            self.p["clearance"] = default_clearance(sm.res)
-        self.keep_out = [(tuple(b[0]), tuple(b[1])) for b in keep_out or []]
-        self.seed = seed
-        self.say = progress or (lambda _m: None)
-
-    def _config(self) -> Any:
-        from gatsbi_cli.motion import RouteConfig
-
-        p = self.p
-        return RouteConfig(
-            dd=float(p.get("dd", 1.25)),
-            clearance=p.get("clearance"),
-            planner_time=float(p.get("planner_time", 0.5)),
-            seed=self.seed,
-            unknown_is_obstacle=bool(p.get("unknown_is_obstacle", True)),
-            unknown_clearance=p.get("unknown_clearance"),
-            max_iterations=int(p.get("max_iterations", 10)),
-            min_alt=p.get("min_alt"),
-            max_alt=p.get("max_alt"),
-            solve_mode="fast",
-        )
-
-    def _plan(self, t: TourOrder, rd: RouteData, idx: list[int]) -> Any:
-        from gatsbi_cli.gtsp import GtspInstance
-
-        pos = np.vstack([t.home[None, :], t.photos[idx]])
-        n = len(pos)
-        d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
-        for a in range(len(idx) - 1):  # tour neighbours: the length the route really flew
-            if idx[a + 1] == idx[a] + 1:
-                f = max(d[a + 1, a + 2], float(t.inner[idx[a]]))
-                d[a + 1, a + 2] = d[a + 2, a + 1] = f
-        mat = np.floor(100.0 * d + 0.5).astype(np.int64)
-        inst = GtspInstance("sortie", n, [np.array([v]) for v in range(n)], "EXPLICIT", matrix=mat)
-        src = [t.wp[k] for k in idx]
-        targets: list[list[float] | None] = [None]
-        targets += [None if (g := rd.targets[i]) is None else list(g) for i in src]
-        meta = {
-            "frame": rd.frame,
-            "home": rd.home.to_json() if rd.home else None,
-            "start_vertex": 0,
-            "cost_unit": "cm",
-            "view": {
-                "clearance": self.p.get("clearance"),
-                "min_alt": self.p.get("min_alt"),
-                "max_alt": self.p.get("max_alt"),
-                "alt_reference_z": self.p.get("alt_reference_z"),
-                "keep_out": [[list(a), list(b)] for a, b in self.keep_out],
-            },
-            "vertices": {
-                "position": pos.tolist(),
-                "cluster": list(range(n)),
-                "kind": ["start"] + ["view"] * (n - 1),
-                "yaw": [0.0] + [float(rd.yaw[i]) for i in src],
-                "pitch": [0.0] + [float(rd.pitch[i]) for i in src],
-                "target": targets,
-            },
-        }
-
-        return _SortieInput(inst, meta)
-
-    def route(self, t: TourOrder, rd: RouteData, idx: list[int]) -> RoutedSortie:
-        from gatsbi_cli.gtsp import solve
-        from gatsbi_cli.motion import route_tour
-
-        plan = self._plan(t, rd, idx)
-        n = len(idx) + 1
-        tour = list(range(n))
-        if n > 3:
-            tour = list(
-                solve(plan.instance, mode="fast", seed=max(self.seed, 1), init_tour=tour).tour
-            )
-        cfg = self._config()
-        try:
-            r = route_tour(self.sm, plan, tour, cfg, progress=self.say)
-        except RouteError as exc:
-            self.say(
-                f"sortie of photos {idx[0] + 1}..{idx[-1] + 1}: re-optimised routing failed ({exc})"
-            )
-            return self._tour_order(t, rd, idx, cfg)
-        sub = [int(w["vertex"]) for w in r.photos() if w["vertex"] is not None]
-        if sorted(sub) != list(range(1, n)):
-            self.say(
-                f"sortie of photos {idx[0] + 1}..{idx[-1] + 1}: the planner lost "
-                f"{n - 1 - len(sub)} photo(s); flying it in tour order on the route's legs"
-            )
-            return self._tour_order(t, rd, idx, cfg)
-        order = [idx[v - 1] for v in sub]
-        body = r.to_json()
-        for w in body["waypoints"]:
-            if w["kind"] == "photo":
-                w["vertex"] = rd.vertex[t.wp[idx[int(w["vertex"]) - 1]]]
-            elif w["kind"] in ("takeoff", "land"):
-                w["vertex"] = rd.vertex[0]
-        return RoutedSortie(body, order, float(r.summary["flown_length_m"]), "re-optimised")
-
-    def _leg(self, t: TourOrder, rd: RouteData, k: int, cfg: Any) -> NDArray[np.float64]:
-        """Planned polyline take-off -> photo k (reverse it for the way back)."""
-        from gatsbi_cli.motion import route_tour
-
-        r = route_tour(self.sm, self._plan(t, rd, [k]), [0, 1], cfg, progress=self.say)
-        if not r.photos():
-            raise RouteError(
-                f"no collision-free leg from the take-off to photo {k + 1} at "
-                f"{t.photos[k].round(2).tolist()}; raise --planner-time of 'gatsbi route'"
-            )
-        pts = r.positions()
-        i = next(n for n, w in enumerate(r.waypoints) if w["kind"] == "photo")
-        return pts[: i + 1]
-
-    def _tour_order(self, t: TourOrder, rd: RouteData, idx: list[int], cfg: Any) -> RoutedSortie:
-        from gatsbi_cli.motion import Route, check_route
-
-        out = self._leg(t, rd, idx[0], cfg)
-        back = self._leg(t, rd, idx[-1], cfg)[::-1]
-        wps = [_wp(out[0], "takeoff")] + [_wp(p, "path") for p in out[1:-1]]
-        for a, k in enumerate(idx):
-            i = t.wp[k]
-            wps.append(_wp(rd.positions[i], "photo", rd, i))
-            if a + 1 < len(idx):
-                j = t.wp[idx[a + 1]]
-                wps += [_wp(rd.positions[q], "path") for q in range(i + 1, j)]
-        wps += [_wp(p, "path") for p in back[1:-1]] + [_wp(back[-1], "land")]
-        wps[0]["vertex"] = wps[-1]["vertex"] = rd.vertex[0]
-        home = rd.home.to_json() if rd.home else None
-        route = Route(rd.frame, home, dict(rd.params), cast(Any, wps))
-        p = self.p
-        rep = check_route(
-            route,
-            self.sm,
-            float(p["clearance"]),
-            bool(p.get("unknown_is_obstacle", True)),
-            self.keep_out,
-            p.get("unknown_clearance"),
-        )
-        if not rep.ok:
-            raise RouteError(
-                f"sortie of photos {idx[0] + 1}..{idx[-1] + 1} fails the safety check: {rep.message()}"
-            )
-        flown = _plen(route.positions())
-        route.summary = {
-            "flown_length_m": round(flown, 3),
-            "min_clearance_m": round(rep.min_clearance_m, 4),
-        }
-        return RoutedSortie(route.to_json(), list(idx), flown, "tour order")
 
 
 # ------------------------------------------------------------------------------------ the plan
@@ -513,6 +138,7 @@ class Sortie:
     battery: float | None  # share of the endurance, None without one
     route: dict[str, Any]
     how: str
+    launch: tuple[float, float, float] | None = None  # map frame; None: the route's launch
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -525,6 +151,7 @@ class Sortie:
             "estimated_time_s": round(self.time_s, 1),
             "battery_used": None if self.battery is None else round(self.battery, 4),
             "order": self.how,
+            **({"launch": [round(v, 3) for v in self.launch]} if self.launch else {}),
         }
 
 
@@ -574,52 +201,81 @@ class SortiePlan:
         }
 
 
+def with_launches(cfg: SortieConfig, geo: GeoHome) -> SortieConfig:
+    """``cfg`` with each drone's launch point in the map frame of ``geo`` from its ``homes``
+    (unchanged without them); a home more than 5 km from the geo-reference is refused."""
+    if not cfg.homes:
+        return cfg
+    from gatsbi_cli.geo import HOME_MAX_KM, distance_m
+
+    for i, (lat, lon, _alt) in enumerate(cfg.homes, start=1):
+        d = distance_m(lat, lon, geo.lat, geo.lon)
+        if d > HOME_MAX_KM * 1000.0:
+            raise UsageError(
+                f"--home of drone {i} ({lat:.6f},{lon:.6f}) is {d / 1000:.1f} km from the "
+                f"mission's geo-reference; more than {HOME_MAX_KM:g} km is refused"
+            )
+    p = geo.geodetic_to_map(np.asarray(cfg.homes, dtype=np.float64))
+    launches = tuple((float(r[0]), float(r[1]), float(r[2])) for r in p)
+    return dataclasses.replace(cfg, launches=launches)
+
+
+def drone_tours(
+    t: TourOrder, launch: tuple[float, float, float], cfg: SortieConfig
+) -> list[TourOrder]:
+    """The tour order as each drone flies it: one shared order without ``cfg.launches``; else
+    per drone the same photos with its own take-off waypoint (its launch point raised as high
+    as the route's take-off waypoint is above ``launch``; legs to and from it are estimated)."""
+    if not cfg.launches:
+        return [t]
+    up = t.home - np.asarray(launch, dtype=np.float64)
+    return [
+        dataclasses.replace(t, home=np.asarray(lp, dtype=np.float64) + up, out0=0.0, back=0.0)
+        for lp in cfg.launches
+    ]
+
+
 def plan_sorties(
     rd: RouteData,
     launch: tuple[float, float, float],
     cfg: SortieConfig,
     router: SortieRouter,
-    progress: Any = None,
+    progress: Callable[[str], None] | None = None,
 ) -> SortiePlan:
     """Split ``rd`` into sorties (see the module docstring). Raises :class:`UsageError` when the
     endurance cannot hold even one photo and the way back."""
     cfg.check()
     say = progress or (lambda _m: None)
     t = tour_order(rd, launch)
+    tours = drone_tours(t, launch, cfg)
     m = cfg.model
-    out, back = leg_estimates(t)
-    c = segment_costs(t, m, out, back)
+    legs = [leg_estimates(tm) for tm in tours]
+    real = [segment_costs(tm, m, out, back) for tm, (out, back) in zip(tours, legs, strict=True)]
     budget = cfg.budget_s
-    alone = np.diag(c)
-    k = int(np.argmax(alone))
-    if alone[k] > budget:
-        raise UsageError(
-            f"--endurance {cfg.endurance_min:g} min with {100 * cfg.reserve:g}% reserve leaves "
-            f"{budget:.0f} s per sortie, but photo {k + 1} alone needs {alone[k]:.0f} s (climb, "
-            f"there and back at {m.cruise:g} m/s, hover, descent); raise --endurance"
-        )
-    known: dict[tuple[int, int], RoutedSortie] = {}
-    real = c.copy()
+    _check_one_photo(np.min([np.diag(c) for c in real], axis=0), budget, cfg)
+    known: dict[tuple[int, int, int], RoutedSortie] = {}
     for rnd in range(1, MAX_ROUNDS + 1):
-        parts = (
-            [split_order(real, budget)] if cfg.drones == 1 else partition(real, budget, cfg.drones)
-        )
+        if cfg.drones == 1:
+            parts = [split_order(real[0], budget)]
+        else:
+            parts = partition(real if len(real) > 1 else real[0], budget, cfg.drones)
         fits = True
-        for segs in parts:
+        for d, segs in enumerate(parts):
+            dt = d if len(tours) > 1 else 0
             for i, j in segs:
-                if (i, j) in known:
+                if (dt, i, j) in known:
                     continue
-                rs = router.route(t, rd, list(range(i, j + 1)))
+                rs = router.route(tours[dt], rd, list(range(i, j + 1)))
                 if sorted(rs.order) != list(range(i, j + 1)):
                     raise RouteError(
                         f"sortie of photos {i + 1}..{j + 1} came back with other photos"
                     )
-                known[(i, j)] = rs
+                known[(dt, i, j)] = rs
                 tt = m.time_s(rs.flown_m, t.climb_m, j - i + 1)
                 say(
                     f"round {rnd}: sortie of photos {i + 1}..{j + 1}: {rs.flown_m:.1f} m, {tt:.0f} s ({rs.how})"
                 )
-                real[i, j] = tt
+                real[dt][i, j] = tt
                 if tt > budget:
                     fits = False
         if fits:
@@ -629,33 +285,19 @@ def plan_sorties(
             f"no split into sorties of {budget:.0f} s found within {MAX_ROUNDS} rounds: legs to and "
             "from the take-off keep needing detours; raise --endurance"
         )
-    sorties: list[Sortie] = []
-    for d, segs in enumerate(parts, start=1):
-        for s, (i, j) in enumerate(segs, start=1):
-            rs = known[(i, j)]
-            tt = float(real[i, j])
-            sorties.append(
-                Sortie(
-                    d,
-                    s,
-                    rs.order,
-                    rs.flown_m,
-                    tt,
-                    None if cfg.endurance_min is None else tt / (cfg.endurance_min * 60.0),
-                    rs.route,
-                    rs.how,
-                )
-            )
+    sorties = _sorties(parts, known, real, cfg, len(tours) > 1)
     seen = [p for s in sorties for p in s.photos]
     if sorted(seen) != list(range(t.n)):
         raise MissionError("internal: the sorties do not serve every photo exactly once")
     ref = t.flown_m
-    for segs in parts:
+    for d, segs in enumerate(parts):
+        out, back = legs[d if len(tours) > 1 else 0]
         for (_, j), (i2, _) in zip(segs[:-1], segs[1:], strict=True):
             ref += back[j] + out[i2] - t.inner[j]
-    for a, b in zip(parts[:-1], parts[1:], strict=True):
+    for d, (a, b) in enumerate(zip(parts[:-1], parts[1:], strict=True)):
         j, i2 = a[-1][1], b[0][0]
-        ref += back[j] + out[i2] - t.inner[j]
+        ref += legs[d if len(tours) > 1 else 0][1][j] + legs[d + 1 if len(tours) > 1 else 0][0][i2]
+        ref -= t.inner[j]
     plan = SortiePlan(sorties, cfg, t.flown_m, m.time_s(t.flown_m, t.climb_m, t.n), float(ref), rnd)
     total = sum(s.flown_m for s in sorties)
     if total > 1.1 * ref:
@@ -667,19 +309,50 @@ def plan_sorties(
     return plan
 
 
+def _check_one_photo(alone: NDArray[np.float64], budget: float, cfg: SortieConfig) -> None:
+    k = int(np.argmax(alone))
+    if alone[k] > budget:
+        m = cfg.model
+        raise UsageError(
+            f"--endurance {cfg.endurance_min:g} min with {100 * cfg.reserve:g}% reserve leaves "
+            f"{budget:.0f} s per sortie, but photo {k + 1} alone needs {alone[k]:.0f} s (climb, "
+            f"there and back at {m.cruise:g} m/s, hover, descent); raise --endurance"
+        )
+
+
+def _sorties(
+    parts: list[list[tuple[int, int]]],
+    known: dict[tuple[int, int, int], RoutedSortie],
+    real: list[NDArray[np.float64]],
+    cfg: SortieConfig,
+    own_launch: bool,
+) -> list[Sortie]:
+    out: list[Sortie] = []
+    for d, segs in enumerate(parts, start=1):
+        dt = d - 1 if own_launch else 0
+        for s, (i, j) in enumerate(segs, start=1):
+            rs = known[(dt, i, j)]
+            tt = float(real[dt][i, j])
+            battery = None if cfg.endurance_min is None else tt / (cfg.endurance_min * 60.0)
+            launch = cfg.launches[d - 1] if own_launch else None
+            out.append(Sortie(d, s, rs.order, rs.flown_m, tt, battery, rs.route, rs.how, launch))
+    return out
+
+
 def sortie_route_data(plan: SortiePlan, s: Sortie, rd: RouteData) -> RouteData:
     """The sortie as :class:`RouteData` for the mission builder (keeps the take-off ground)."""
     from gatsbi_cli.mission.route_io import route_from_json
 
     out = route_from_json(s.route, f"{rd.source} sortie {s.drone}.{s.number}")
-    out.takeoff_ground = rd.takeoff_ground
+    out.takeoff_ground = s.launch if s.launch is not None else rd.takeoff_ground
     out.summary = {"flown_length_m": round(s.flown_m, 3), "sortie": s.to_json()}
     out.params = dict(rd.params, sorties=plan.config.to_json())
     return out
 
 
-def sortie_table(doc: dict[str, Any]) -> str:
+def sortie_table(report: dict[str, object]) -> str:
     """The sorties of :meth:`SortiePlan.to_json` as an aligned text table."""
+    doc: Any = report
     rows = [("drone", "sortie", "photos", "length m", "time", "battery", "file")]
     for s in doc["sorties"]:
         t = s["estimated_time_s"]
@@ -710,22 +383,49 @@ def sortie_table(doc: dict[str, Any]) -> str:
 
 
 def write_sorties(
-    plan: SortiePlan, rd: RouteData, mcfg: Any, folder: Any, stem: str = "mission"
-) -> list[Any]:
+    plan: SortiePlan,
+    rd: RouteData,
+    mcfg: MissionConfig,
+    folder: str | os.PathLike[str],
+    stem: str = "mission",
+) -> list[Path]:
     """Build every sortie's QGC mission first (any error leaves nothing written), then write
     ``stem_1.plan`` ... (``stem_d1_s1.plan`` ... for several drones) into ``folder``."""
-    from pathlib import Path
-
     from gatsbi_cli.mission.build import build_mission
     from gatsbi_cli.mission.writers import write_mission
 
     missions = [
         (
             Path(folder) / plan.file_name(s, stem),
-            build_mission(sortie_route_data(plan, s, rd), mcfg),
+            build_mission(
+                sortie_route_data(plan, s, rd),
+                mcfg if s.launch is None else dataclasses.replace(mcfg, launch=s.launch),
+            ),
         )
         for s in plan.sorties
     ]
     for p, m in missions:
         write_mission(m, p, "plan")
     return [p for p, _ in missions]
+
+
+__all__ = [
+    "FlightModel",
+    "MapRouter",
+    "RoutedSortie",
+    "Sortie",
+    "SortieConfig",
+    "SortiePlan",
+    "SortieRouter",
+    "TourOrder",
+    "parse_reserve",
+    "partition",
+    "plan_sorties",
+    "segment_costs",
+    "sortie_route_data",
+    "sortie_table",
+    "split_order",
+    "tour_order",
+    "with_launches",
+    "write_sorties",
+]
