@@ -158,7 +158,8 @@ def test_next_plan_skips_what_the_photos_saw(site: dict[str, Path]) -> None:
     _, per = faces_seen(surf, pos, np.asarray(v["yaw"][1:]), np.asarray(v["pitch"][1:]),
                         cam.hfov_deg, cam.vfov_deg, view.view_min, view.far, view.max_incidence)  # fmt: skip
     new = [float(surf.area[fs[~done[fs]]].sum()) for fs in per]
-    assert len(new) == plan.counts["photos"] and min(new) > 0.0  # no photo of seen faces only
+    # every vertex (each photo and its alternatives in the same GTSP set) sees unseen surface
+    assert len(new) == len(pos) >= plan.counts["photos"] and min(new) > 0.0
     # the paper model's unit: voxels whose every exposed face the photos saw are V_BI
     from gatsbi_cli.inspect.inspected import mark_inspected_voxels
     from gatsbi_cli.sitemap import CLASS_INSPECTED
