@@ -3,6 +3,8 @@
 The partial tour is a doubly linked cycle over sets (``nxt``/``prv`` (m,), ``in_tour`` (m,)
 bool); :func:`insert_sets` adds removed sets one by one by a heuristic (random order, cheapest,
 nearest, farthest), each at its best gap and vertex, optionally with noise on the costs.
+``prob`` is the instance tuple ``(D, set_ptr, set_vert, nbr, sym)`` and ``work`` the buffer
+tuple of :data:`~gatsbi_cli.gtsp._klns.WORK_FIELDS` (see :mod:`~gatsbi_cli.gtsp._kernels`).
 """
 
 from __future__ import annotations
@@ -17,11 +19,10 @@ from gatsbi_cli.gtsp._kdist import BIG, dist, rand01, randint
 # insertion on a linked-list partial tour
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _try_gap(  # type: ignore[no-untyped-def]
-    D, s, a, b, vsel, set_ptr, set_vert, noise, st, bd, ba, bv, near
-):
+def _try_gap(prob, vsel, s, a, b, noise, st, bd, ba, bv, near):  # type: ignore[no-untyped-def]
     """Try every vertex of set s between tour sets a and b: the running best (delta, after_set,
     vertex) and nearest distance, updated."""
+    D, set_ptr, set_vert, nbr, sym = prob
     av = vsel[a]
     bvv = vsel[b]
     dab = dist(D, av, bvv)
@@ -41,10 +42,10 @@ def _try_gap(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _scan_set(  # type: ignore[no-untyped-def]
-    D, s, nxt, prv, vsel, in_tour, ntour, head, nbr, set_ptr, set_vert, noise, st, out
-):
+def _scan_set(prob, work, s, ntour, head, noise, st, out):  # type: ignore[no-untyped-def]
     """Best insertion of set s: out = (delta, after_set, vertex, nearest_dist) (noisy delta)."""
+    D, set_ptr, set_vert, nbr, sym = prob
+    seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
     bd = 1e300
     ba = -1
     bv = -1
@@ -76,16 +77,12 @@ def _scan_set(  # type: ignore[no-untyped-def]
                 continue
             for side in range(2):
                 a = prv[t] if side == 0 else t
-                bd, ba, bv, near = _try_gap(
-                    D, s, a, nxt[a], vsel, set_ptr, set_vert, noise, st, bd, ba, bv, near
-                )
+                bd, ba, bv, near = _try_gap(prob, vsel, s, a, nxt[a], noise, st, bd, ba, bv, near)
     else:
         a = head
         for _ in range(ntour):
             b = nxt[a]
-            bd, ba, bv, near = _try_gap(
-                D, s, a, b, vsel, set_ptr, set_vert, noise, st, bd, ba, bv, near
-            )
+            bd, ba, bv, near = _try_gap(prob, vsel, s, a, b, noise, st, bd, ba, bv, near)
             a = b
     out[0] = bd
     out[1] = ba
@@ -94,20 +91,20 @@ def _scan_set(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def insert_sets(  # type: ignore[no-untyped-def]
-    D, removed, nrem, nxt, prv, vsel, in_tour, ntour, head, nbr, set_ptr, set_vert, how, noise, st
-):
-    """Insert the ``nrem`` sets of ``removed`` into the linked tour by heuristic ``how``.
+def insert_sets(prob, work, nrem, ntour, head, how, noise, st):  # type: ignore[no-untyped-def]
+    """Insert the ``nrem`` sets of ``work``'s ``removed`` into its linked tour by heuristic ``how``.
 
     how: 0 random order, 1 cheapest, 2 nearest, 3 farthest. Returns the new tour size.
     """
+    D, set_ptr, set_vert, nbr, sym = prob
+    seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
     out = np.empty(4)
     if how == 0:
         for k in range(nrem - 1, 0, -1):
             r = randint(st, k + 1)
-            tmp = removed[k]
+            sw = removed[k]
             removed[k] = removed[r]
-            removed[r] = tmp
+            removed[r] = sw
         for k in range(nrem):
             s = removed[k]
             if ntour == 0:
@@ -116,22 +113,7 @@ def insert_sets(  # type: ignore[no-untyped-def]
                 prv[s] = s
                 head = s
             else:
-                _scan_set(
-                    D,
-                    s,
-                    nxt,
-                    prv,
-                    vsel,
-                    in_tour,
-                    ntour,
-                    head,
-                    nbr,
-                    set_ptr,
-                    set_vert,
-                    noise,
-                    st,
-                    out,
-                )
+                _scan_set(prob, work, s, ntour, head, noise, st, out)
                 a = np.int64(out[1])
                 vsel[s] = np.int64(out[2])
                 b = nxt[a]
@@ -160,9 +142,7 @@ def insert_sets(  # type: ignore[no-untyped-def]
         left -= 1
     for k in range(left):
         s = removed[k]
-        _scan_set(
-            D, s, nxt, prv, vsel, in_tour, ntour, head, nbr, set_ptr, set_vert, noise, st, out
-        )
+        _scan_set(prob, work, s, ntour, head, noise, st, out)
         bdel[k] = out[0]
         ba[k] = np.int64(out[1])
         bvx[k] = np.int64(out[2])
@@ -204,22 +184,7 @@ def insert_sets(  # type: ignore[no-untyped-def]
         for k in range(left):
             r = removed[k]
             if ba[k] == a or ntour == 2:
-                _scan_set(
-                    D,
-                    r,
-                    nxt,
-                    prv,
-                    vsel,
-                    in_tour,
-                    ntour,
-                    head,
-                    nbr,
-                    set_ptr,
-                    set_vert,
-                    noise,
-                    st,
-                    out,
-                )
+                _scan_set(prob, work, r, ntour, head, noise, st, out)
                 bdel[k] = out[0]
                 ba[k] = np.int64(out[1])
                 bvx[k] = np.int64(out[2])

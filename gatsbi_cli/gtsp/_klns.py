@@ -79,10 +79,12 @@ def lns_state(
 # one LNS trial and a chunk of trials
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True)
-def _remove(  # type: ignore[no-untyped-def]
-    D, seq, vsel, m, k, how, nbr, st, removed, is_rem, gains
-):
-    """Choose k sets to remove from the array tour; fills removed[:k], marks is_rem."""
+def _remove(prob, work, seq, k, how, st):  # type: ignore[no-untyped-def]
+    """Choose k sets to remove from the array tour ``seq`` (vertices: ``work``'s vsel); fills
+    ``work``'s removed[:k] and marks is_rem."""
+    D, set_ptr, set_vert, nbr, sym = prob
+    _s, vsel, _p, _n, _v, _t, is_rem, removed, _a, _k, _m, _d, _r, gains = work
+    m = seq.shape[0]
     if how == 1 or m <= 3:  # segment
         i = randint(st, m)
         for q in range(k):
@@ -189,30 +191,17 @@ def _to_array(start, nxt, seq, pos, m):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def lns_chunk(  # type: ignore[no-untyped-def]
-    D,
-    set_ptr,
-    set_vert,
-    nbr,
-    sym,
-    cur_seq,
-    cur_vsel,
-    best_seq,
-    best_vsel,
-    fstate,
-    istate,
-    wrem,
-    wins,
-    st,
-    ntrials,
-    work,
-):
+def lns_chunk(prob, tours, state, ntrials, work):  # type: ignore[no-untyped-def]
     """Run ``ntrials`` LNS trials from the current tour with simulated annealing.
 
-    fstate (float64, slots ``F_*``) and istate (int64, slots ``I_*``) carry the annealing state
-    between chunks and are updated in place; weights wrem (N_REMOVAL,), wins (N_INSERT,) adapt
-    in place; work: the buffers in the order of :data:`WORK_FIELDS`.
+    prob: ``(D, set_ptr, set_vert, nbr, sym)``; tours: ``(cur_seq, cur_vsel, best_seq,
+    best_vsel)``, updated in place; state: ``(fstate, istate, wrem, wins, st)``: fstate
+    (float64, slots ``F_*``) and istate (int64, slots ``I_*``) carry the annealing state between
+    chunks, the weights wrem (N_REMOVAL,) and wins (N_INSERT,) adapt, st is the random state,
+    all updated in place; work: the buffers in the order of :data:`WORK_FIELDS`.
     """
+    cur_seq, cur_vsel, best_seq, best_vsel = tours
+    fstate, istate, wrem, wins, st = state
     m = cur_seq.shape[0]
     seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
     temp = fstate[F_TEMP]
@@ -238,28 +227,12 @@ def lns_chunk(  # type: ignore[no-untyped-def]
         hi = _pick(wins, st)
         for q in range(m):
             vsel[q] = cur_vsel[q]
-        _remove(D, cur_seq, vsel, m, k, hr, nbr, st, removed, is_rem, gains)
+        _remove(prob, work, cur_seq, k, hr, st)
         first, ntour = _link_remaining(cur_seq, m, is_rem, in_tour, nxt, prv)
         noise = 0.0 if hi < 4 else noise_hi
-        ntour = insert_sets(
-            D,
-            removed,
-            k,
-            nxt,
-            prv,
-            vsel,
-            in_tour,
-            ntour,
-            first if first >= 0 else 0,
-            nbr,
-            set_ptr,
-            set_vert,
-            hi % 4,
-            noise,
-            st,
-        )
+        ntour = insert_sets(prob, work, k, ntour, first if first >= 0 else 0, hi % 4, noise, st)
         _to_array(removed[0], nxt, seq, pos, m)
-        cost = tour_cost(D, seq, vsel, m)
+        cost = tour_cost(prob[0], seq, vsel, m)
         top = 0
         for q in range(k):
             r = removed[q]
@@ -268,23 +241,7 @@ def lns_chunk(  # type: ignore[no-untyped-def]
             top = _activate(prv[r], active, stack, top)
             top = _activate(nxt[r], active, stack, top)
         if use_ls:
-            cost = local_search(
-                D,
-                seq,
-                vsel,
-                pos,
-                m,
-                cost,
-                nbr,
-                set_ptr,
-                set_vert,
-                sym,
-                active,
-                stack,
-                top,
-                tmp,
-                50 * m,
-            )
+            cost = local_search(prob, work, cost, top, 50 * m)
         else:
             while top > 0:
                 top -= 1
@@ -297,7 +254,7 @@ def lns_chunk(  # type: ignore[no-untyped-def]
         for _rep in range(n_reopt):
             for q in range(m):
                 tmp[q] = vsel[q]
-            c2 = reopt(D, seq, vsel, m, set_ptr, set_vert, dp, par)
+            c2 = reopt(prob, work)
             if c2 >= cost:
                 for q in range(m):
                     vsel[q] = tmp[q]
@@ -309,23 +266,7 @@ def lns_chunk(  # type: ignore[no-untyped-def]
             for q in range(m):
                 if vsel[q] != tmp[q]:
                     top = _activate(q, active, stack, top)
-            cost = local_search(
-                D,
-                seq,
-                vsel,
-                pos,
-                m,
-                cost,
-                nbr,
-                set_ptr,
-                set_vert,
-                sym,
-                active,
-                stack,
-                top,
-                tmp,
-                50 * m,
-            )
+            cost = local_search(prob, work, cost, top, 50 * m)
         score = 0.0
         accept = False
         if cost < cur_cost:
@@ -364,8 +305,9 @@ def lns_chunk(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def nearest_neighbour(D, set_ptr, set_vert, nbr, st, seq, vsel):  # type: ignore[no-untyped-def]
+def nearest_neighbour(prob, st, seq, vsel):  # type: ignore[no-untyped-def]
     """Greedy nearest-neighbour set order from a random set (neighbour lists, global fallback)."""
+    D, set_ptr, set_vert, nbr, sym = prob
     m = seq.shape[0]
     seen = np.zeros(m, dtype=np.bool_)
     s = randint(st, m)
@@ -406,7 +348,7 @@ def nearest_neighbour(D, set_ptr, set_vert, nbr, st, seq, vsel):  # type: ignore
 
 
 @njit(cache=True)
-def construct(D, set_ptr, set_vert, nbr, sym, how, st, work):  # type: ignore[no-untyped-def]
+def construct(prob, how, st, work):  # type: ignore[no-untyped-def]
     """A new tour, then local search + layered shortest path; returns (seq, vsel, cost).
 
     how 0..3: insertion of every set in random/cheapest/nearest/farthest order (m <= 1000);
@@ -415,19 +357,20 @@ def construct(D, set_ptr, set_vert, nbr, sym, how, st, work):  # type: ignore[no
     seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
     m = seq.shape[0]
     if m > 1000:
-        nearest_neighbour(D, set_ptr, set_vert, nbr, st, seq, vsel)
-        return polish(D, set_ptr, set_vert, nbr, sym, seq.copy(), vsel.copy(), work)
+        nearest_neighbour(prob, st, seq, vsel)
+        return polish(prob, seq.copy(), vsel.copy(), work)
     for q in range(m):
         removed[q] = q
         in_tour[q] = False
-    insert_sets(D, removed, m, nxt, prv, vsel, in_tour, 0, 0, nbr, set_ptr, set_vert, how, 0.0, st)
+    insert_sets(prob, work, m, 0, 0, how, 0.0, st)
     _to_array(0, nxt, seq, pos, m)
-    return polish(D, set_ptr, set_vert, nbr, sym, seq.copy(), vsel.copy(), work)
+    return polish(prob, seq.copy(), vsel.copy(), work)
 
 
 @njit(cache=True)
-def polish(D, set_ptr, set_vert, nbr, sym, seq0, vsel0, work):  # type: ignore[no-untyped-def]
+def polish(prob, seq0, vsel0, work):  # type: ignore[no-untyped-def]
     """Full local search + layered shortest path on the tour (seq0, vsel0); returns the result."""
+    D = prob[0]
     seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
     m = seq0.shape[0]
     for q in range(m):
@@ -440,24 +383,8 @@ def polish(D, set_ptr, set_vert, nbr, sym, seq0, vsel0, work):  # type: ignore[n
         top = 0
         for q in range(m):
             top = _activate(seq[q], active, stack, top)
-        cost = local_search(
-            D,
-            seq,
-            vsel,
-            pos,
-            m,
-            cost,
-            nbr,
-            set_ptr,
-            set_vert,
-            sym,
-            active,
-            stack,
-            top,
-            tmp,
-            1000 * m,
-        )
-        c2 = reopt(D, seq, vsel, m, set_ptr, set_vert, dp, par)
+        cost = local_search(prob, work, cost, top, 1000 * m)
+        c2 = reopt(prob, work)
         if c2 >= cost:
             c2 = tour_cost(D, seq, vsel, m)
             cost = c2

@@ -5,7 +5,8 @@
   1-3 sets in both orientations, driven by a stack of "active" sets.
 
 A tour is ``seq`` (m,) set order, ``vsel`` (m,) chosen vertex per set, ``pos`` (m,) the inverse
-of ``seq``.
+of ``seq``; both kernels work on the tour held in ``work`` (the buffer tuple of
+:data:`~gatsbi_cli.gtsp._klns.WORK_FIELDS`); ``prob`` is ``(D, set_ptr, set_vert, nbr, sym)``.
 """
 
 from __future__ import annotations
@@ -17,11 +18,14 @@ from gatsbi_cli.gtsp._kdist import BIG, dist
 
 
 @njit(cache=True)
-def reopt(D, seq, vsel, m, set_ptr, set_vert, dp, par):  # type: ignore[no-untyped-def]
+def reopt(prob, work):  # type: ignore[no-untyped-def]
     """Re-choose every set's vertex optimally for the order ``seq``; return the new cost.
 
-    dp (n,) int64 and par (n,) int64 are work buffers indexed by vertex.
+    Uses ``work``'s seq, vsel and dp/par ((n,) int64 buffers indexed by vertex).
     """
+    D, set_ptr, set_vert, nbr, sym = prob
+    seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
+    m = seq.shape[0]
     if m < 2:
         return np.int64(0)
     p0 = 0
@@ -139,10 +143,15 @@ def _move_segment(seq, pos, m, i, L, t_after, rev, tmp):  # type: ignore[no-unty
 
 
 @njit(cache=True)
-def local_search(  # type: ignore[no-untyped-def]
-    D, seq, vsel, pos, m, cost, nbr, set_ptr, set_vert, sym, active, stack, top, tmp, max_moves
-):
-    """First-improvement local search over the active sets; returns the new cost."""
+def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-def]
+    """First-improvement local search over the active sets; returns the new cost.
+
+    The tour is ``work``'s seq/vsel/pos; the first ``top`` entries of its ``stack`` are the
+    active sets (flagged in ``active``); at most ``max_moves`` improving moves are made.
+    """
+    D, set_ptr, set_vert, nbr, sym = prob
+    seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
+    m = seq.shape[0]
     kk = nbr.shape[1]
     moves = 0
     while top > 0 and moves < max_moves:

@@ -93,6 +93,11 @@ class Prepared:
     m: int
     n: int
 
+    @property
+    def prob(self) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """The instance tuple every kernel takes: (D, set_ptr, set_vert, nbr, sym)."""
+        return (self.D, self.set_ptr, self.set_vert, self.nbr, self.sym)
+
 
 def pack_coords(inst: GtspInstance) -> np.ndarray:
     """Packed (n + K + 1, 4) float64 array for :func:`_kernels.formula_dist`.
@@ -243,6 +248,97 @@ def _scale(p: Prepared, seq: np.ndarray, vsel: np.ndarray) -> float:
     return max(float(c[c < FORBIDDEN].sum()), 1.0)
 
 
+def _rng_state(seed: int) -> np.ndarray:
+    """The (1,) uint64 xorshift state for ``seed``."""
+    st = np.array(
+        # modulo 2**64: the same state as before for every seed below 2**31, no overflow above
+        [np.uint64(0x9E3779B97F4A7C15) ^ np.uint64((seed * 2654435761 + 1) % 2**64)],
+        dtype=np.uint64,
+    )
+    if st[0] == 0:
+        st[0] = np.uint64(88172645463325252)
+    return st
+
+
+def _trials_per_run(cfg: ModeConfig, m: int, budget_scale: float, max_trials: int | None) -> int:
+    """Trials of one annealing run: the mode's budget for m sets, scaled, or ``max_trials``."""
+    trials = int(min(cfg.max_trials, max(cfg.min_trials, cfg.trials_per_set * m)) * budget_scale)
+    return max(trials, 4) if max_trials is None else max_trials
+
+
+def _start_tour(
+    p: Prepared, init: Sequence[int], work: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The polished warm-start tour ``init`` (0-based vertices, one per set)."""
+    m = p.m
+    vsel0 = np.zeros(m, np.int64)
+    seq0 = np.zeros(m, np.int64)
+    so = np.empty(p.n, np.int64)
+    for s_ in range(m):
+        so[p.set_vert[p.set_ptr[s_] : p.set_ptr[s_ + 1]]] = s_
+    for q, v in enumerate(init):
+        seq0[q] = so[v]
+        vsel0[so[v]] = v
+    seq, vsel, cost = _kernels().polish(p.prob, seq0, vsel0, work)
+    return seq, vsel, int(cost)
+
+
+@dataclass
+class _Run:
+    """What one search carries between its annealing runs."""
+
+    p: Prepared
+    cfg: ModeConfig
+    st: np.ndarray  # random state
+    work: tuple[np.ndarray, ...]
+    trials: int  # per annealing run
+    total_trials: int
+    deadline: float | None
+    progress: Callable[[int, int], None] | None
+    stats: dict[str, Any]
+    wrem: np.ndarray
+    wins: np.ndarray
+    best: tuple[int, np.ndarray, np.ndarray] | None = None
+
+    def check_time(self) -> None:
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            self.stats["stopped_by"] = "time limit"
+            raise TimeoutError
+
+    def keep(self, cost: int, seq: np.ndarray, vsel: np.ndarray) -> None:
+        if self.best is None or cost < self.best[0]:
+            self.best = (int(cost), seq.copy(), vsel.copy())
+
+    def anneal(self, seq: np.ndarray, vsel: np.ndarray, cost: int, t0: float) -> None:
+        """One annealing run of ``trials`` LNS trials from (seq, vsel), in chunks."""
+        k = _kernels()
+        cfg = self.cfg
+        ln2 = math.log(2.0)
+        scale = _scale(self.p, seq, vsel)
+        temp0 = t0 * scale / ln2
+        temp_end = cfg.t_end * scale / ln2
+        cool = (temp_end / temp0) ** (1.0 / self.trials)
+        fstate = k.lns_state(
+            temp0, cool, float(cost), cfg.max_removal, cfg.local_search, cfg.removal_power,
+            cfg.noise,
+        )  # fmt: skip
+        state = (fstate, np.zeros(k.N_ISTATE, np.int64), self.wrem, self.wins, self.st)
+        tours = (seq.copy(), vsel.copy(), seq.copy(), vsel.copy())  # current, best
+        done = 0
+        while done < self.trials:
+            n_now = min(CHUNK, self.trials - done)
+            k.lns_chunk(self.p.prob, tours, state, n_now, self.work)
+            done += n_now
+            self.stats["trials"] += n_now
+            if self.progress is not None:
+                self.progress(self.stats["trials"], self.total_trials)
+            assert self.best is not None
+            if int(fstate[k.F_BEST_COST]) < self.best[0]:
+                self.best = (int(fstate[k.F_BEST_COST]), tours[2].copy(), tours[3].copy())
+            self.check_time()
+        self.stats["runs"] += 1
+
+
 def _search(
     p: Prepared,
     cfg: ModeConfig,
@@ -255,114 +351,51 @@ def _search(
 ) -> tuple[int, np.ndarray, np.ndarray, dict[str, Any]]:
     """One seeded search. Returns (cost, seq, vsel, stats); Ctrl-C/time limit end it early.
 
+    A sequence of cold runs (a fresh tour each), each followed by ``cfg.warm_runs`` runs from
+    the best tour so far; a warm start (``init``) makes one run from the polished ``init``.
     ``progress(trials_done, trials_total)`` is called after every chunk of trials.
     """
     k = _kernels()
     m = p.m
     t_start = time.perf_counter()
     cpu_start = time.process_time()
-    deadline = None if time_limit is None else t_start + time_limit
-    st = np.array(
-        # modulo 2**64: the same state as before for every seed below 2**31, no overflow above
-        [np.uint64(0x9E3779B97F4A7C15) ^ np.uint64((seed * 2654435761 + 1) % 2**64)],
-        dtype=np.uint64,
-    )
-    if st[0] == 0:
-        st[0] = np.uint64(88172645463325252)
-    work = _work(p)
     stats: dict[str, Any] = {"trials": 0, "runs": 0, "interrupted": False, "stopped_by": "budget"}
     if m == 1:
         s = p.set_vert[p.set_ptr[0] : p.set_ptr[1]]
         return 0, np.zeros(1, np.int64), np.array([int(s[0])], np.int64), stats
-    best: tuple[int, np.ndarray, np.ndarray] | None = None
-    trials = int(min(cfg.max_trials, max(cfg.min_trials, cfg.trials_per_set * m)) * budget_scale)
-    trials = max(trials, 4) if max_trials is None else max_trials
-    wrem = np.ones(k.N_REMOVAL)
-    wins = np.ones(k.N_INSERT)
-    ln2 = math.log(2.0)
+    trials = _trials_per_run(cfg, m, budget_scale, max_trials)
     n_runs = 1 if init is not None else cfg.cold_runs
-    total_trials = n_runs * (cfg.warm_runs + 1) * trials
-
-    def out_of_time() -> bool:
-        return deadline is not None and time.perf_counter() > deadline
-
+    run = _Run(
+        p, cfg, _rng_state(seed), _work(p), trials, n_runs * (cfg.warm_runs + 1) * trials,
+        None if time_limit is None else t_start + time_limit, progress, stats,
+        np.ones(k.N_REMOVAL), np.ones(k.N_INSERT),
+    )  # fmt: skip
     try:
         # a warm start (route-stage re-solve) refines the given tour: no fresh cold restarts
         for r in range(n_runs):
             if r == 0 and init is not None:
-                vsel0 = np.zeros(m, np.int64)
-                seq0 = np.zeros(m, np.int64)
-                so = np.empty(p.n, np.int64)
-                for s_ in range(m):
-                    so[p.set_vert[p.set_ptr[s_] : p.set_ptr[s_ + 1]]] = s_
-                for q, v in enumerate(init):
-                    seq0[q] = so[v]
-                    vsel0[so[v]] = v
-                seq, vsel, cost = k.polish(
-                    p.D, p.set_ptr, p.set_vert, p.nbr, p.sym, seq0, vsel0, work
-                )
+                seq, vsel, cost = _start_tour(p, init, run.work)
                 t0 = cfg.t0_warm
             else:
-                how = int(k.randint(st, 4))
-                seq, vsel, cost = k.construct(
-                    p.D, p.set_ptr, p.set_vert, p.nbr, p.sym, how, st, work
-                )
+                how = int(k.randint(run.st, 4))
+                seq, vsel, cost = k.construct(p.prob, how, run.st, run.work)
                 t0 = cfg.t0_cold
-            if best is None or cost < best[0]:
-                best = (int(cost), seq.copy(), vsel.copy())
+            run.keep(int(cost), seq, vsel)
             for w in range(cfg.warm_runs + 1):
-                if out_of_time():
-                    stats["stopped_by"] = "time limit"
-                    raise TimeoutError
+                run.check_time()
                 if w > 0:
-                    assert best is not None
-                    seq, vsel, cost = best[1].copy(), best[2].copy(), best[0]
+                    assert run.best is not None
+                    seq, vsel, cost = run.best[1].copy(), run.best[2].copy(), run.best[0]
                     t0 = cfg.t0_warm
-                scale = _scale(p, seq, vsel)
-                temp0 = t0 * scale / ln2
-                temp_end = cfg.t_end * scale / ln2
-                cool = (temp_end / temp0) ** (1.0 / trials)
-                fstate = np.array(
-                    [
-                        temp0,
-                        cool,
-                        float(cost),
-                        float(cost),
-                        cfg.max_removal,
-                        1.0 if cfg.local_search else 0.0,
-                        cfg.removal_power,
-                        cfg.noise,
-                    ]
-                )
-                istate = np.zeros(2, np.int64)
-                best_seq = seq.copy()
-                best_vsel = vsel.copy()
-                cur_seq = seq.copy()
-                cur_vsel = vsel.copy()
-                done = 0
-                while done < trials:
-                    n_now = min(CHUNK, trials - done)
-                    k.lns_chunk(
-                        p.D, p.set_ptr, p.set_vert, p.nbr, p.sym, cur_seq, cur_vsel, best_seq,
-                        best_vsel, fstate, istate, wrem, wins, st, n_now, work,
-                    )  # fmt: skip
-                    done += n_now
-                    stats["trials"] += n_now
-                    if progress is not None:
-                        progress(stats["trials"], total_trials)
-                    if int(fstate[3]) < best[0]:
-                        best = (int(fstate[3]), best_seq.copy(), best_vsel.copy())
-                    if out_of_time():
-                        stats["stopped_by"] = "time limit"
-                        raise TimeoutError
-                stats["runs"] += 1
+                run.anneal(seq, vsel, int(cost), t0)
     except TimeoutError:
         pass
     except KeyboardInterrupt:
         stats["interrupted"] = True
         stats["stopped_by"] = "interrupt"
-        if best is None:
+        if run.best is None:
             raise
+    best = run.best
     assert best is not None
     stats["search_s"] = time.perf_counter() - t_start
     stats["cpu_s"] = time.process_time() - cpu_start
