@@ -32,6 +32,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# the script's own folder holds bench/coverage.py, which would shadow the ``coverage`` package
+# numba imports while compiling: import from the repository root instead
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT / "bench"]
 sys.path.insert(0, str(ROOT))
 
 from gatsbi_cli.gtsp import GtspInstance, read_gtsplib, solve  # noqa: E402
