@@ -48,8 +48,10 @@ def formula_dist(D, i, j):  # type: ignore[no-untyped-def]
     """TSPLIB distance from the packed coordinate array D (see pack_coords in solver.py).
 
     D rows 0..n-1: x, y, z, has-override flag; rows n..n+K-1: i, j, cost, i*n+j (sorted);
-    last row: weight code, n, K. Inlined where used, with no calls inside: a numba call with an
-    array argument costs more than the distance itself.
+    last row: weight code, n, K. :func:`dense_matrix` inlines it; the kernels call it as one
+    compiled function (:data:`_formula_call`) rather than inlining it at each of their ~100
+    distance reads, which made numba re-type the body at every call site (minutes of compiling
+    the on-the-fly kernels, against seconds now; the costs are the same).
     """
     res = np.int64(-1)
     last = D.shape[0] - 1
@@ -88,6 +90,8 @@ def formula_dist(D, i, j):  # type: ignore[no-untyped-def]
 
 
 _formula_jit = njit(cache=True, inline="always")(formula_dist)
+#: the same distance compiled once and called (not inlined) from the kernels
+_formula_call = njit(cache=True)(formula_dist)
 
 
 @overload(dist, inline="always", jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
@@ -98,7 +102,11 @@ def _dist_overload(D, i, j):  # type: ignore[no-untyped-def]
             return D[i, j]
 
         return impl_matrix
-    return formula_dist
+
+    def impl_formula(D, i, j):  # type: ignore[no-untyped-def]
+        return _formula_call(D, i, j)
+
+    return impl_formula
 
 
 @njit(cache=True)

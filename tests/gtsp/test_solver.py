@@ -245,7 +245,7 @@ def test_large_coordinate_instance_needs_no_dense_matrix() -> None:
 
 @pytest.mark.skipif(
     not os.environ.get("GATSBI_FULL_TESTS"),
-    reason="compiles the on-the-fly-distance kernels (minutes cold); set GATSBI_FULL_TESTS=1",
+    reason="compiles the on-the-fly-distance kernels (~75 CPU-s cold); set GATSBI_FULL_TESTS=1",
 )
 def test_formula_path_matches_dense_path() -> None:
     from gatsbi_cli.gtsp.solver import MODES, _search, prepare
