@@ -52,11 +52,26 @@ class ModeConfig:
     local_search: bool = True
     removal_power: float = 2.0
     noise: float = 0.25
+    #: instances with at most this many sets remove 1..WIDE_REMOVAL * m sets, the count uniform
+    wide_removal_up_to: int = 0
+
+    def removal(self, m: int) -> tuple[float, float]:
+        """(largest share of the sets removed per trial, power of the removal-size law)."""
+        return (WIDE_REMOVAL, 1.0) if m <= self.wide_removal_up_to else (
+            self.max_removal, self.removal_power
+        )  # fmt: skip
+
+
+#: The removal share of :attr:`ModeConfig.wide_removal_up_to`.
+WIDE_REMOVAL = 0.4
 
 
 MODES: dict[str, ModeConfig] = {
     "fast": ModeConfig(1, 1, 15.0, 400, 3000, 0.01, 0.003, 0.00002),
-    "default": ModeConfig(2, 1, 20.0, 4000, 6000, 0.01, 0.003, 0.00001),
+    # default, up to 150 sets: remove up to 40 % of the sets, the count uniform (GLNS's balance)
+    # instead of up to 30 % skewed to small counts: 89pcb442 went from +0.383 % (seeds 1, 2, 3)
+    # to optimal (seeds 1, 2, 3); above 150 sets it cost 1.8x the time for no gain on 217vm1084
+    "default": ModeConfig(2, 1, 20.0, 4000, 6000, 0.01, 0.003, 0.00001, wide_removal_up_to=150),
     "slow": ModeConfig(4, 2, 80.0, 5000, 30000, 0.01, 0.003, 0.000005),
 }
 
@@ -318,10 +333,10 @@ class _Run:
         temp0 = t0 * scale / ln2
         temp_end = cfg.t_end * scale / ln2
         cool = (temp_end / temp0) ** (1.0 / self.trials)
+        max_removal, removal_power = cfg.removal(self.p.m)
         fstate = k.lns_state(
-            temp0, cool, float(cost), cfg.max_removal, cfg.local_search, cfg.removal_power,
-            cfg.noise,
-        )  # fmt: skip
+            temp0, cool, float(cost), max_removal, cfg.local_search, removal_power, cfg.noise
+        )
         state = (fstate, np.zeros(k.N_ISTATE, np.int64), self.wrem, self.wins, self.st)
         tours = (seq.copy(), vsel.copy(), seq.copy(), vsel.copy())  # current, best
         done = 0
