@@ -110,7 +110,7 @@ class Prepared:
     n: int
 
     @property
-    def prob(self) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, bool]:
+    def prob(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
         """The instance tuple every kernel takes: (D, set_ptr, set_vert, nbr, sym)."""
         return (self.D, self.set_ptr, self.set_vert, self.nbr, self.sym)
 
