@@ -11,6 +11,10 @@ Imported only by :mod:`gatsbi_cli.gtsp.solver`. The kernels live in four modules
 
 Conventions: sets are 0..m-1, vertices 0..n-1; a tour is ``seq`` (m,) int64 set order plus
 ``vsel`` (m,) int64 chosen vertex *per set*; ``pos`` (m,) int64 is the inverse of ``seq``.
+Every kernel takes the instance as one tuple ``prob = (D, set_ptr, set_vert, nbr, sym)``
+(``solver.Prepared.prob``) and its scratch arrays as one tuple ``work`` in the order of
+``WORK_FIELDS``; :func:`lns_chunk` takes ``tours = (cur_seq, cur_vsel, best_seq, best_vsel)``
+and ``state = (fstate, istate, wrem, wins, st)``.
 
 numba's on-disk cache does not follow calls across files: after editing one kernel module,
 delete ``gatsbi_cli/gtsp/__pycache__/_k*.nbi``/``.nbc`` (or touch every ``_k*.py``) so callers
