@@ -379,28 +379,9 @@ def build_mission(
             continue  # a repeated take-off point adds nothing
         else:  # path, land
             items.append(nav(i, CMD_NAV_WAYPOINT, 0, cfg.acceptance_radius, NAN))
-    if cfg.end == "rtl":
-        items.append(MissionItem(CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION, [0, 0, 0, 0, 0, 0, 0]))
-    else:
-        land_alt = 0.0 if cfg.alt_frame == "relative" else home_lla[2]
-        items.append(
-            MissionItem(CMD_NAV_LAND, nav_frame, [0, 0, 0, NAN, home_lla[0], home_lla[1], land_alt])
-        )
+    items.append(_end_item(cfg, nav_frame, home_lla))
 
-    fence: list[tuple[float, float]] = []
-    if cfg.geofence_margin is not None:
-        xy = np.vstack([rd.positions[:, :2], np.asarray(launch[:2])[None, :]])
-        poly = convex_fence(xy, cfg.geofence_margin)
-        pts = np.column_stack([poly, np.full(len(poly), launch[2])])
-        g = geo.map_to_geodetic(pts)
-        fence = [(float(a), float(b)) for a, b in g[:, :2]]
-    rally: list[tuple[float, float, float]] = []
-    if cfg.rally:
-        r = lla[0]
-        rally = [
-            (float(r[0]), float(r[1]), float(rel[0]))
-        ]  # QGC rally altitudes are relative to home
-
+    fence, rally = _fence_and_rally(rd, cfg, geo, launch, lla, rel)
     return Mission(
         home_lla=home_lla,
         launch_map=(float(launch[0]), float(launch[1]), float(launch[2])),
@@ -417,3 +398,36 @@ def build_mission(
         params={"mission": cfg.to_json(), "geo": geo.to_json(), "route_source": rd.source},
         notes=notes,
     )
+
+
+def _end_item(
+    cfg: MissionConfig, nav_frame: int, home_lla: tuple[float, float, float]
+) -> MissionItem:
+    """The last item: return to launch, or land at the home point."""
+    if cfg.end == "rtl":
+        return MissionItem(CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION, [0, 0, 0, 0, 0, 0, 0])
+    land_alt = 0.0 if cfg.alt_frame == "relative" else home_lla[2]
+    return MissionItem(CMD_NAV_LAND, nav_frame, [0, 0, 0, NAN, home_lla[0], home_lla[1], land_alt])
+
+
+def _fence_and_rally(
+    rd: RouteData,
+    cfg: MissionConfig,
+    geo: GeoHome,
+    launch: tuple[float, float, float],
+    lla: NDArray[np.float64],
+    rel: NDArray[np.float64],
+) -> tuple[list[tuple[float, float]], list[tuple[float, float, float]]]:
+    """The geofence polygon (lat, lon) around the route and the launch, and the rally point
+    (above the take-off waypoint; QGC rally altitudes are relative to home)."""
+    fence: list[tuple[float, float]] = []
+    if cfg.geofence_margin is not None:
+        xy = np.vstack([rd.positions[:, :2], np.asarray(launch[:2])[None, :]])
+        poly = convex_fence(xy, cfg.geofence_margin)
+        pts = np.column_stack([poly, np.full(len(poly), launch[2])])
+        g = geo.map_to_geodetic(pts)
+        fence = [(float(a), float(b)) for a, b in g[:, :2]]
+    rally: list[tuple[float, float, float]] = []
+    if cfg.rally:
+        rally = [(float(lla[0, 0]), float(lla[0, 1]), float(rel[0]))]
+    return fence, rally
