@@ -17,12 +17,12 @@ import gc
 import math
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gatsbi_cli.motion.grid import CODE_CHECK, CODE_SAFE, SafeGrid
 
@@ -93,7 +93,7 @@ def leg_seed(seed: int, a: int, b: int) -> int:
     return x or 1
 
 
-def make_validity(grid: SafeGrid, ends: NDArray[np.float64]) -> Any:
+def make_validity(grid: SafeGrid, ends: NDArray[np.float64]) -> Callable[[Sequence[float]], bool]:
     """The state validity callback: a byte lookup in the safe grid, an exact bound near its
     edge (``CODE_CHECK`` nodes), and the leg's own end points (checked exactly by the caller)."""
     code = grid.code
@@ -108,7 +108,7 @@ def make_validity(grid: SafeGrid, ends: NDArray[np.float64]) -> Any:
     safe, check = CODE_SAFE, CODE_CHECK
     sqrt = math.sqrt
 
-    def valid(s: Any) -> bool:
+    def valid(s: Sequence[float]) -> bool:
         x, y, z = s[0:3]
         i = int((x - ox) * inv + 0.5)
         j = int((y - oy) * inv + 0.5)
@@ -160,8 +160,8 @@ class LegPlan:
 
 def plan_leg(
     grid: SafeGrid,
-    start: NDArray[np.floating[Any]],
-    goal: NDArray[np.floating[Any]],
+    start: ArrayLike,
+    goal: ArrayLike,
     time_limit: float,
     seed: int,
     simplify: bool = True,
@@ -169,7 +169,9 @@ def plan_leg(
 ) -> LegPlan:
     """Plan from ``start`` to ``goal`` (``(3,)``, both already known valid) in ``grid``'s bounds."""
     with _stdout_to_stderr((_OMPL_LOG["level"] or 0) > 0):
-        return _plan_leg(grid, start, goal, time_limit, seed, simplify, rrt_range)
+        a = np.asarray(start, dtype=np.float64)
+        b = np.asarray(goal, dtype=np.float64)
+        return _plan_leg(grid, a, b, time_limit, seed, simplify, rrt_range)
 
 
 def _plan_leg(

@@ -12,12 +12,15 @@ import argparse
 import json
 import os
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.sim.world import World
+
+if TYPE_CHECKING:
+    from gatsbi_cli.sitemap import SiteMap
 
 BANDS = ((1.0, 4.0), (4.0, 7.0), (7.0, 10.0))
 
@@ -41,7 +44,7 @@ def point_errors(points_map: NDArray[np.float64], world: World) -> dict[str, flo
 
 
 def free_space_coverage(
-    sitemap: Any, world: World, step: float = 0.5, margin: float = 12.0
+    sitemap: SiteMap, world: World, step: float = 0.5, margin: float = 12.0
 ) -> dict[str, Any]:
     """Known-free fraction of sample points in distance bands from the bridge.
 

@@ -28,6 +28,10 @@ GRAVITY = 9.81
 DEFAULT_HOME = (38.9897, -76.9378, 40.0)
 
 
+#: ``progress(iterable, length) -> iterable``: wraps the sweep indices for a progress bar
+SweepProgress = Callable[[Iterable[int], int], Iterable[int]]
+
+
 @dataclass(frozen=True)
 class FlightConfig:
     """Flight and logging parameters (metres, seconds, m/s).
@@ -374,7 +378,9 @@ def check_clearance(world: World, traj: Trajectory, min_clearance: float) -> flo
     return float(dist[worst])
 
 
-def simulate_flight(world: World, cfg: FlightConfig, progress: Any = None) -> Flight:
+def simulate_flight(
+    world: World, cfg: FlightConfig, progress: SweepProgress | None = None
+) -> Flight:
     """Fly ``cfg`` around ``world`` and simulate every kept LiDAR sweep (seeded by ``cfg.seed``).
 
     ``progress``: optional wrapper ``progress(iterable, length) -> iterable`` for a progress bar.
@@ -402,11 +408,11 @@ def fly(
     C = lid.columns
     col_dt = period / C
     scans: list[SimScan] = []
-    iterable: Any = kept if progress is None else progress(kept, len(kept))
+    iterable: Iterable[int] = kept if progress is None else progress(kept, len(kept))
     for k in iterable:
         t0 = k * period
         times = t0 + np.arange(C) * col_dt if cfg.motion_distortion else np.full(C, t0)
-        p_b, R_mb = traj.at(times)
+        p_b, R_mb = traj.at(np.asarray(times, dtype=np.float64))
         sw = sweep(world, lid, p_b, R_mb, rng)
         keep = np.ones(len(sw.hit), dtype=bool) if cfg.keep_misses else sw.hit
         scans.append(

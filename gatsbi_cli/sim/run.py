@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from gatsbi_cli.errors import SimError
-from gatsbi_cli.sim.flight import FlightConfig, simulate_flight
+from gatsbi_cli.sim.flight import FlightConfig, SweepProgress, simulate_flight
 from gatsbi_cli.sim.rosio import resolve_output, write_log
 from gatsbi_cli.sim.world import make_world
 
@@ -21,7 +21,7 @@ def simulate_to_log(
     fmt: str | None = None,
     bridge_topic: bool = False,
     compression: str = "auto",
-    progress: Any = None,
+    progress: SweepProgress | None = None,
 ) -> dict[str, Any]:
     """Build world ``kind`` (``world_args`` for :func:`make_world`), fly ``flight``, write the log to
     ``out`` and the truth world (with home and flight parameters in its meta) to ``truth``.
