@@ -26,10 +26,11 @@ import tempfile
 import time
 import uuid
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from gatsbi_cli._version import __version__
 from gatsbi_cli.errors import GatsbiError, MissionError, UsageError
@@ -57,6 +58,16 @@ if TYPE_CHECKING:
     from gatsbi_cli.segment import SegmentConfig
     from gatsbi_cli.sim.world import World
     from gatsbi_cli.sitemap import SiteMap
+
+
+class StageProgress(Protocol):
+    """What ``stage(name)`` of :func:`run_pipeline` yields: a note line and a progress step."""
+
+    def say(self, msg: str) -> None:
+        """Show one line about the stage."""
+
+    def step(self, done: float, total: float) -> None:
+        """Show how far the stage has come (``done`` of ``total``)."""
 
 
 @dataclass
@@ -233,7 +244,7 @@ def run_pipeline(
     say: Callable[[str], None] | None = None,
     progress: ProgressFn | None = None,
     detail: Callable[[str], None] | None = None,
-    stage: Callable[[str], Any] | None = None,
+    stage: Callable[[str], AbstractContextManager[StageProgress]] | None = None,
 ) -> RunResult:
     """Run every stage on ``log`` and write the artifacts into ``outdir``.
 
@@ -299,7 +310,7 @@ def _run_stages(
     say: Callable[[str], None],
     progress: ProgressFn | None,
     detail: Callable[[str], None] | None,
-    stage: Callable[[str], Any],
+    stage: Callable[[str], AbstractContextManager[StageProgress]],
 ) -> RunResult:
     run = _Run(log, out, cfg, st, truth, say, progress, detail, stage)
     run.write_params()
@@ -330,7 +341,7 @@ class _Run:
         say: Callable[[str], None],
         progress: ProgressFn | None,
         detail: Callable[[str], None] | None,
-        stage: Callable[[str], Any],
+        stage: Callable[[str], AbstractContextManager[StageProgress]],
     ) -> None:
         self.log, self.out, self.cfg, self.st, self.truth = log, out, cfg, st, truth
         self.progress, self.detail, self.stage = progress, detail, stage
