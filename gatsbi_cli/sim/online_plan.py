@@ -78,6 +78,12 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         stop = "nothing inspectable left" if done else f"plan: {msg}"
         return Proposal(None, stop, plan_s=time.perf_counter() - t0, retry=not done)
     t1 = time.perf_counter()
+    s0 = plan.positions[int(plan.meta.get("start_vertex", 0))]
+    if float(np.linalg.norm(s0 - st.drone.pos)) > 0.5 * st.sm.res:
+        # the plan moved the start up its column (the drone is too close to something the map
+        # now holds): that climb would be an unchecked leg, so back off along the flown path
+        msg = f"plan: the drone's spot lacks clearance (start moved to {_fmt(s0)})"
+        return Proposal(None, msg, plan_s=t1 - t0, retry=True)
     c = plan.counts
     st.memory.say(
         f"round {st.round}: plan {c['inspectable']} clusters, {c['vertices']} vertices, "
@@ -168,3 +174,7 @@ def warm_tour(plan: Plan, prev_targets: list[NDArray[np.float64]] | None) -> lis
     rank = np.where(d < 1e-6, j, j + len(prev))
     order = np.lexsort((np.arange(len(first)), d, rank))
     return [int(inst.sets[0][0])] + [first[k] for k in order]
+
+
+def _fmt(p: NDArray[np.float64]) -> str:
+    return "(" + ", ".join(f"{float(v):.1f}" for v in p) + ")"
