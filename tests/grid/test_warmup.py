@@ -21,7 +21,8 @@ def test_warm_up_is_a_listed_command_with_help() -> None:
 
 
 def _cached_kernels() -> set[str]:
-    """``module.function`` of every top-level ``@njit(cache=True)`` without inline="always"."""
+    """``module.function`` of every top-level ``@njit(cache=True)`` function, and every
+    ``name = njit(cache=True)(function)``, without inline="always"."""
     from gatsbi_cli.cli.warmup import KERNEL_MODULES
 
     out = set()
@@ -30,6 +31,9 @@ def _cached_kernels() -> set[str]:
         for m in re.finditer(r"^@njit\(([^)]*)\)\s*\n(?:@.*\n)*def (\w+)", src, re.M):
             if "cache=True" in m.group(1) and 'inline="always"' not in m.group(1):
                 out.add(f"{mod}.{m.group(2)}")
+        for m in re.finditer(r"^(\w+) = njit\(([^)]*)\)\(\w+\)", src, re.M):
+            if "cache=True" in m.group(2) and 'inline="always"' not in m.group(2):
+                out.add(f"{mod}.{m.group(1)}")
     return out
 
 
