@@ -365,6 +365,11 @@ def render_pictures(
     return [*render(sc, outdir), write_view(sc, outdir, getattr(route, "kinds", None))]
 
 
+#: Sections of ``report.json`` that only ``gatsbi run`` computes (the run's id, the flights of
+#: ``--previous`` and the sorties of ``--endurance``/``--drones``): a re-render keeps them.
+KEPT_ON_RERENDER = ("run_id", "flights", "sorties")
+
+
 def render_outdir(
     outdir: str | os.PathLike[str],
     speed: float | None = None,
@@ -373,8 +378,9 @@ def render_outdir(
 ) -> dict[str, Any]:
     """Re-read the artifacts of a ``gatsbi run`` folder, rewrite ``report.json`` and the pictures.
 
-    Stage times, tour and coverage figures are kept from an existing ``report.json``; speed and
-    hold default to the effective parameters in ``params.json``.
+    Stage times, tour and coverage figures, the run's id, its flights and sorties are kept from an
+    existing ``report.json``; speed and hold default to the effective parameters in
+    ``params.json``.
     """
     from gatsbi_cli.route_file import load_route
 
@@ -450,6 +456,9 @@ def render_outdir(
         coverage=coverage,
         source=str(old.get("source", "")),
     )
+    for key in KEPT_ON_RERENDER:  # what only the run itself could compute
+        if key in old:
+            doc[key] = old[key]
     if pictures:
         doc["pictures"] = [
             p.name

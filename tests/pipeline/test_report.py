@@ -149,6 +149,27 @@ def test_report_figures(outdir: Path) -> None:
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
 
+def test_rerender_keeps_what_only_the_run_computed(outdir: Path) -> None:
+    """``gatsbi report`` keeps the run's id, its flights and its sorties (it cannot recompute
+    them from the artifacts), and rewrites the rest."""
+    render_outdir(outdir, pictures=False)
+    path = outdir / "report.json"
+    doc = json.loads(path.read_text())
+    kept = {
+        "run_id": "0123456789ab",
+        "flights": {"flights": [{"name": "flight 1", "photos": 12}]},
+        "sorties": {"sorties": [{"photos": 5, "length_m": 120.0}]},
+    }
+    doc.update(kept)
+    doc["route"]["photos"] = -1  # a figure the artifacts do give is recomputed
+    path.write_text(json.dumps(doc))
+    again = render_outdir(outdir, pictures=False)
+    saved = json.loads(path.read_text())
+    for k, v in kept.items():
+        assert again[k] == v and saved[k] == v
+    assert saved["route"]["photos"] == 3
+
+
 def test_pictures_show_states(outdir: Path) -> None:
     """The top view holds green (photographed), orange, red and the faint ground (no grey carpet)."""
     render_outdir(outdir)
