@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
+import warnings
 from typing import Any
 
 import click
@@ -103,6 +104,9 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry point: run the group, turn errors into one line and an exit status."""
     args = sys.argv[1:] if argv is None else argv
     verbose = _verbose_requested(args)
+    # numba says once that Debian's TBB is too old for its TBB layer and falls back to another
+    # threading layer by itself; the user can do nothing about it, so it is not shown
+    warnings.filterwarnings("ignore", message="The TBB threading layer requires")
     try:
         rv: Any = cli.main(args=args, prog_name="gatsbi", standalone_mode=False)
     except click.exceptions.Exit as exc:
