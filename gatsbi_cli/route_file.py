@@ -90,7 +90,10 @@ class RouteSummary(TypedDict, total=False):
     waypoints: int
     legs_planned: int
     legs_straight: int
-    legs_replanned: int
+    legs_replanned: int  # around an obstacle: legs_rrt + legs_grid
+    legs_rrt: int
+    legs_grid: int
+    grid_expanded: int
     legs_over_dd: int
     legs_forbidden: int
     legs_no_path_proved: int

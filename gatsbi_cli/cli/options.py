@@ -23,8 +23,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 RUN_DEFAULTS: dict[str, tuple[Any, str]] = {
     "planner_time": (
         0.2,
-        "run plans every leg of a whole bridge at once; most blocked legs find a path well "
-        "within 0.2 s and a failure is retried at 4x",
+        "run plans every leg of a whole bridge at once; the grid search finds most blocked "
+        "legs first, RRT-Connect only tries the rest",
     ),
     "max_resolves": (10, "run keeps the lazy loop short; each re-solve starts from the last tour"),
 }
@@ -287,8 +287,18 @@ def route_options(for_run: bool = False) -> Callable[[F], F]:
                 type=float,
                 default=pt,
                 show_default=True,
-                help="RRT-Connect seconds per blocked leg (a failure is retried once with 4x)."
-                + pt_why,
+                help="RRT-Connect seconds per blocked leg it tries (with --leg-planner rrt a "
+                "failure is retried once with 4x)." + pt_why,
+            ),
+            click.option(
+                "--leg-planner",
+                type=click.Choice(["grid", "rrt+grid", "rrt"]),
+                default="grid",
+                show_default=True,
+                help="Blocked legs: 'grid' searches the safe grid first (A*, complete on its "
+                "nodes, deterministic; about 12 bytes a grid node) and tries RRT-Connect when it "
+                "finds nothing; 'rrt+grid' the other way round; 'rrt' is RRT-Connect alone (the "
+                "paper's planner).",
             ),
             click.option(
                 "--max-resolves",
@@ -339,6 +349,7 @@ def route_config(o: dict[str, Any], seed: int, solve_mode: str) -> Any:
         dd=o["dd"],
         clearance=o["clearance"],
         planner_time=o["planner_time"],
+        leg_planner=o["leg_planner"],
         seed=seed,
         max_iterations=o["max_resolves"],
         unknown_is_obstacle=not o["unknown_free"],

@@ -1,4 +1,5 @@
-"""``gatsbi route``: collision-free legs for a tour (RRT-Connect), lazy edge checks, re-solves."""
+"""``gatsbi route``: collision-free legs for a tour (grid search, RRT-Connect), lazy edge checks,
+re-solves."""
 
 from __future__ import annotations
 
@@ -63,7 +64,8 @@ def cmd(
     **o: Any,
 ) -> None:
     """Turn the GTSP TOUR (from 'gatsbi solve') into a collision-free route: every leg straight
-    when clear, else RRT-Connect (OMPL); legs much longer than their straight line update the
+    when clear, else a grid search over the safe space (A*) or RRT-Connect (OMPL), in the order
+    --leg-planner says; legs much longer than their straight line update the
     instance and the tour is re-solved. The route is written only if it passes an independent
     clearance check."""
     from gatsbi_cli.clearance import below_default_warning
@@ -114,7 +116,7 @@ def cmd(
         f"route: {plural(s['photos'], 'photo point')}, {plural(s['waypoints'], 'waypoint')} -> {output}",
         f"  straight-line tour {s['tour_length_m']:.1f} m (the final viewpoint order), "
         f"flown {s['flown_length_m']:.1f} m (detours included)",
-        f"  legs planned {s['legs_planned']} (straight {s['legs_straight']}, RRT-Connect {s['legs_replanned']}, "
+        f"  legs planned {s['legs_planned']} (straight {s['legs_straight']}, grid search {s.get('legs_grid', 0)}, RRT-Connect {s.get('legs_rrt', s['legs_replanned'])}, "
         f"over DD {s['legs_over_dd']}, no path {s['legs_forbidden']}); "
         f"re-solves {resolves_text(s, route.params.get('max_iterations'))}",
         f"  dropped viewpoints {dropped_text(len(s['dropped']), dropped_by_reason(s['dropped']), clusters_removed(s['dropped']))}",

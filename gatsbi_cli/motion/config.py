@@ -8,6 +8,13 @@ from typing import Any
 
 from gatsbi_cli.errors import UsageError
 
+#: The planners of blocked legs, in the order they are tried, by ``--leg-planner`` value.
+LEG_PLANNERS: dict[str, tuple[str, ...]] = {
+    "grid": ("grid", "rrt"),
+    "rrt+grid": ("rrt", "grid"),
+    "rrt": ("rrt", "rrt4"),
+}
+
 
 @dataclass
 class RouteConfig:
@@ -22,7 +29,14 @@ class RouteConfig:
         Metres from occupied (and unknown) voxels; None = the plan's clearance, else 1 m + one
         voxel (:func:`gatsbi_cli.clearance.default_clearance`).
     planner_time : float
-        RRT-Connect time per blocked leg (a failed leg is retried once with 4x).
+        RRT-Connect time per blocked leg (with ``leg_planner="rrt"`` a failed leg is retried
+        once with 4x).
+    leg_planner : str
+        How a leg whose straight line is blocked is planned (:data:`LEG_PLANNERS`): ``grid``
+        (default) searches the safe grid first (A*, complete on its graph, deterministic) and
+        tries RRT-Connect only when it finds nothing; ``rrt+grid`` tries RRT-Connect first and
+        the grid when it fails; ``rrt`` is the paper's RRT-Connect alone (retried once with 4x
+        the time).
     seed : int
         OMPL and solver seed.
     unknown_is_obstacle : bool
@@ -49,6 +63,7 @@ class RouteConfig:
     dd: float = 1.25
     clearance: float | None = None
     planner_time: float = 0.5
+    leg_planner: str = "grid"
     seed: int = 1
     unknown_is_obstacle: bool = True
     unknown_clearance: float | None = None
@@ -80,6 +95,10 @@ class RouteConfig:
             raise UsageError(f"--clearance {self.clearance!r} must be a distance >= 0 metres")
         if not (math.isfinite(self.planner_time) and self.planner_time > 0):
             raise UsageError(f"--planner-time {self.planner_time!r} must be > 0 seconds, e.g. 0.5")
+        if self.leg_planner not in LEG_PLANNERS:
+            raise UsageError(
+                f"--leg-planner {self.leg_planner!r} must be one of {', '.join(LEG_PLANNERS)}"
+            )
         if self.unknown_clearance is not None and not (
             math.isfinite(self.unknown_clearance) and self.unknown_clearance >= 0
         ):

@@ -6,8 +6,9 @@ viewpoints dropped so far. Each round
 
 1. repairs the tour (a vertex that became unreachable is replaced by the nearest reachable
    vertex of its cluster, or its cluster is removed) and re-solves if it changed;
-2. plans every leg of the tour not planned yet (:meth:`LazyLoop.evaluate`: straight line first,
-   RRT-Connect when it is blocked); a leg longer than ``dd`` x its straight line gets its planned
+2. plans every leg of the tour not planned yet (:meth:`LazyLoop.evaluate`: straight line first;
+   when it is blocked, the grid search of :mod:`gatsbi_cli.motion.gridpath` and RRT-Connect in
+   the order ``--leg-planner`` says); a leg longer than ``dd`` x its straight line gets its planned
    length as the edge cost, a leg without a path is forbidden; re-solve warm and repeat until no
    cost changes or the iteration cap is hit;
 3. if legs the planner could not fly are still in the tour, gives up one viewpoint of each
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
     from gatsbi_cli.gtsp import GtspInstance
     from gatsbi_cli.motion.config import RouteConfig
     from gatsbi_cli.motion.grid import SafeGrid
+    from gatsbi_cli.motion.gridpath import GridPaths
     from gatsbi_cli.motion.limits import RouteLimits
     from gatsbi_cli.motion.reach import LegCheck
 
@@ -49,7 +51,7 @@ class Leg:
     points: NDArray[np.float64] | None
     length: float
     straight: float
-    how: str  # "straight" | "rrt" | "none"
+    how: str  # "straight" | "rrt" | "grid" | "none"
     time_s: float = 0.0
     reason: str = ""
     proved: bool = False  # no path can exist (told by the safe grid's components, not RRT)
@@ -61,6 +63,8 @@ class LegStats:
 
     straight: int = 0
     rrt: int = 0
+    grid: int = 0
+    grid_expanded: int = 0
     none: int = 0
     proved: int = 0
     over_dd: int = 0
@@ -180,6 +184,7 @@ class LazyLoop:
     capped: bool = False
     plan_s: float = 0.0
     solve_s: float = 0.0
+    _grid_paths: GridPaths | None = field(default=None, init=False, repr=False)
 
     @property
     def step(self) -> float:
@@ -207,36 +212,74 @@ class LazyLoop:
         return [not x for x in blocked.tolist()]
 
     def plan_blocked(self, i: int, j: int, straight: float) -> Leg:
-        """RRT-Connect from vertex ``i`` to ``j`` (retried once with 4x the time), checked exactly."""
+        """Plan the blocked leg from vertex ``i`` to ``j`` with the planners of
+        ``cfg.leg_planner`` in turn (:data:`gatsbi_cli.motion.config.LEG_PLANNERS`); the first
+        path that passes the exact clearance check is kept."""
+        from gatsbi_cli.motion.config import LEG_PLANNERS
+
+        whys: list[str] = []
+        for how in LEG_PLANNERS[self.cfg.leg_planner]:
+            if how == "grid":
+                pts, length, why = self._grid_leg(i, j)
+            else:
+                pts, length, why = self._rrt_leg(i, j, 4.0 if how == "rrt4" else 1.0)
+            if pts is None:
+                whys.append(why)
+                continue
+            if self._exact_ok(i, j, pts, how):
+                return Leg(pts, length, straight, "grid" if how == "grid" else "rrt")
+            whys.append(f"the {how} path failed the exact clearance check")
+        return Leg(None, math.inf, straight, "none", reason="; ".join(dict.fromkeys(whys)))
+
+    def _rrt_leg(
+        self, i: int, j: int, factor: float
+    ) -> tuple[NDArray[np.float64] | None, float, str]:
+        """RRT-Connect for ``factor`` x the planner time: points or None, length, why not."""
         from gatsbi_cli.motion import planner
 
+        res = planner.plan_leg(
+            self.safe_grid(),
+            self.pos[i],
+            self.pos[j],
+            self.cfg.planner_time * factor,
+            planner.leg_seed(self.cfg.seed, i, j),
+            rrt_range=self.rrt_range,
+        )
+        self.stats.iterations += res.iterations
+        self.stats.wall_capped += int(res.wall_capped)
+        t = self.cfg.planner_time * factor
+        return res.points, res.length, f"RRT-Connect found no path in {t:g} s"
+
+    def grid_paths(self) -> GridPaths:
+        """The grid search over the planner's safe grid (built on first use)."""
+        if self._grid_paths is None:
+            from gatsbi_cli.motion.gridpath import GridPaths
+
+            self._grid_paths = GridPaths.of(self.safe_grid())
+        return self._grid_paths
+
+    def _grid_leg(self, i: int, j: int) -> tuple[NDArray[np.float64] | None, float, str]:
+        """A* over the safe grid (:mod:`gatsbi_cli.motion.gridpath`): points or None, length,
+        why not."""
         a, b = self.pos[i], self.pos[j]
-        leg = Leg(None, math.inf, straight, "none", reason="RRT-Connect found no path")
-        for factor in (1.0, 4.0):
-            res = planner.plan_leg(
-                self.safe_grid(),
-                a,
-                b,
-                self.cfg.planner_time * factor,
-                planner.leg_seed(self.cfg.seed, i, j),
-                rrt_range=self.rrt_range,
-            )
-            self.stats.iterations += res.iterations
-            self.stats.wall_capped += int(res.wall_capped)
-            if res.points is None:
-                continue
-            chk, _ = sample_polyline(res.points, self.step)
-            if np.all(self.fld.slack(chk) >= -TOLERANCE):
-                leg = Leg(res.points, res.length, straight, "rrt")
-                break
-            leg.reason = "RRT-Connect path failed the exact clearance check"
-            bad_s = self.fld.slack(chk)
-            w_ = int(np.argmin(bad_s))
-            self.say(
-                f"leg {i + 1}-{j + 1}: planned path fails the exact check at {fmt_point(chk[w_])} "
-                f"(slack {bad_s[w_]:.3f} m, sample {w_} of {len(chk)})"
-            )
-        return leg
+        d = self.fld.distances(np.stack([a, b]))
+        clear = np.stack(list(d.values()), axis=1)
+        res = self.grid_paths().find(a, b, clear[0], clear[1])
+        self.stats.grid_expanded += res.expanded
+        return res.points, res.length, res.reason
+
+    def _exact_ok(self, i: int, j: int, pts: NDArray[np.float64], how: str) -> bool:
+        """Every quarter-voxel sample of the planned path keeps the exact clearance."""
+        chk, _ = sample_polyline(pts, self.step)
+        bad_s = self.fld.slack(chk)
+        if np.all(bad_s >= -TOLERANCE):
+            return True
+        w_ = int(np.argmin(bad_s))
+        self.say(
+            f"leg {i + 1}-{j + 1}: {how} path fails the exact check at {fmt_point(chk[w_])} "
+            f"(slack {bad_s[w_]:.3f} m, sample {w_} of {len(chk)})"
+        )
+        return False
 
     def evaluate(self, keys: list[LegKey]) -> list[Leg]:
         """Plan the legs ``keys``: the straight line when it is clear, else RRT-Connect."""
@@ -257,8 +300,10 @@ class LazyLoop:
                 out.append(Leg(None, math.inf, straight, "none", reason=NO_PATH, proved=True))
                 continue
             leg = self.plan_blocked(i, j, straight)
-            if leg.points is not None:
+            if leg.how == "rrt":
                 self.stats.rrt += 1
+            elif leg.how == "grid":
+                self.stats.grid += 1
             else:
                 self.stats.none += 1
             leg.time_s = time.perf_counter() - t1
@@ -384,9 +429,8 @@ class LazyLoop:
             self.reasons[w] = (
                 f"no collision-free leg to it can exist ({leg.reason})"
                 if leg.proved
-                else f"no collision-free leg found to it ({leg.reason}, "
-                f"{self.cfg.planner_time:g} s and {4 * self.cfg.planner_time:g} s tries); "
-                "raise --planner-time"
+                else f"no collision-free leg found to it ({leg.reason}); raise --planner-time "
+                "or lower --clearance"
             )
 
     def run(self, tour0: list[int], clearance: float) -> list[int]:

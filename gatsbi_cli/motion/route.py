@@ -310,6 +310,7 @@ class RouteStage:
             "planner": "RRTConnect",
             "ompl": planner.ompl_version(),
             "planner_time": cfg.planner_time,
+            "leg_planner": cfg.leg_planner,
             "rrt_range": self.rrt_range,
             "solve_mode": cfg.solve_mode,
             "solve_budget": cfg.solve_budget,
@@ -350,7 +351,9 @@ class RouteStage:
         pos = self.verts.pos
         legs = loop.legs
         used = {leg_key(u, v) for u, v in cyc_legs(tour)}
-        detours = sum(legs[k].how == "rrt" for k in (leg_key(u, v) for u, v in cyc_legs(tour)))
+        detours = sum(
+            legs[k].how in ("rrt", "grid") for k in (leg_key(u, v) for u, v in cyc_legs(tour))
+        )
         straight_len = float(sum(np.linalg.norm(pos[v] - pos[u]) for u, v in cyc_legs(tour)))
         input_len = float(sum(np.linalg.norm(pos[v] - pos[u]) for u, v in cyc_legs(self.tour0)))
         wpos = np.array([w["position"] for w in wps])
@@ -364,7 +367,10 @@ class RouteStage:
             "waypoints": len(wps),
             "legs_planned": len(legs),
             "legs_straight": st.straight,
-            "legs_replanned": st.rrt,
+            "legs_replanned": st.rrt + st.grid,
+            "legs_rrt": st.rrt,
+            "legs_grid": st.grid,
+            "grid_expanded": st.grid_expanded,
             "legs_over_dd": st.over_dd,
             "legs_forbidden": st.none,
             "legs_no_path_proved": st.proved,

@@ -32,14 +32,15 @@ def _safe(route: Route, sm, clearance: float = 0.5) -> None:
     assert rep.min_clearance_m >= clearance - 1e-9
 
 
-def test_dd_rule_resolves_to_the_other_candidate(wall_map):
+@pytest.mark.parametrize("leg_planner", ["grid", "rrt"])
+def test_dd_rule_resolves_to_the_other_candidate(wall_map, leg_planner):
     plan = make_plan([S, P, Q], [0, 1, 1])
     # the straight lines favour P (8.5 m) over Q (8.94 m): the solver's tour takes P
     assert plan.instance.tour_cost([0, 1]) < plan.instance.tour_cost([0, 2])
-    route = route_tour(wall_map, plan, [0, 1], RouteConfig(seed=3))
+    route = route_tour(wall_map, plan, [0, 1], RouteConfig(seed=3, leg_planner=leg_planner))
     s = route.summary
     leg = _leg(route, 0, 1)
-    assert leg["how"] == "rrt"
+    assert leg["how"] == leg_planner
     assert leg["planned_m"] > 1.25 * leg["straight_m"]  # around the wall end, not through it
     assert s["legs_over_dd"] == 1 and s["resolves"] >= 1
     photos = route.photos()
@@ -227,6 +228,8 @@ def test_cli_route_subprocess_quiet_and_deterministic(tmp_path: Path):
                 str(tmp_path / name),
                 "--seed",
                 "5",
+                "--leg-planner",
+                "rrt",
             ]
         )
         assert r.returncode == 0, r.stderr
@@ -241,7 +244,16 @@ def test_cli_route_subprocess_quiet_and_deterministic(tmp_path: Path):
 def test_cli_route_verbose_json_keeps_stdout_clean(tmp_path: Path):
     _write_scene(tmp_path, [S, P, Q], [0, 1, 1], [0, 1])
     r = run_gatsbi(
-        ["-v", "route", str(tmp_path / "site.tour"), "--map", str(tmp_path / "site.gmap"), "--json"]
+        [
+            "-v",
+            "route",
+            str(tmp_path / "site.tour"),
+            "--map",
+            str(tmp_path / "site.gmap"),
+            "--json",
+            "--leg-planner",
+            "rrt",
+        ]
     )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)  # OMPL's info lines went to stderr

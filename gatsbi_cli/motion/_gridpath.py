@@ -1,0 +1,203 @@
+"""Compiled A* over the safe grid's nodes (numba, cached on disk; imported lazily).
+
+The graph: nodes of a :class:`~gatsbi_cli.motion.grid.SafeGrid` whose code is not blocked,
+26-connected. An edge joins two such nodes when every point of the segment between them keeps
+the rule's distance ``req`` from each obstacle kind. With exact node distances ``d1``, ``d2``
+(metres) a point ``t`` metres from the first node is at least ``d1 - t`` and ``d2 - (L - t)``
+from the obstacles, so the segment keeps ``(d1 + d2 - L) / 2``: the edge test is
+``d1 + d2 - L >= 2 req`` per kind. Paths found here are therefore collision-free by
+construction, not just at samples.
+
+Search state lives in three arrays the size of the grid (``g`` float32, ``parent`` int32,
+``stamp`` int32: 12 bytes a node) reused from leg to leg: a node belongs to the current search
+when its stamp is ``2 * sid`` (open) or ``2 * sid + 1`` (closed), so nothing is cleared between
+searches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: The 26 neighbour offsets (and their lengths in node steps).
+OFFSETS = np.array(
+    [
+        (di, dj, dk)
+        for di in (-1, 0, 1)
+        for dj in (-1, 0, 1)
+        for dk in (-1, 0, 1)
+        if (di, dj, dk) != (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
+LENGTHS = np.sqrt((OFFSETS * OFFSETS).sum(axis=1)).astype(np.float64)
+
+
+@njit(cache=True)
+def _push(hf: np.ndarray, hn: np.ndarray, size: int, f: float, n: int) -> None:
+    """Binary-heap push of ``(f, n)`` into ``hf``/``hn`` holding ``size`` items."""
+    i = size
+    hf[i] = f
+    hn[i] = n
+    while i > 0:
+        p = (i - 1) >> 1
+        if hf[p] < hf[i] or (hf[p] == hf[i] and hn[p] <= hn[i]):
+            break
+        hf[p], hf[i] = hf[i], hf[p]
+        hn[p], hn[i] = hn[i], hn[p]
+        i = p
+
+
+@njit(cache=True)
+def _pop(hf: np.ndarray, hn: np.ndarray, size: int) -> int:
+    """Remove the smallest item of a heap of ``size`` items and return its node."""
+    top = hn[0]
+    last = size - 1
+    hf[0] = hf[last]
+    hn[0] = hn[last]
+    i = 0
+    while True:
+        a = 2 * i + 1
+        if a >= last:
+            break
+        b = a + 1
+        c = a
+        if b < last and (hf[b] < hf[a] or (hf[b] == hf[a] and hn[b] < hn[a])):
+            c = b
+        if hf[i] < hf[c] or (hf[i] == hf[c] and hn[i] <= hn[c]):
+            break
+        hf[c], hf[i] = hf[i], hf[c]
+        hn[c], hn[i] = hn[i], hn[c]
+        i = c
+    return top
+
+
+@njit(cache=True)
+def _grow(hf: np.ndarray, hn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The heap's arrays at twice the capacity, items kept."""
+    hf2 = np.empty(2 * len(hf), dtype=np.float64)
+    hn2 = np.empty(2 * len(hn), dtype=np.int64)
+    hf2[: len(hf)] = hf
+    hn2[: len(hn)] = hn
+    return hf2, hn2
+
+
+@njit(cache=True)
+def _edge_ok(d2a: np.ndarray, d2b: np.ndarray, reqs: np.ndarray, n: int, m: int, ln: float) -> bool:
+    """Whether the segment between nodes ``n`` and ``m`` (``ln`` node steps) keeps twice the
+    required distance ``reqs[0]`` from kind a and ``reqs[1]`` from kind b (node steps)."""
+    if math.sqrt(d2a[n]) + math.sqrt(d2a[m]) - ln < reqs[0]:
+        return False
+    return math.sqrt(d2b[n]) + math.sqrt(d2b[m]) - ln >= reqs[1]
+
+
+@njit(cache=True)
+def astar(
+    code: np.ndarray,
+    d2a: np.ndarray,
+    d2b: np.ndarray,
+    twice_req: np.ndarray,
+    nx: int,
+    ny: int,
+    nz: int,
+    src: np.ndarray,
+    src_g: np.ndarray,
+    goal: np.ndarray,
+    goal_cost: np.ndarray,
+    target: np.ndarray,
+    g: np.ndarray,
+    parent: np.ndarray,
+    stamp: np.ndarray,
+    sid: int,
+    max_expand: int,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+) -> tuple[int, int, float]:
+    """Shortest path over the node graph from any ``src`` node (start cost ``src_g``, node steps)
+    to any ``goal`` node (end cost ``goal_cost``), A* with the straight distance to ``target``
+    (node coordinates ``(3,)``) as heuristic.
+
+    ``code`` (N,) uint8 (0 = blocked); ``d2a``, ``d2b`` (N,) float32 squared distances in node
+    steps to the two obstacle kinds of the rule (the same array twice for a one-kind rule);
+    ``twice_req`` (2,) twice the required distance per kind in node steps.
+    Returns ``(end node or -1, nodes expanded, cost)``; ``parent`` holds the path back to a
+    source (-1).
+    """
+    open_, closed = 2 * sid, 2 * sid + 1
+    hf = np.empty(1024, dtype=np.float64)
+    hn = np.empty(1024, dtype=np.int64)
+    size = 0
+    nyz = ny * nz
+    # goal membership: a small sorted table
+    gsort = np.argsort(goal)
+    gnodes = goal[gsort]
+    gcost = goal_cost[gsort]
+    tx, ty, tz = target[0], target[1], target[2]
+    for s in range(len(src)):
+        n = src[s]
+        if stamp[n] == open_ and g[n] <= src_g[s]:
+            continue
+        stamp[n] = open_
+        g[n] = src_g[s]
+        parent[n] = -1
+        i = n // nyz
+        j = (n // nz) % ny
+        k = n % nz
+        h = math.sqrt((i - tx) ** 2 + (j - ty) ** 2 + (k - tz) ** 2)
+        if size == len(hf):
+            hf, hn = _grow(hf, hn)
+        _push(hf, hn, size, g[n] + h, n)
+        size += 1
+    expanded = 0
+    best_end = -1
+    best_cost = np.inf
+    while size > 0:
+        f = hf[0]
+        if f >= best_cost:
+            break
+        n = _pop(hf, hn, size)
+        size -= 1
+        if stamp[n] == closed:
+            continue
+        stamp[n] = closed
+        expanded += 1
+        if expanded > max_expand:
+            break
+        gn = g[n]
+        # reaching a goal node: its end cost is exact, so the first one popped is best once
+        # nothing left in the heap is cheaper
+        pos = np.searchsorted(gnodes, n)
+        if pos < len(gnodes) and gnodes[pos] == n:
+            c = gn + gcost[pos]
+            if c < best_cost:
+                best_cost = c
+                best_end = n
+        i = n // nyz
+        j = (n // nz) % ny
+        k = n % nz
+        for o in range(len(offsets)):
+            ii = i + offsets[o, 0]
+            jj = j + offsets[o, 1]
+            kk = k + offsets[o, 2]
+            if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
+                continue
+            m = ii * nyz + jj * nz + kk
+            if code[m] == 0 or stamp[m] == closed:
+                continue
+            ln = lengths[o]
+            if not _edge_ok(d2a, d2b, twice_req, n, m, ln):
+                continue
+            gm = gn + ln
+            if stamp[m] == open_ and g[m] <= gm:
+                continue
+            stamp[m] = open_
+            g[m] = gm
+            parent[m] = n
+            h = math.sqrt((ii - tx) ** 2 + (jj - ty) ** 2 + (kk - tz) ** 2)
+            if size == len(hf):
+                hf, hn = _grow(hf, hn)
+            _push(hf, hn, size, gm + h, m)
+            size += 1
+    return best_end, expanded, best_cost
