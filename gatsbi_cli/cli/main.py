@@ -27,7 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export-map": ("export_map", "Export a map as OctoMap .bt/.ot, PLY or PCD."),
     "plan": ("plan", "Find viewpoints and write the GTSP instance (GTSPLIB)."),
     "solve": ("solve", "Solve a GTSP instance (any GTSPLIB file)."),
-    "route": ("route", "Collision-free legs (grid search, RRT-Connect), lazy edge checks, re-solves."),
+    "route": (
+        "route",
+        "Collision-free legs (grid search, RRT-Connect), lazy edge checks, re-solves.",
+    ),
     "export-mission": (
         "export_mission",
         "Export a route as a QGroundControl .plan, WPL, KML, GeoJSON or CSV.",
