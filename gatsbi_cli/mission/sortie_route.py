@@ -99,6 +99,7 @@ class MapRouter:
             dd=float(p.get("dd", 1.25)),
             clearance=p.get("clearance"),
             planner_time=float(p.get("planner_time", 0.5)),
+            leg_planner=str(p.get("leg_planner", "grid")),
             seed=self.seed,
             unknown_is_obstacle=bool(p.get("unknown_is_obstacle", True)),
             unknown_clearance=p.get("unknown_clearance"),

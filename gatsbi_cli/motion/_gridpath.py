@@ -201,3 +201,52 @@ def astar(
             _push(hf, hn, size, gm + h, m)
             size += 1
     return best_end, expanded, best_cost
+
+
+@njit(cache=True)
+def label_graph(
+    code: np.ndarray,
+    d2a: np.ndarray,
+    d2b: np.ndarray,
+    twice_req: np.ndarray,
+    nx: int,
+    ny: int,
+    nz: int,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+) -> np.ndarray:
+    """Connected components ``(N,)`` int32 of the search graph (:func:`astar`'s nodes and edges;
+    0 = blocked node): two nodes share a label exactly when A* can join them."""
+    n_all = nx * ny * nz
+    labels = np.zeros(n_all, dtype=np.int32)
+    queue = np.empty(n_all, dtype=np.int32)
+    nyz = ny * nz
+    nxt = 0
+    for seed in range(n_all):
+        if code[seed] == 0 or labels[seed] != 0:
+            continue
+        nxt += 1
+        labels[seed] = nxt
+        head, tail = 0, 1
+        queue[0] = seed
+        while head < tail:
+            n = queue[head]
+            head += 1
+            i = n // nyz
+            j = (n // nz) % ny
+            k = n % nz
+            for o in range(len(offsets)):
+                ii = i + offsets[o, 0]
+                jj = j + offsets[o, 1]
+                kk = k + offsets[o, 2]
+                if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
+                    continue
+                m = ii * nyz + jj * nz + kk
+                if code[m] == 0 or labels[m] != 0:
+                    continue
+                if not _edge_ok(d2a, d2b, twice_req, n, m, lengths[o]):
+                    continue
+                labels[m] = nxt
+                queue[tail] = m
+                tail += 1
+    return labels

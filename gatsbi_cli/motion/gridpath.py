@@ -7,22 +7,27 @@ grid search here is complete on its graph (the non-blocked nodes of the planner'
 keeps the clearance: see :mod:`gatsbi_cli.motion._gridpath`), deterministic, and its cost is
 bounded by a number of node expansions rather than by a wall-clock time.
 
-A leg ``a -> b`` is found in three steps:
+A leg ``a -> b`` is found in four steps:
 
 1. **ends**: ``a`` joins every non-blocked node within two node steps whose segment to ``a``
    keeps the clearance (``c_a + d_n - L >= 2 req`` per obstacle kind, ``c_a`` the exact
    clearance of ``a``); the same for ``b``;
-2. **search**: A* from ``a``'s nodes to ``b``'s, the straight distance as heuristic, at most
+2. **parts**: the graph's connected components are labelled once per grid (a compiled
+   breadth-first pass); when ``a``'s nodes and ``b``'s share none, there is no path and nothing
+   is searched (RRT-Connect's states need more room than the graph's edges, so the route stage
+   does not try it either);
+3. **search**: A* from ``a``'s nodes to ``b``'s, the straight distance as heuristic, at most
    ``max_expand`` nodes expanded (:data:`MAX_EXPAND` by default);
-3. **shortcuts**: the node chain is pulled tight: from each kept point, the farthest later point
+4. **shortcuts**: the node chain is pulled tight: from each kept point, the farthest later point
    whose segment passes the planner's own state rule every quarter voxel (the rule RRT-Connect's
    motions pass, :func:`gatsbi_cli.motion.planner.make_validity`) is kept next.
 
 The result is then checked exactly like an RRT-Connect path (every quarter voxel against the
 exact clearance field) by the caller.
 
-Memory: 12 bytes per grid node of search state, allocated on the first search and reused (at
-most 720 MB for the largest grid :data:`gatsbi_cli.motion.grid.MAX_NODES` allows).
+Memory: 12 bytes per grid node of search state and 8 while labelling (4 kept), allocated on the
+first search and reused (at most 960 MB for the largest grid
+:data:`gatsbi_cli.motion.grid.MAX_NODES` allows).
 """
 
 from __future__ import annotations
@@ -38,6 +43,11 @@ from gatsbi_cli.motion.grid import CODE_BLOCKED, CODE_CHECK, CODE_SAFE, SafeGrid
 
 #: Node expansions allowed per leg (a few tenths of a second of compiled search).
 MAX_EXPAND = 2_000_000
+#: Why a leg has no grid path when its ends' nodes lie in separate components of the graph.
+SEPARATE = (
+    "its ends lie in separate parts of the safe grid's search graph (no passage keeps the "
+    "clearance)"
+)
 #: How far (node steps, per axis) a leg's end may join the node graph.
 END_REACH = 2
 
@@ -55,6 +65,7 @@ class GridLeg:
     expanded: int
     time_s: float
     reason: str = ""
+    proved: bool = False  # the ends lie in separate components of the search graph
 
 
 @dataclass
@@ -76,6 +87,8 @@ class GridPaths:
     _state: tuple[NDArray[np.float32], NDArray[np.int32], NDArray[np.int32]] | None = field(
         default=None, init=False, repr=False
     )
+    _labels: NDArray[np.int32] | None = field(default=None, init=False, repr=False)
+    label_s: float = 0.0
 
     def __post_init__(self) -> None:
         self._code = np.frombuffer(self.grid.code, dtype=np.uint8)
@@ -89,6 +102,23 @@ class GridPaths:
         return cls(grid, reqs, max_expand)
 
     # ---- pieces -------------------------------------------------------------------------------
+    def _twice(self) -> NDArray[np.float64]:
+        return np.array([2.0 * self.reqs[0], 2.0 * self.reqs[-1]]) / self.grid.h
+
+    def labels(self) -> NDArray[np.int32]:
+        """Components of the search graph ``(N,)`` (0 = blocked), labelled on first use."""
+        if self._labels is None:
+            from gatsbi_cli.motion import _gridpath
+
+            t0 = time.perf_counter()
+            nx, ny, nz = self.grid.shape
+            self._labels = _gridpath.label_graph(
+                self._code, self._d2[0], self._d2[1], self._twice(), nx, ny, nz,
+                _gridpath.OFFSETS, _gridpath.LENGTHS,
+            )  # fmt: skip
+            self.label_s = time.perf_counter() - t0
+        return self._labels
+
     def _arrays(self) -> tuple[NDArray[np.float32], NDArray[np.int32], NDArray[np.int32]]:
         if self._state is None:
             n = len(self._code)
@@ -106,10 +136,11 @@ class GridPaths:
         return np.stack(cols, axis=1)
 
     def end_nodes(
-        self, p: NDArray[np.float64], clear: NDArray[np.float64]
+        self, p: NDArray[np.float64], clear: NDArray[np.float64], loose: bool = False
     ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Nodes ``(M,)`` the point ``p (3,)`` (exact clearance ``clear (K,)``) joins with a safe
-        segment, and the segments' lengths in node steps."""
+        segment, and the segments' lengths in node steps. ``loose``: also the nodes a planner
+        motion leaving ``p`` may pass first (the rule less a quarter node step), for proofs."""
         grid = self.grid
         shape = np.asarray(grid.shape)
         idx = grid.node_of(p)[0][None, :] + _BLOCK
@@ -126,6 +157,13 @@ class GridPaths:
             clear[None, :] + dn - ln[:, None] >= 2.0 * np.asarray(self.reqs)[None, :], axis=1
         )
         return flat[ok], ln[ok] / grid.h
+
+    def parts_near(self, p: NDArray[np.float64], clear: NDArray[np.float64]) -> frozenset[int]:
+        """Components of the search graph the point ``p (3,)`` (exact clearance ``clear (K,)``)
+        may join through its loose end nodes (:meth:`end_nodes`)."""
+        flat, _ = self.end_nodes(p, clear, loose=True)
+        lab = self.labels()[flat]
+        return frozenset(int(v) for v in lab[lab > 0])
 
     def rule_ok(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
         """The planner's state rule ``(N,)`` (a byte lookup, exact near obstacles)."""
@@ -196,24 +234,24 @@ class GridPaths:
         from gatsbi_cli.motion import _gridpath
 
         t0 = time.perf_counter()
+        lab = self.labels()
+        if not self.parts_near(a, clear_a) & self.parts_near(b, clear_b):
+            dt = time.perf_counter() - t0
+            self.time_s += dt
+            return GridLeg(None, math.inf, 0, dt, SEPARATE, proved=True)
         src, src_g = self.end_nodes(a, clear_a)
         dst, dst_g = self.end_nodes(b, clear_b)
-        if len(src) == 0 or len(dst) == 0:
-            which = "start" if len(src) == 0 else "end"
-            return GridLeg(
-                None,
-                math.inf,
-                0,
-                time.perf_counter() - t0,
-                f"the leg's {which} has no safe node next to it",
-            )
+        if not np.intersect1d(lab[src], lab[dst]).size:
+            dt = time.perf_counter() - t0
+            self.time_s += dt
+            return GridLeg(None, math.inf, 0, dt, "the leg's ends join the grid only too tightly")
         g, parent, stamp = self._arrays()
         self.searches += 1
         if self.searches >= 2**30 - 1:  # stamps wrap: start over
             stamp[:] = 0
             self.searches = 1
         nx, ny, nz = self.grid.shape
-        twice = np.array([2.0 * self.reqs[0], 2.0 * self.reqs[-1]]) / self.grid.h
+        twice = self._twice()
         target = (b - self.grid.origin) / self.grid.h
         end, expanded, _cost = _gridpath.astar(
             self._code,

@@ -185,6 +185,7 @@ class LazyLoop:
     plan_s: float = 0.0
     solve_s: float = 0.0
     _grid_paths: GridPaths | None = field(default=None, init=False, repr=False)
+    _parts: dict[int, frozenset[int]] = field(default_factory=dict, init=False, repr=False)
 
     @property
     def step(self) -> float:
@@ -219,17 +220,21 @@ class LazyLoop:
 
         whys: list[str] = []
         for how in LEG_PLANNERS[self.cfg.leg_planner]:
+            proved = False
             if how == "grid":
-                pts, length, why = self._grid_leg(i, j)
+                pts, length, why, proved = self._grid_leg(i, j)
             else:
                 pts, length, why = self._rrt_leg(i, j, 4.0 if how == "rrt4" else 1.0)
             if pts is None:
                 whys.append(why)
+                if proved:  # RRT-Connect's states need more room than the graph's edges
+                    break
                 continue
             if self._exact_ok(i, j, pts, how):
                 return Leg(pts, length, straight, "grid" if how == "grid" else "rrt")
             whys.append(f"the {how} path failed the exact clearance check")
-        return Leg(None, math.inf, straight, "none", reason="; ".join(dict.fromkeys(whys)))
+        reason = "; ".join(dict.fromkeys(whys))
+        return Leg(None, math.inf, straight, "none", reason=reason, proved=proved)
 
     def _rrt_leg(
         self, i: int, j: int, factor: float
@@ -258,15 +263,15 @@ class LazyLoop:
             self._grid_paths = GridPaths.of(self.safe_grid())
         return self._grid_paths
 
-    def _grid_leg(self, i: int, j: int) -> tuple[NDArray[np.float64] | None, float, str]:
+    def _grid_leg(self, i: int, j: int) -> tuple[NDArray[np.float64] | None, float, str, bool]:
         """A* over the safe grid (:mod:`gatsbi_cli.motion.gridpath`): points or None, length,
-        why not."""
+        why not, and whether the search graph proves there is no path."""
         a, b = self.pos[i], self.pos[j]
         d = self.fld.distances(np.stack([a, b]))
         clear = np.stack(list(d.values()), axis=1)
         res = self.grid_paths().find(a, b, clear[0], clear[1])
         self.stats.grid_expanded += res.expanded
-        return res.points, res.length, res.reason
+        return res.points, res.length, res.reason, res.proved
 
     def _exact_ok(self, i: int, j: int, pts: NDArray[np.float64], how: str) -> bool:
         """Every quarter-voxel sample of the planned path keeps the exact clearance."""
@@ -306,6 +311,7 @@ class LazyLoop:
                 self.stats.grid += 1
             else:
                 self.stats.none += 1
+                self.stats.proved += int(leg.proved)
             leg.time_s = time.perf_counter() - t1
             out.append(leg)
         self.plan_s += time.perf_counter() - t0
@@ -422,16 +428,32 @@ class LazyLoop:
             if u in chosen or v in chosen:
                 continue
             cands = [w for w in (u, v) if w != self.start]
-            w = max(cands, key=lambda x: (in_tour.get(x, 0), fails.get(x, 0), x))
+            w = max(cands, key=lambda x: (self.cut_off(x), in_tour.get(x, 0), fails.get(x, 0), x))
             chosen.add(w)
             self.reach[w] = False
             leg = self.legs[leg_key(u, v)]
             self.reasons[w] = (
                 f"no collision-free leg to it can exist ({leg.reason})"
+                if leg.proved and leg.reason == NO_PATH
+                else f"no collision-free leg to it ({leg.reason})"
                 if leg.proved
                 else f"no collision-free leg found to it ({leg.reason}); raise --planner-time "
                 "or lower --clearance"
             )
+
+    def cut_off(self, v: int) -> bool:
+        """Whether the grid search already showed that vertex ``v`` lies in another part of its
+        graph than the take-off (False when the graph was never needed)."""
+        gp = self._grid_paths
+        if gp is None or gp._labels is None:
+            return False
+        if v not in self._parts:
+            d = self.fld.distances(self.pos[v][None, :])
+            clear = np.array([float(x[0]) for x in d.values()])
+            self._parts[v] = gp.parts_near(self.pos[v], clear)
+        if self.start not in self._parts:
+            self.cut_off(self.start)
+        return not (self._parts[v] & self._parts[self.start])
 
     def run(self, tour0: list[int], clearance: float) -> list[int]:
         """The loop: repair, settle, drop unflyable viewpoints, until every leg is flyable.

@@ -8,10 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from gatsbi_cli.motion import RouteConfig
 from gatsbi_cli.motion.grid import build_safe_grid
-from gatsbi_cli.motion.gridpath import GridPaths
+from gatsbi_cli.motion.gridpath import SEPARATE, GridPaths
+from gatsbi_cli.motion.route import Reachability, RouteStage
 from gatsbi_cli.motion.safety import ClearanceField, ClearanceRule, sample_polyline
-from tests.motion.scenes import WALL, P, S, box_map
+from tests.motion.scenes import WALL, P, S, box_map, make_plan
 from tests.motion.test_reach import BEHIND, POCKET, holed_wall
 
 SIZE = np.array([20.0, 12.0, 8.0])
@@ -70,11 +72,51 @@ def test_no_path_into_a_sealed_pocket():
     sm = box_map(shells=[(POCKET, 2)])
     gp, fld = _search(sm)
     leg = _find(gp, fld, S, POCKET)
-    assert leg.points is None and leg.reason == "no path over the safe grid's nodes"
-    assert 0 < leg.expanded < len(gp._code)  # the outer space, searched to exhaustion
+    assert leg.points is None and leg.proved and leg.reason == SEPARATE
+    assert leg.expanded == 0  # told by the graph's components, nothing searched
     # and a path between two points inside the pocket exists
-    inner = _find(gp, fld, POCKET, np.asarray(POCKET) + np.array([0.25, 0.0, 0.0]))
-    assert inner.points is not None or inner.reason.startswith("the leg's")
+    inner = _find(gp, fld, POCKET, np.asarray(POCKET) + np.array([0.5, 0.5, 0.0]))
+    assert inner.points is not None
+
+
+def test_components_agree_with_the_search():
+    # nodes share a label exactly when A* joins them: random node pairs on both sides of a wall
+    # with a hole just wide enough
+    sm = box_map(walls=holed_wall(4))
+    gp, _fld = _search(sm)
+    lab = gp.labels()
+    nodes = np.flatnonzero(lab > 0)
+    rng = np.random.default_rng(3)
+    g, parent, stamp = gp._arrays()
+    nx, ny, nz = gp.grid.shape
+    from gatsbi_cli.motion import _gridpath
+
+    for _ in range(12):
+        a, b = rng.choice(nodes, 2, replace=False)
+        gp.searches += 1
+        target = np.array(np.unravel_index(b, (nx, ny, nz)), dtype=np.float64)
+        end, _n, _c = _gridpath.astar(
+            gp._code, gp._d2[0], gp._d2[1], gp._twice(), nx, ny, nz,
+            np.array([a]), np.array([0.0]), np.array([b]), np.array([0.0]), target,
+            g, parent, stamp, gp.searches, 10**8, _gridpath.OFFSETS, _gridpath.LENGTHS,
+        )  # fmt: skip
+        assert (end >= 0) == (lab[a] == lab[b])
+
+
+def test_a_gap_only_the_state_rule_would_admit_is_refused_without_rrt():
+    # a 2-voxel hole at 0.4 m clearance: its centre nodes keep 0.5 m (the planner's node test
+    # passes, so the component check of reach.py lets the leg through) but no segment between
+    # them keeps 0.4 m with a quarter voxel to spare; the graph proves it and RRT-Connect, which
+    # needs more room than the graph's edges, fails on it too
+    sm = box_map(walls=holed_wall(2))
+    plan = make_plan([S, BEHIND], [0, 1], clearance=0.4)
+    grid_s = RouteStage(sm, plan, [0, 1], RouteConfig(leg_planner="grid", planner_time=0.1))
+    (leg,) = grid_s.lazy_loop(Reachability(np.ones(2, dtype=np.bool_), {})).evaluate([(0, 1)])
+    assert leg.how == "none" and leg.proved and leg.reason == SEPARATE
+    rrt_s = RouteStage(sm, plan, [0, 1], RouteConfig(leg_planner="rrt", planner_time=0.1))
+    loop = rrt_s.lazy_loop(Reachability(np.ones(2, dtype=np.bool_), {}))
+    (leg_r,) = loop.evaluate([(0, 1)])
+    assert leg_r.how == "none" and not leg_r.proved and loop.stats.iterations > 0
 
 
 @pytest.mark.parametrize(("hole", "found"), [(1, False), (4, True)])
