@@ -104,6 +104,7 @@ class RouteSummary(TypedDict, total=False):
     resolves_after_drops: int
     iteration_cap_hit: bool
     unreachable_vertices: int
+    cut_off_vertices: int  # of those: given up before planning (the grid search's graph)
     dropped: list[DroppedSummary]
     legs: list[LegSummary]
     min_clearance_m: float

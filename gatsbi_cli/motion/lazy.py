@@ -182,6 +182,7 @@ class LazyLoop:
     resolves: int = 0
     resolves_after_drops: int = 0  # not under max_iterations: the cap bounds the lazy loop only
     capped: bool = False
+    pruned: int = 0
     plan_s: float = 0.0
     solve_s: float = 0.0
     _grid_paths: GridPaths | None = field(default=None, init=False, repr=False)
@@ -455,6 +456,50 @@ class LazyLoop:
             self.cut_off(self.start)
         return not (self._parts[v] & self._parts[self.start])
 
+    def prune_cut_off(self) -> int:
+        """With the grid search first (``--leg-planner grid``): give up, before any leg is
+        planned, the viewpoints in another part of the search graph than the take-off that no
+        clear straight line joins to one of their 8 nearest viewpoints in the take-off's part.
+        A leg that the graph cannot join would otherwise only fail later, one re-solve at a time.
+        Returns how many were given up."""
+        if self.cfg.leg_planner != "grid":
+            return 0
+        from scipy.spatial import cKDTree
+
+        alive = np.flatnonzero(self.reach)
+        gp = self.grid_paths()
+        d = self.fld.distances(self.pos[alive])
+        clear = np.stack(list(d.values()), axis=1)
+        for k, v in enumerate(alive.tolist()):
+            self._parts[v] = gp.parts_near(self.pos[v], clear[k])
+        home = self._parts.get(self.start, frozenset())
+        if not home:
+            return 0
+        cut = [v for v in alive.tolist() if not (self._parts[v] & home)]
+        joined = [v for v in alive.tolist() if self._parts[v] & home]
+        if not cut:
+            return 0
+        tree = cKDTree(self.pos[joined])
+        k = min(8, len(joined))
+        _, nb = tree.query(self.pos[cut], k=k)
+        nb = np.asarray(nb).reshape(len(cut), k)
+        keys = [(v, joined[int(n)]) for v, row in zip(cut, nb, strict=True) for n in row]
+        ok = self.straight_clear(keys)
+        rescued = {v for (v, _), c in zip(keys, ok, strict=True) if c}
+        n_drop = 0
+        for v in cut:
+            if v in rescued or v == self.start:
+                continue
+            self.reach[v] = False
+            self.reasons[v] = (
+                "no collision-free leg to it (it lies in another part of the safe grid's search "
+                "graph than the take-off, and no clear straight line joins it to the take-off's "
+                "part); lower --clearance"
+            )
+            n_drop += 1
+        self.say(f"{n_drop} viewpoints cut off from the take-off by the grid search's graph")
+        return n_drop
+
     def run(self, tour0: list[int], clearance: float) -> list[int]:
         """The loop: repair, settle, drop unflyable viewpoints, until every leg is flyable.
 
@@ -464,6 +509,7 @@ class LazyLoop:
             Fewer than two clusters can be reached from the take-off.
         """
         tour = list(tour0)
+        self.pruned = self.prune_cut_off()
         while True:
             sub = self.sub()
             tour, changed = self.repair(tour)

@@ -381,6 +381,7 @@ class RouteStage:
             "resolves_after_drops": loop.resolves_after_drops,
             "iteration_cap_hit": loop.capped,
             "unreachable_vertices": int(self.verts.n - loop.reach.sum()),
+            "cut_off_vertices": loop.pruned,
             "dropped": [d.to_json() for d in loop.dropped],
             "legs": [
                 {
