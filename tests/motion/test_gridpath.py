@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from gatsbi_cli.motion import RouteConfig
+from gatsbi_cli.motion import RouteConfig, route_tour
 from gatsbi_cli.motion.grid import build_safe_grid
 from gatsbi_cli.motion.gridpath import SEPARATE, GridPaths
 from gatsbi_cli.motion.route import Reachability, RouteStage
@@ -128,3 +128,14 @@ def test_through_a_hole_only_when_it_is_wide_enough(hole: int, found: bool):
     if leg.points is not None:
         smp, _ = sample_polyline(leg.points, 0.125)
         assert float(np.min(fld.slack(smp))) >= -1e-9
+
+
+def test_route_gives_up_a_cut_off_viewpoint_before_planning_legs():
+    sm = box_map(walls=holed_wall(2))
+    plan = make_plan([S, BEHIND, (3.0, 9.0, 4.0)], [0, 1, 2], clearance=0.4)
+    route = route_tour(sm, plan, [0, 1, 2], RouteConfig(planner_time=0.1))
+    s = route.summary
+    assert [w["vertex"] for w in route.photos()] == [2]
+    assert s["cut_off_vertices"] == 1 and s["rrt_iterations"] == 0
+    assert "another part of the safe grid's search graph" in s["dropped"][0]["reason"]
+    assert s["legs_planned"] == 1  # only the clear one, take-off <-> (3, 9, 4)
