@@ -52,6 +52,7 @@ KERNEL_MODULES = (
     "inspect._kernels",
     "inspect._surface_kernels",
     "motion._edt",
+    "motion._gridpath",
 )
 
 
@@ -75,6 +76,30 @@ def _octomap_files(gmap: Path, tmp: Path) -> None:
         read_tree(path, compiled_above=0)
 
 
+def _grid_search(gmap: Path) -> None:
+    """Label the route stage's search graph and search one leg on the map's safe grid."""
+    import numpy as np
+
+    from gatsbi_cli.motion.grid import CODE_SAFE, build_safe_grid
+    from gatsbi_cli.motion.gridpath import GridPaths
+    from gatsbi_cli.sitemap import SiteMap
+
+    sm = SiteMap.load(gmap)
+    kl, kh = sm.bounds_keys()
+    mid = sm.takeoff if sm.takeoff is not None else (kl + kh) * 0.5 * sm.res
+    lo = np.asarray(mid, dtype=np.float64) - 4.0
+    grid = build_safe_grid(sm, lo, lo + 8.0, 1.0)
+    gp = GridPaths.of(grid)
+    lab = gp.labels()
+    safe = np.flatnonzero((np.frombuffer(grid.code, dtype=np.uint8) == CODE_SAFE) & (lab > 0))
+    if len(safe) < 2:
+        return
+    part = np.flatnonzero(lab == np.bincount(lab[safe]).argmax())
+    ends = grid.origin + np.stack(np.unravel_index(part[[0, -1]], grid.shape), axis=1) * grid.h
+    clear = np.full(len(grid.d2s), 10.0)
+    gp.find(ends[0], ends[1], clear, clear)
+
+
 def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
     from gatsbi_cli.gtsp.solver import DENSE_MAX, ensure_compiled
 
@@ -89,6 +114,7 @@ def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
             ),
         ),
         ("OctoMap .bt/.ot", lambda: _octomap_files(out / "site.gmap", tmp)),
+        ("route grid search", lambda: _grid_search(out / "site.gmap")),
     ]
     if large:
         steps.append((f"solver above {DENSE_MAX} vertices", lambda: ensure_compiled("formula")))
