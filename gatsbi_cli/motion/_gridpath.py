@@ -114,10 +114,14 @@ def astar(
     max_expand: int,
     offsets: np.ndarray,
     lengths: np.ndarray,
+    weight: float,
+    goal_reach: float,
 ) -> tuple[int, int, float]:
     """Shortest path over the node graph from any ``src`` node (start cost ``src_g``, node steps)
     to any ``goal`` node (end cost ``goal_cost``), A* with the straight distance to ``target``
-    (node coordinates ``(3,)``) as heuristic.
+    (node coordinates ``(3,)``) times ``weight`` as heuristic (1: the shortest path; above 1
+    fewer nodes expanded for a path at most ``weight`` times the shortest). Every goal node lies
+    within ``goal_reach`` node steps of ``target``.
 
     ``code`` (N,) uint8 (0 = blocked); ``d2a``, ``d2b`` (N,) float32 squared distances in node
     steps to the two obstacle kinds of the rule (the same array twice for a one-kind rule);
@@ -148,7 +152,7 @@ def astar(
         h = math.sqrt((i - tx) ** 2 + (j - ty) ** 2 + (k - tz) ** 2)
         if size == len(hf):
             hf, hn = _grow(hf, hn)
-        _push(hf, hn, size, g[n] + h, n)
+        _push(hf, hn, size, g[n] + weight * h, n)
         size += 1
     expanded = 0
     best_end = -1
@@ -166,17 +170,18 @@ def astar(
         if expanded > max_expand:
             break
         gn = g[n]
-        # reaching a goal node: its end cost is exact, so the first one popped is best once
-        # nothing left in the heap is cheaper
-        pos = np.searchsorted(gnodes, n)
-        if pos < len(gnodes) and gnodes[pos] == n:
-            c = gn + gcost[pos]
-            if c < best_cost:
-                best_cost = c
-                best_end = n
         i = n // nyz
         j = (n // nz) % ny
         k = n % nz
+        # reaching a goal node (all lie within goal_reach of the target): its end cost is
+        # exact; the search goes on while something in the heap may still be cheaper
+        if (i - tx) ** 2 + (j - ty) ** 2 + (k - tz) ** 2 <= goal_reach * goal_reach:
+            pos = np.searchsorted(gnodes, n)
+            if pos < len(gnodes) and gnodes[pos] == n:
+                c = gn + gcost[pos]
+                if c < best_cost:
+                    best_cost = c
+                    best_end = n
         for o in range(len(offsets)):
             ii = i + offsets[o, 0]
             jj = j + offsets[o, 1]
@@ -198,7 +203,7 @@ def astar(
             h = math.sqrt((ii - tx) ** 2 + (jj - ty) ** 2 + (kk - tz) ** 2)
             if size == len(hf):
                 hf, hn = _grow(hf, hn)
-            _push(hf, hn, size, gm + h, m)
+            _push(hf, hn, size, gm + weight * h, m)
             size += 1
     return best_end, expanded, best_cost
 

@@ -16,8 +16,9 @@ A leg ``a -> b`` is found in four steps:
    breadth-first pass); when ``a``'s nodes and ``b``'s share none, there is no path and nothing
    is searched (RRT-Connect's states need more room than the graph's edges, so the route stage
    does not try it either);
-3. **search**: A* from ``a``'s nodes to ``b``'s, the straight distance as heuristic, at most
-   ``max_expand`` nodes expanded (:data:`MAX_EXPAND` by default);
+3. **search**: A* from ``a``'s nodes to ``b``'s, :data:`WEIGHT` x the straight distance as
+   heuristic (a path at most that much longer than the graph's shortest, found with far fewer
+   nodes expanded behind obstacles), at most ``max_expand`` nodes expanded (:data:`MAX_EXPAND`);
 4. **shortcuts**: the node chain is pulled tight: from each kept point, the farthest later point
    whose segment passes the planner's own state rule every quarter voxel (the rule RRT-Connect's
    motions pass, :func:`gatsbi_cli.motion.planner.make_validity`) is kept next.
@@ -48,6 +49,9 @@ SEPARATE = (
     "its ends lie in separate parts of the safe grid's search graph (no passage keeps the "
     "clearance)"
 )
+#: A*'s heuristic weight: paths at most this much longer than the graph's shortest (before the
+#: shortcuts pull them tight), for far fewer nodes expanded around obstacles.
+WEIGHT = 2.0
 #: How far (node steps, per axis) a leg's end may join the node graph.
 END_REACH = 2
 
@@ -79,6 +83,7 @@ class GridPaths:
     grid: SafeGrid
     reqs: tuple[float, ...]
     max_expand: int = MAX_EXPAND
+    weight: float = WEIGHT
     searches: int = 0
     expanded: int = 0
     time_s: float = 0.0
@@ -273,6 +278,8 @@ class GridPaths:
             self.max_expand,
             _gridpath.OFFSETS,
             _gridpath.LENGTHS,
+            self.weight,
+            END_REACH * math.sqrt(3.0) + 1e-6,
         )
         self.expanded += int(expanded)
         if end < 0:

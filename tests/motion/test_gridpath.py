@@ -98,7 +98,7 @@ def test_components_agree_with_the_search():
         end, _n, _c = _gridpath.astar(
             gp._code, gp._d2[0], gp._d2[1], gp._twice(), nx, ny, nz,
             np.array([a]), np.array([0.0]), np.array([b]), np.array([0.0]), target,
-            g, parent, stamp, gp.searches, 10**8, _gridpath.OFFSETS, _gridpath.LENGTHS,
+            g, parent, stamp, gp.searches, 10**8, _gridpath.OFFSETS, _gridpath.LENGTHS, 1.0, 0.5,
         )  # fmt: skip
         assert (end >= 0) == (lab[a] == lab[b])
 
