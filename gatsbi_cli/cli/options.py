@@ -296,7 +296,7 @@ def route_options(for_run: bool = False) -> Callable[[F], F]:
                 default="grid",
                 show_default=True,
                 help="Blocked legs: 'grid' searches the safe grid first (A*, complete on its "
-                "nodes, deterministic; about 12 bytes a grid node) and tries RRT-Connect when it "
+                "nodes, deterministic; at most 20 bytes a grid node) and tries RRT-Connect when it "
                 "finds nothing; 'rrt+grid' the other way round; 'rrt' is RRT-Connect alone (the "
                 "paper's planner).",
             ),

@@ -27,8 +27,8 @@ The result is then checked exactly like an RRT-Connect path (every quarter voxel
 exact clearance field) by the caller.
 
 Memory: 12 bytes per grid node of search state and 8 while labelling (4 kept), allocated on the
-first search and reused (at most 960 MB for the largest grid
-:data:`gatsbi_cli.motion.grid.MAX_NODES` allows).
+first search and reused: at most 20 bytes a node, 1.2 GB for the largest grid
+:data:`gatsbi_cli.motion.grid.MAX_NODES` allows.
 """
 
 from __future__ import annotations
