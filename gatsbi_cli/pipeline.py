@@ -535,6 +535,7 @@ class _Run:
             hold_s=cfg.mission.hold_s,
             coverage=self.coverage,
             source=Path(self.log).name,
+            model=cfg.sorties.model if cfg.sorties is not None else None,
         )
         doc["run_id"] = run_id
         if self.cfg.flights is not None:

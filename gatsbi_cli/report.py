@@ -2,8 +2,8 @@
 
 :func:`build_report` gathers the figures from the stage results (any may be missing);
 :func:`render_outdir` re-reads the artifacts of a ``gatsbi run`` folder and renders everything
-again (``gatsbi report OUTDIR``). Flight time estimate: flown length / speed + the take-off climb
-and final descent at the same speed + one hold per photo.
+again (``gatsbi report OUTDIR``). Flight time estimate: :class:`gatsbi_cli.mission.flight_time.FlightModel`
+(a stop at every photo point, the sortie split's and the flight simulator's rule).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from gatsbi_cli.wording import (
 )
 
 if TYPE_CHECKING:
+    from gatsbi_cli.mission.flight_time import FlightModel
     from gatsbi_cli.route_file import RouteData
 
 REPORT_KIND = "gatsbi-report"
@@ -56,8 +57,30 @@ def polyline_length(points: ArrayLike) -> float:
 def flight_time_s(
     flown_m: float, climb_m: float, photos: int, speed: float, hold_s: float
 ) -> float:
-    """Estimated flight time: (flown + 2 * climb) / speed + photos * hold."""
+    """The constant-speed rule, (flown + 2 * climb) / speed + photos * hold: a lower bound of
+    the estimate (no braking or acceleration at the photo points), kept in the report beside it."""
     return (flown_m + 2.0 * max(climb_m, 0.0)) / speed + photos * hold_s
+
+
+def _flight(
+    route: RouteData, ph: list[int], flown: float, climb: float, m: FlightModel
+) -> dict[str, Any]:
+    """The report's ``flight`` section: the estimate by ``m`` and the constant-speed bound."""
+    from gatsbi_cli.mission.flight_time import RULE
+
+    est = m.flight_s(route.positions, ph, climb)
+    return {
+        "speed_m_s": m.cruise,
+        "hold_s": m.hold_s,
+        "climb_speed_m_s": m.up,
+        "descent_speed_m_s": m.down,
+        "accel_m_s2": m.accel,
+        "photos": len(ph),
+        "climb_m": round(climb, 3),
+        "estimated_time_s": round(est, 1),
+        "constant_speed_time_s": round(flight_time_s(flown, climb, len(ph), m.cruise, m.hold_s), 1),
+        "rule": RULE,
+    }
 
 
 def build_report(
@@ -72,8 +95,11 @@ def build_report(
     hold_s: float = 1.0,
     coverage: dict[str, Any] | None = None,
     source: str = "",
+    model: FlightModel | None = None,
 ) -> dict[str, Any]:
-    """The report body (JSON-ready). ``route`` is a :class:`gatsbi_cli.mission.RouteData`."""
+    """The report body (JSON-ready). ``route`` is a :class:`gatsbi_cli.mission.RouteData`;
+    ``model`` the flight-time model (default: ``speed`` and ``hold_s`` with the default
+    acceleration, climb and descent at ``speed``)."""
     doc: dict[str, Any] = {"source": source}
     if sm is not None:
         assert sm.classes is not None
@@ -151,14 +177,10 @@ def build_report(
             "clusters_removed": clusters_removed(s.get("dropped", []) or []),
             "min_clearance_m": s.get("min_clearance_m"),
         }
-        doc["flight"] = {
-            "speed_m_s": speed,
-            "hold_s": hold_s,
-            "photos": len(ph),
-            "climb_m": round(climb, 3),
-            "estimated_time_s": round(flight_time_s(flown, climb, len(ph), speed, hold_s), 1),
-            "rule": "(flown length + 2 x take-off climb) / speed + photos x hold",
-        }
+        from gatsbi_cli.mission.flight_time import FlightModel
+
+        fm = model if model is not None else FlightModel(speed, hold_s=hold_s)
+        doc["flight"] = _flight(route, ph, flown, climb, fm)
         if (
             plan_meta is not None
             and doc["plan"].get("inspectable")
@@ -278,7 +300,7 @@ def report_table(doc: dict[str, Any]) -> str:
         rows.append(
             (
                 "estimated flight time",
-                f"{f['estimated_time_s'] / 60:.1f} min at {f['speed_m_s']:g} m/s, {f['hold_s']:g} s per photo",
+                f"{f['estimated_time_s'] / 60:.1f} min at {f['speed_m_s']:g} m/s, stopping {f['hold_s']:g} s per photo",
             )
         )
     rows += coverage_rows(doc.get("coverage"))
@@ -415,6 +437,15 @@ def render_outdir(
     )
     if not (math.isfinite(speed) and speed > 0):
         raise GatsbiError(f"speed {speed!r} m/s must be > 0")
+    from gatsbi_cli.mission.flight_time import FlightModel
+
+    of = old.get("flight", {})
+
+    def kept(key: str) -> float | None:  # the run's own climb / descent speed, if it had one
+        v = of.get(key)
+        return float(v) if v is not None and v != of.get("speed_m_s") else None
+
+    model = FlightModel(speed, kept("climb_speed_m_s"), kept("descent_speed_m_s"), hold_s)
     sm = SiteMap.load(found["map"]) if "map" in found else None
     plan_meta = None
     if "plan" in found or (d / (ARTIFACTS["plan"] + ".json")).is_file():
@@ -455,6 +486,7 @@ def render_outdir(
         hold_s=hold_s,
         coverage=coverage,
         source=str(old.get("source", "")),
+        model=model,
     )
     for key in KEPT_ON_RERENDER:  # what only the run itself could compute
         if key in old:

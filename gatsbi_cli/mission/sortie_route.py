@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import RouteError
+from gatsbi_cli.mission.flight_time import FlightModel
 from gatsbi_cli.mission.route_io import RouteData
 from gatsbi_cli.mission.sortie_split import TourOrder, plen
 
@@ -28,6 +29,14 @@ class RoutedSortie:
     order: list[int]
     flown_m: float
     how: str  # "re-optimised" | "tour order"
+
+    def time_s(self, model: FlightModel, climb_m: float) -> float:
+        """Seconds of the sortie by ``model`` (a stop at every photo; ``climb_m``: take-off
+        waypoint above the launch point)."""
+        wps = self.route["waypoints"]
+        pts = np.array([w["position"] for w in wps], dtype=np.float64).reshape(-1, 3)
+        photos = [i for i, w in enumerate(wps) if w["kind"] == "photo"]
+        return model.flight_s(pts, photos, climb_m)
 
 
 class SortieRouter(Protocol):

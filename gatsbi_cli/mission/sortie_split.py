@@ -1,6 +1,7 @@
 """The tour order of a route and its optimal split into sorties (see :mod:`.sorties`).
 
-:class:`FlightModel` is the flight-time rule; :func:`segment_costs` the seconds of every
+:class:`~gatsbi_cli.mission.flight_time.FlightModel` is the flight-time rule (stop at every
+photo point, the report's and the simulator's); :func:`segment_costs` the seconds of every
 contiguous run of photos flown as one sortie; :func:`split_order` the least-time split within a
 budget (a DP over the split points, :func:`cover_table`); :func:`partition` the split into K
 contiguous parts minimising the longest part.
@@ -15,37 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import MissionError, UsageError
+from gatsbi_cli.mission.flight_time import FlightModel
 from gatsbi_cli.mission.route_io import RouteData
-
-
-@dataclass
-class FlightModel:
-    """Flight time of a sortie: flown length / cruise + climb / climb speed + descent / descent
-    speed + hover seconds per photo. With climb and descent at the cruise speed this is the
-    report's rule (:func:`gatsbi_cli.report.flight_time_s`)."""
-
-    cruise: float = 3.0  # m/s
-    climb: float | None = None  # m/s, None = cruise
-    descent: float | None = None  # m/s, None = cruise
-    hold_s: float = 1.0  # hover per photo
-
-    def check(self) -> None:
-        for name, v in (
-            ("speed", self.cruise),
-            ("climb-speed", self.climb),
-            ("descent-speed", self.descent),
-        ):
-            if v is not None and not (math.isfinite(v) and 0 < v <= 30):
-                raise UsageError(f"--{name} {v!r} m/s must be in (0, 30]")
-        if not (math.isfinite(self.hold_s) and 0 <= self.hold_s <= 600):
-            raise UsageError(f"--hold {self.hold_s!r} s must be in [0, 600]")
-
-    def time_s(self, flown_m: float, climb_m: float, photos: int) -> float:
-        up = self.climb or self.cruise
-        down = self.descent or self.cruise
-        c = max(climb_m, 0.0)
-        return flown_m / self.cruise + c / up + c / down + photos * self.hold_s
-
 
 # ------------------------------------------------------------------------------ the tour order
 
@@ -55,14 +27,17 @@ class TourOrder:
     """The route's photos in tour order with the route's own flown legs.
 
     home: ``(3,)`` take-off waypoint; photos: ``(n, 3)``; wp: waypoint index of each photo;
-    inner: ``(n-1,)`` flown length from photo k to k+1; out0 / back: flown length take-off ->
-    first photo and last photo -> land; climb_m: take-off waypoint above the launch point.
+    inner: ``(n-1,)`` flown length from photo k to k+1, inner_up / inner_down ``(n-1,)`` the
+    metres it climbs and descends; out0 / back: flown length take-off -> first photo and last
+    photo -> land; climb_m: take-off waypoint above the launch point.
     """
 
     home: NDArray[np.float64]
     photos: NDArray[np.float64]
     wp: list[int]
     inner: NDArray[np.float64]
+    inner_up: NDArray[np.float64]
+    inner_down: NDArray[np.float64]
     out0: float
     back: float
     climb_m: float
@@ -84,12 +59,18 @@ def tour_order(rd: RouteData, launch: tuple[float, float, float]) -> TourOrder:
     if not wp:
         raise MissionError(f"route {rd.source!r} has no photo points; nothing to split")
     pos = rd.positions
-    inner = np.array([plen(pos[a : b + 1]) for a, b in zip(wp[:-1], wp[1:], strict=True)])
+    pairs = list(zip(wp[:-1], wp[1:], strict=True))
+    inner = np.array([plen(pos[a : b + 1]) for a, b in pairs])
+    dz = np.diff(pos[:, 2])
+    up = np.array([np.maximum(dz[a:b], 0.0).sum() for a, b in pairs])
+    down = np.array([np.maximum(-dz[a:b], 0.0).sum() for a, b in pairs])
     return TourOrder(
         home=pos[0].copy(),
         photos=pos[wp].copy(),
         wp=list(wp),
         inner=inner.reshape(-1),
+        inner_up=up.reshape(-1),
+        inner_down=down.reshape(-1),
         out0=plen(pos[: wp[0] + 1]),
         back=plen(pos[wp[-1] :]),
         climb_m=float(pos[0, 2] - launch[2]),
@@ -110,14 +91,20 @@ def leg_estimates(t: TourOrder) -> tuple[NDArray[np.float64], NDArray[np.float64
 def segment_costs(
     t: TourOrder, model: FlightModel, out: NDArray[np.float64], back: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """``C (n, n)``: seconds of the sortie serving photos ``i..j`` in order (inf for j < i)."""
+    """``C (n, n)``: seconds of the sortie serving photos ``i..j`` in order (inf for j < i):
+    the climb, the run take-off -> photo i, the route's runs i -> ... -> j (a stop at every
+    photo), the run j -> take-off, the descent, one hold per photo (``model``'s rule)."""
     n = t.n
-    cum = np.concatenate([[0.0], np.cumsum(t.inner)])  # cum[k] = flown from photo 0 to photo k
+    legs = [model.run_s(*v) for v in zip(t.inner, t.inner_up, t.inner_down, strict=True)]
+    cum = np.concatenate([[0.0], np.cumsum(legs)])  # cum[k] = seconds from photo 0 to photo k
+    dz = t.photos[:, 2] - t.home[2]
+    up, down = np.maximum(dz, 0.0), np.maximum(-dz, 0.0)
+    out_s = np.array([model.run_s(d, u, w) for d, u, w in zip(out, up, down, strict=True)])
+    back_s = np.array([model.run_s(d, w, u) for d, u, w in zip(back, up, down, strict=True)])
     i = np.arange(n)[:, None]
     j = np.arange(n)[None, :]
-    flown = out[:, None] + (cum[None, :] - cum[:, None]) + back[None, :]
-    fixed = model.time_s(0.0, t.climb_m, 0)
-    c = flown / model.cruise + fixed + (j - i + 1) * model.hold_s
+    c = out_s[:, None] + (cum[None, :] - cum[:, None]) + back_s[None, :]
+    c = c + model.climb_s(t.climb_m) + (j - i + 1) * model.hold_s
     return np.where(j >= i, c, np.inf)
 
 

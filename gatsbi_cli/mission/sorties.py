@@ -36,10 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import MissionError, RouteError, UsageError
+from gatsbi_cli.mission.flight_time import RULE, FlightModel
 from gatsbi_cli.mission.route_io import RouteData
 from gatsbi_cli.mission.sortie_route import MapRouter, RoutedSortie, SortieRouter
 from gatsbi_cli.mission.sortie_split import (
-    FlightModel,
     TourOrder,
     leg_estimates,
     partition,
@@ -108,16 +108,14 @@ class SortieConfig:
             return math.inf
         return self.endurance_min * 60.0 * (1.0 - self.reserve)
 
-    def to_json(self) -> dict[str, float | int | None | list[list[float]]]:
+    def to_json(self) -> dict[str, float | int | str | None | list[list[float]]]:
         return {
             "endurance_min": self.endurance_min,
             "reserve": self.reserve,
             "budget_s": None if self.endurance_min is None else round(self.budget_s, 3),
             "drones": self.drones,
-            "cruise_m_s": self.model.cruise,
-            "climb_m_s": self.model.climb or self.model.cruise,
-            "descent_m_s": self.model.descent or self.model.cruise,
-            "hold_s": self.model.hold_s,
+            **self.model.to_json(),
+            "time_rule": RULE,
             "seed": self.seed,
             **({"homes": [list(h) for h in self.homes]} if self.homes else {}),
         }
@@ -271,7 +269,7 @@ def plan_sorties(
                         f"sortie of photos {i + 1}..{j + 1} came back with other photos"
                     )
                 known[(dt, i, j)] = rs
-                tt = m.time_s(rs.flown_m, t.climb_m, j - i + 1)
+                tt = rs.time_s(m, t.climb_m)
                 say(
                     f"round {rnd}: sortie of photos {i + 1}..{j + 1}: {rs.flown_m:.1f} m, {tt:.0f} s ({rs.how})"
                 )
@@ -298,7 +296,8 @@ def plan_sorties(
         j, i2 = a[-1][1], b[0][0]
         ref += legs[d if len(tours) > 1 else 0][1][j] + legs[d + 1 if len(tours) > 1 else 0][0][i2]
         ref -= t.inner[j]
-    plan = SortiePlan(sorties, cfg, t.flown_m, m.time_s(t.flown_m, t.climb_m, t.n), float(ref), rnd)
+    single = m.flight_s(rd.positions, rd.photo_indices, t.climb_m)
+    plan = SortiePlan(sorties, cfg, t.flown_m, single, float(ref), rnd)
     total = sum(s.flown_m for s in sorties)
     if total > 1.1 * ref:
         plan.notes.append(

@@ -3,8 +3,10 @@
 The mission's take-off, path and photo points (:func:`gatsbi_cli.mission.reader.mission_points`)
 are placed in the world frame through the simulator's home (the WGS84 of the take-off pose).
 The drone climbs from home to the take-off point, flies through path points and stops at each
-photo point (a trapezoid speed profile over the polyline between stops: ``speed``, or
-``climb_speed`` for mostly vertical runs, 1 m/s^2), turns to the photo point's heading (MAVLink
+photo point (a trapezoid speed profile over the polyline between stops, the speed and the
+acceleration of the flight-time model :class:`gatsbi_cli.mission.flight_time.FlightModel` with
+``speed`` and ``climb_speed`` for climbs and descents, so that the report's estimate is this
+simulator's rule), turns to the photo point's heading (MAVLink
 param 4; unset: the travel direction) while it flies, hovers the point's hold time (param 1)
 with the gimbal at the mission's pitch and takes the photo in the middle of the hover, returns
 above home and lands. A ``duration`` cuts the flight short (photos after the cut are not
@@ -23,6 +25,7 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import SimError
 from gatsbi_cli.geo import GeoHome
+from gatsbi_cli.mission.flight_time import ACCEL_M_S2, FlightModel
 from gatsbi_cli.sim.flight import (
     FlightConfig,
     Shots,
@@ -31,7 +34,7 @@ from gatsbi_cli.sim.flight import (
 )
 from gatsbi_cli.sim.world import World
 
-ACCEL = 1.0  # m/s^2
+ACCEL = ACCEL_M_S2  # m/s^2
 #: a mission point further than this from the home is refused (another site), metres
 MAX_REACH_M = 5000.0
 DT = 0.01  # s
@@ -118,6 +121,7 @@ def mission_trajectory(route: MissionRoute, cfg: FlightConfig) -> tuple[Trajecto
         hold += [0.0, 0.0]
         photo += [True, True]
     photo[-1] = True
+    model = FlightModel(cfg.speed, cfg.climb_speed, cfg.climb_speed, accel=ACCEL)
     ts: list[NDArray[np.float64]] = [np.zeros(1)]
     ps: list[NDArray[np.float64]] = [home[None, :]]
     ys: list[NDArray[np.float64]] = [np.zeros(1)]
@@ -134,8 +138,8 @@ def mission_trajectory(route: MissionRoute, cfg: FlightConfig) -> tuple[Trajecto
         seg = np.linalg.norm(d, axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         length = float(cum[-1])
-        vert = float(np.abs(d[:, 2]).sum()) / length if length > 0 else 0.0
-        s = _leg_times(length, cfg.speed + (cfg.climb_speed - cfg.speed) * vert)
+        up, down = float(np.maximum(d[:, 2], 0.0).sum()), float(np.maximum(-d[:, 2], 0.0).sum())
+        s = _leg_times(length, model.run_speed(length, up, down))
         f = s / length if length > 0 else np.ones_like(s)
         goal = yaw_t[k]
         if not math.isfinite(goal):

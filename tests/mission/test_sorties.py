@@ -87,11 +87,14 @@ def test_reserve_parsing():
             parse_reserve(bad)
 
 
-def test_flight_model_is_the_report_rule_at_one_speed():
-    m = FlightModel(cruise=2.5, hold_s=1.5)
-    assert m.time_s(100.0, 2.0, 7) == pytest.approx(flight_time_s(100.0, 2.0, 7, 2.5, 1.5))
-    slow = FlightModel(cruise=2.5, climb=1.0, descent=0.5, hold_s=1.5)
-    assert slow.time_s(100.0, 2.0, 7) == pytest.approx(100 / 2.5 + 2 / 1 + 2 / 0.5 + 7 * 1.5)
+def test_flight_model_without_acceleration_is_the_constant_speed_rule():
+    rd = line_route()
+    photos = rd.photo_indices
+    flown = float(np.linalg.norm(np.diff(rd.positions, axis=0), axis=1).sum())
+    m = FlightModel(cruise=2.5, hold_s=1.5, accel=0.0)
+    assert m.flight_s(rd.positions, photos, 2.0) == pytest.approx(
+        flight_time_s(flown, 2.0, 20, 2.5, 1.5)
+    )
 
 
 def _random_order(rng: np.random.Generator, n: int) -> TourOrder:
@@ -99,7 +102,8 @@ def _random_order(rng: np.random.Generator, n: int) -> TourOrder:
     inner = np.linalg.norm(np.diff(photos, axis=0), axis=1) * rng.uniform(1.0, 1.5, n - 1)
     home = np.zeros(3)
     d = np.linalg.norm(photos, axis=1)
-    return TourOrder(home, photos, list(range(1, n + 1)), inner, d[0], d[-1], 2.0, 0.0)
+    zero = np.zeros(n - 1)
+    return TourOrder(home, photos, list(range(1, n + 1)), inner, zero, zero, d[0], d[-1], 2.0, 0.0)
 
 
 def _splits(n: int):
@@ -152,10 +156,10 @@ def test_dp_split_is_optimal_against_brute_force():
 
 def test_sorties_fit_the_endurance_and_cost_little_more(line_map, tmp_path: Path):
     rd = line_route()
-    cfg = SortieConfig(endurance_min=0.5, reserve=0.25, model=FlightModel(3.0, hold_s=1.0))
+    cfg = SortieConfig(endurance_min=1.0, reserve=0.25, model=FlightModel(3.0, hold_s=1.0))
     plan = plan_sorties(rd, LAUNCH, cfg, MapRouter(line_map, rd.params))
     doc = plan.to_json()
-    assert len(plan.sorties) >= 3  # the single tour takes 48 s, each sortie <= 22.5 s
+    assert len(plan.sorties) >= 3  # the single tour takes 100 s, each sortie <= 45 s
     assert plan.single_time_s > 2 * cfg.budget_s
     for s in plan.sorties:
         assert s.time_s <= cfg.budget_s + 1e-6
@@ -297,7 +301,7 @@ def test_lost_photos_fall_back_to_the_tour_order_on_the_routes_legs(line_map, mo
 
     monkeypatch.setattr(motion, "route_tour", only_single_legs)
     rd = line_route()
-    cfg = SortieConfig(endurance_min=0.5, model=FlightModel(3.0, hold_s=1.0))
+    cfg = SortieConfig(endurance_min=1.0, model=FlightModel(3.0, hold_s=1.0))
     plan = plan_sorties(rd, LAUNCH, cfg, MapRouter(line_map, rd.params, keep_out=[]))
     assert {s.how for s in plan.sorties} == {"tour order"}
     for s in plan.sorties:

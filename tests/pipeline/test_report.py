@@ -11,6 +11,7 @@ import pytest
 
 from gatsbi_cli.fileio import write_json_artifact
 from gatsbi_cli.geo import GeoHome
+from gatsbi_cli.mission.flight_time import FlightModel
 from gatsbi_cli.report import build_report, flight_time_s, render_outdir, report_table
 from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_FREE, CLASS_OBSTACLE, SiteMap
 from tests.conftest import run_cli
@@ -140,7 +141,11 @@ def test_report_figures(outdir: Path) -> None:
     assert r["flown_length_m"] == 70.0  # the route's own summary wins
     f = doc["flight"]
     assert f["speed_m_s"] == 2.0 and f["hold_s"] == 2.0 and f["climb_m"] == pytest.approx(2.0)
-    assert f["estimated_time_s"] == pytest.approx((70 + 4) / 2 + 3 * 2, abs=0.1)
+    assert f["constant_speed_time_s"] == pytest.approx((70 + 4) / 2 + 3 * 2, abs=0.1)
+    photos = [i for i, w in enumerate(route_body()["waypoints"]) if w["kind"] == "photo"]
+    stop_go = FlightModel(2.0, hold_s=2.0).flight_s(pos, photos, 2.0)
+    assert f["estimated_time_s"] == pytest.approx(stop_go, abs=0.1)
+    assert f["accel_m_s2"] == 1.0 and f["climb_speed_m_s"] == 2.0
     assert pos.shape == (7, 3)
     saved = json.loads((outdir / "report.json").read_text())
     assert saved["format"] == "gatsbi-report" and saved["route"]["photos"] == 3
