@@ -188,7 +188,18 @@ def others(site: dict[str, Path]) -> dict[str, Path]:
     prev = d / "prev"  # a run folder made by hand: the survey's map
     prev.mkdir()
     (prev / "site.gmap").write_bytes((d / "survey.gmap").read_bytes())
-    return {"far": d / "far.mcap", "other": d / "other.mcap", "prev": prev}
+    prev_other = d / "prev_other"  # the same, of the other bridge
+    prev_other.mkdir()
+    code, _, err = run_cli(
+        ["map", str(d / "other.mcap"), *LABELS, "-o", str(prev_other / "site.gmap")]
+    )
+    assert code == 0, err
+    return {
+        "far": d / "far.mcap",
+        "other": d / "other.mcap",
+        "prev": prev,
+        "prev_other": prev_other,
+    }
 
 
 def test_another_site_or_bridge_is_refused(
@@ -213,6 +224,11 @@ def test_run_refuses_before_writing(
     watch = [prev, out, site["full"], others["far"], others["other"]]
     refused([*base, site["full"], "-o", prev], 2, "is the --previous folder", watch)
     refused([*base, others["other"], "-o", out], 1, "does not match the earlier map", watch)
+    refused([*base, others["far"], "-o", out], 1, "km from the earlier map", watch)
+    # the earlier run folder is another bridge's (same site, same frame)
+    po = others["prev_other"]
+    other = ["run", *LABELS, "--previous", po, site["full"], "-o", out]
+    refused(other, 1, "does not match the earlier map", [*watch, po])
 
 
 def _hover_log(d: Path, fmt: str, targets: list[tuple[float, float, float]], images: bool) -> Path:
