@@ -21,11 +21,15 @@ The unit of inspection is the exposed bridge surface (:mod:`gatsbi_cli.inspect.s
 The planner works with a safety margin inside the judged limits: the distance band shrunk by
 half a voxel at each end, the incidence limit by :data:`INCIDENCE_MARGIN_DEG` and each half field
 of view by :data:`FOV_MARGIN_DEG`, so that the photos still see the true surface the voxels
-stand for when scored against a finer model of it.
+stand for when scored against a finer model of it. On a map carrying earlier flights' photos
+(several flights) the cover is chosen in two tiers: within these margins first, then, for the
+faces that leaves, photos at the judged incidence limit (surface that only steep views from a
+safe spot see: a pier's face beside an abutment, undersides next to a pier cap).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -238,6 +242,33 @@ def choose_photos(
     return ch
 
 
+def _two_tiers(
+    lists: _Lists, surf: Surface, weight: NDArray[np.float64], axes: NDArray[np.float64],
+    lim: Limits, radius_v: float,
+) -> tuple[_Choice, int]:  # fmt: skip
+    """A later flight's cover: photos within the planning margins first (``lists`` without the
+    sight lines steeper than ``lim``), then, for the faces those leave, photos at the judged
+    incidence limit of ``lists`` (surface only such views see, e.g. a pier's face beside an
+    abutment). The choice over ``lists`` and how many photos the second tier added."""
+    keep = -np.einsum("ij,ij->i", lists.dirs, surf.normal[lists.face]) >= lim.cos_inc - 1e-9
+    strict = _Lists()
+    row = np.repeat(np.arange(len(lists.pos)), np.diff(lists.ptr))
+    strict.pos, strict.face, strict.dirs = lists.pos, lists.face[keep], lists.dirs[keep]
+    strict.ptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=len(lists.pos)))])
+    a = choose_photos(strict, weight, axes, lim)
+    seen = np.zeros(len(weight), dtype=bool)
+    for j in a.photo:
+        seen[a.faces(int(j))] = True
+    rest = np.where(seen, 0.0, weight)
+    b = choose_photos(lists, rest, axes, lim)
+    for ch, ls, w in ((a, strict, weight), (b, lists, rest)):
+        if len(ch.photo):
+            add_alternatives(ch, ls, w, radius_v)
+    both = _Choice(np.concatenate([a.photo, b.photo]), a.n_greedy + b.n_greedy, a.n_orient,
+                   b.pptr, b.pface, [*a.alts, *b.alts])  # fmt: skip
+    return both, len(b.photo)
+
+
 def add_alternatives(
     ch: _Choice, lists: _Lists, weight: NDArray[np.float64], radius_v: float
 ) -> None:
@@ -322,20 +353,27 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
 
     t2 = time.perf_counter()
     step_m = lattice if lattice is not None else max(res, (lim.far - lim.near) / 4.0)
-    lists, stride, n_lat, n_fill = candidate_positions(surf, spot_ok, insp & ~done, lim, step_m)
+    later = len(sm.photos) > 0  # earlier flights: their leftovers may take the judged incidence
+    lim_c = dataclasses.replace(lim, incidence_deg=float(cfg.max_incidence)) if later else lim
+    lists, stride, n_lat, n_fill = candidate_positions(surf, spot_ok, insp & ~done, lim_c, step_m)
     timings["visibility_s"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
     o_yaw, o_pitch = orientations(lim.gimbal)
     weight = np.where(insp & ~done, surf.area, 0.0)
-    ch = choose_photos(lists, weight, camera_axes_array(o_yaw, o_pitch), lim)
+    axes, radius_v = camera_axes_array(o_yaw, o_pitch), ALT_RADIUS_STEPS * stride
+    if later:
+        ch, n_steep = _two_tiers(lists, surf, weight, axes, lim, radius_v)
+    else:
+        ch, n_steep = choose_photos(lists, weight, axes, lim), 0
     if len(ch.photo) == 0:
         raise PlanError(
             f"no photo sees any of the {surf.n} exposed bridge faces "
             f"({int(insp.sum())} inspectable); try a wider --view band, "
             "--unknown-is-free, a smaller --clearance or --gimbal-pitch -90:30"
         )
-    add_alternatives(ch, lists, weight, ALT_RADIUS_STEPS * stride)
+    if not later:
+        add_alternatives(ch, lists, weight, radius_v)
     timings["cover_s"] = time.perf_counter() - t3
 
     t4 = time.perf_counter()
@@ -349,6 +387,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     counts.update(
         lattice_m=round(stride * res, 4), lattice_positions=n_lat, fill_positions=n_fill,
         orientations=len(o_yaw), candidates_found=len(lists.pos), sight_lines=len(lists.face),
+        photos_at_judged_incidence=n_steep,
     )  # fmt: skip
     counts["photographed_before_area_m2"] = _round_dict(surf.class_area(insp & done))
     counts["time_s"] = {
@@ -365,6 +404,7 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
         "band_m": [lim.near_v * res, lim.far_v * res],
         "max_incidence_deg": lim.incidence_deg,
         "fov_deg": [lim.hfov_deg, lim.vfov_deg],
+        **({"leftovers_max_incidence_deg": lim_c.incidence_deg} if later else {}),
     }
     meta = _meta(name, sm, cfg, inst.weight_type, takeoff, view, vx, surf, counts)
     return Plan(inst, meta, counts)

@@ -160,6 +160,12 @@ def test_next_plan_skips_what_the_photos_saw(site: dict[str, Path]) -> None:
     new = [float(surf.area[fs[~done[fs]]].sum()) for fs in per]
     # every vertex (each photo and its alternatives in the same GTSP set) sees unseen surface
     assert len(new) == len(pos) >= plan.counts["photos"] and min(new) > 0.0
+    # a later flight's leftovers may be photographed up to the judged incidence (second tier)
+    margins = plan.meta["view"]["planning_margins"]
+    assert (
+        margins["leftovers_max_incidence_deg"] == view.max_incidence > margins["max_incidence_deg"]
+    )
+    assert 0 <= plan.counts["photos_at_judged_incidence"] <= plan.counts["photos"]
     # the paper model's unit: voxels whose every exposed face the photos saw are V_BI
     from gatsbi_cli.inspect.inspected import mark_inspected_voxels
     from gatsbi_cli.sitemap import CLASS_INSPECTED
