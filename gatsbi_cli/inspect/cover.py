@@ -60,6 +60,9 @@ MAX_LATTICE_POSITIONS = 12000
 MAX_PHOTOS = 5000
 #: a photo must add this much inspectable area (m^2) not yet covered to be taken
 MIN_GAIN_M2 = 0.25
+#: the same for the second tier of a later flight's cover (photos at the judged incidence): two
+#: faces at 0.5 m, so that single slivers seen only at the limit do not each cost a photo
+LEFTOVER_MIN_GAIN_M2 = 0.5
 #: alternatives of a photo: nearby positions (within this many lattice steps) whose photo sees
 #: this share of the area only the photo covers; at most ALT_MAX per GTSP set
 ALT_RADIUS_STEPS = 1.5
@@ -227,15 +230,17 @@ def candidate_positions(
 
 
 def choose_photos(
-    lists: _Lists, weight: NDArray[np.float64], axes: NDArray[np.float64], lim: Limits
-) -> _Choice:
-    """Greedy set cover of ``weight`` by (position, orientation) photos, redundant ones dropped."""
+    lists: _Lists, weight: NDArray[np.float64], axes: NDArray[np.float64], lim: Limits,
+    min_gain: float = MIN_GAIN_M2,
+) -> _Choice:  # fmt: skip
+    """Greedy set cover of ``weight`` by (position, orientation) photos, each adding at least
+    ``min_gain`` m^2, redundant ones dropped."""
     from gatsbi_cli.inspect import _cover_kernels as C
 
     th, tv = lim.tans
     covered = np.asarray(weight <= 0)
     pptr, pface = C.photo_lists(lists.ptr, lists.face, lists.dirs, axes, th, tv)
-    chosen = C.greedy_sets(pptr, pface, weight, covered, MIN_GAIN_M2, MAX_PHOTOS)
+    chosen = C.greedy_sets(pptr, pface, weight, covered, min_gain, MAX_PHOTOS)
     ch = _Choice(chosen, len(chosen), len(axes), pptr, pface)
     keep = _drop_redundant([ch.faces(int(j)) for j in chosen], weight, len(weight))
     ch.photo = chosen[keep]
@@ -260,7 +265,7 @@ def _two_tiers(
     for j in a.photo:
         seen[a.faces(int(j))] = True
     rest = np.where(seen, 0.0, weight)
-    b = choose_photos(lists, rest, axes, lim)
+    b = choose_photos(lists, rest, axes, lim, LEFTOVER_MIN_GAIN_M2)
     for ch, ls, w in ((a, strict, weight), (b, lists, rest)):
         if len(ch.photo):
             add_alternatives(ch, ls, w, radius_v)
