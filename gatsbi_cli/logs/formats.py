@@ -108,16 +108,18 @@ class RosbagsBackend(Backend):
 
     def __init__(self, paths: Sequence[Path], fmt: str, ros1: bool) -> None:
         from rosbags.highlevel import AnyReader, AnyReaderError
-        from rosbags.typesys import Stores, get_typestore
+        from rosbags.typesys import Stores
 
         self.format = fmt
         self.paths = list(paths)
         self.ros1 = ros1
         stores = [Stores.ROS1_NOETIC] if ros1 else [Stores.ROS2_HUMBLE, Stores.ROS2_JAZZY]
-        self.fallbacks = [ros1_fallback_store()] if ros1 else [get_typestore(s) for s in stores]
+        self._fallbacks: list[Any] | None = None
+        self._fallback_stores = stores
         self.fallback_names = [s.value for s in stores]
         try:
-            self.reader = AnyReader(self.paths, default_typestore=self.fallbacks[0])
+            store = _LazyStore(self)  # AnyReader reads only .fielddefs of it
+            self.reader = AnyReader(self.paths, default_typestore=store)  # type: ignore[arg-type]
             self.reader.open()
         except (AnyReaderError, FileNotFoundError) as exc:
             raise LogError(f"cannot open {fmt} {self._label()!r}: {_explain(exc, ros1)}") from None
@@ -139,6 +141,19 @@ class RosbagsBackend(Backend):
         if self.reader.connections:
             self.start_ns = int(self.reader.start_time)
             self.end_ns = int(self.reader.end_time)
+
+    @property
+    def fallbacks(self) -> list[Any]:
+        """rosbags' typestores for types the log does not define, built on first need (~1 s)."""
+        if self._fallbacks is None:
+            from rosbags.typesys import get_typestore
+
+            self._fallbacks = (
+                [ros1_fallback_store()]
+                if self.ros1
+                else [get_typestore(s) for s in self._fallback_stores]
+            )
+        return self._fallbacks
 
     def _label(self) -> str:
         return (
@@ -209,6 +224,18 @@ class RosbagsBackend(Backend):
         """Release the open files."""
         if getattr(self, "reader", None) is not None and self.reader.stack is not None:
             self.reader.close()
+
+
+class _LazyStore:
+    """The default typestore handed to ``AnyReader``: it only reads ``fielddefs``, and only
+    for a log without embedded definitions, so the store is built then, not on every open."""
+
+    def __init__(self, backend: RosbagsBackend) -> None:
+        self._backend = backend
+
+    @property
+    def fielddefs(self) -> Any:
+        return self._backend.fallbacks[0].fielddefs
 
 
 def _explain(exc: BaseException, ros1: bool) -> str:

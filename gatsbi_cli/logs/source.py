@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,6 +64,46 @@ class Scan:
     origin: NDArray[np.float64]
     fields: dict[str, Column] = field(default_factory=dict)
     frame_id: str = ""
+
+
+@dataclass
+class _PoseTopic:
+    """The messages of one pose topic, collected as they are read (see ``_tf_buffer``)."""
+
+    topic: str
+    msgtype: str
+    samples: list[PoseSample] = field(default_factory=list)
+    offsets: list[float] = field(default_factory=list)
+    frames: set[str] = field(default_factory=set)
+    child: str = ""
+    from_header: bool = True
+    bad: int = 0
+
+    def take(self, log_ns: int, msg: Any) -> None:
+        """Add one message (NaN or zero-quaternion poses are counted, not kept)."""
+        s, fh = pose_from_msg(msg, self.msgtype, log_ns)
+        self.from_header = self.from_header and fh
+        if fh:
+            self.offsets.append(s.stamp - log_ns * 1e-9)
+        if not (np.isfinite(s.p).all() and np.isfinite(s.q).all() and np.dot(s.q, s.q) > 1e-12):
+            self.bad += 1
+            return
+        self.samples.append(s)
+        self.frames.add(s.frame)
+        self.child = self.child or s.child
+
+    def source(self, tf: TfBuffer) -> PoseSource:
+        """The pose source, or LogError when the topic held no usable pose or changed frame."""
+        if not self.samples:
+            raise LogError(
+                f"pose topic {self.topic!r} has no usable pose ({self.bad} with NaN or zero "
+                "quaternion)"
+            )
+        if len(self.frames) > 1:
+            raise LogError(f"pose topic {self.topic!r} changes frame: {sorted(self.frames)!r}")
+        track = Track.from_samples(self.samples)
+        frame = next(iter(self.frames))
+        return PoseSource(self.topic, frame, self.child, track, tf, self.from_header, self.offsets)
 
 
 def _fmt_topics(topics: Sequence[TopicInfo], option: str) -> str:
@@ -201,57 +241,42 @@ class LogSource:
         return str(p[0]) if len(p) == 1 else f"{p[0]} (+{len(p) - 1} more)"
 
     # -- poses ----------------------------------------------------------------------------
-    def _tf_buffer(self) -> TfBuffer:
+    def _tf_buffer(
+        self, also: str | None = None, sink: Callable[[int, Any], None] | None = None
+    ) -> TfBuffer:
+        """The TF tree of the log, read once; ``also`` (a pose topic) is read in the same pass,
+        each of its messages handed to ``sink(log_ns, msg)`` (one decompression of the log,
+        not two)."""
         if self._tf is None:
             tf = TfBuffer(self.tol)
-            topics = self._tf_topics()
-            static = {t.name for t in topics if t.name.endswith("tf_static")}
-            for topic, log_ns, msg in self.backend.messages([t.name for t in topics]):
+            topics = [t.name for t in self._tf_topics()]
+            static = {t for t in topics if t.endswith("tf_static")}
+            for topic, log_ns, msg in self.backend.messages([*topics, *([also] if also else [])]):
+                if topic == also and sink is not None:
+                    sink(log_ns, msg)
+                    continue
                 for s, _ in transforms_from_tf(msg, log_ns):
                     tf.add(s, topic in static)
             tf.finalize()
             self._tf = tf
+        elif also is not None and sink is not None:
+            for _t, log_ns, msg in self.backend.messages([also]):
+                sink(log_ns, msg)
         return self._tf
 
     def _load_poses(self, pose_topic: str | None) -> PoseSource:
         topic = self.choose_pose_topic(pose_topic)
         if topic in self._poses:
             return self._poses[topic]
-        tf = self._tf_buffer()
         if topic == TF:
+            tf = self._tf_buffer()
             if not tf.parent:
                 raise LogError(f"the TF topics of {self._label()!r} hold no usable transform")
             res = PoseSource(TF, "", "", None, tf, True, [])
         else:
-            msgtype = self.topics[topic].msgtype
-            samples: list[PoseSample] = []
-            offsets: list[float] = []
-            frames: set[str] = set()
-            child = ""
-            from_header = True
-            bad = 0
-            for _t, log_ns, msg in self.backend.messages([topic]):
-                s, fh = pose_from_msg(msg, msgtype, log_ns)
-                from_header = from_header and fh
-                if fh:
-                    offsets.append(s.stamp - log_ns * 1e-9)
-                if not (
-                    np.isfinite(s.p).all() and np.isfinite(s.q).all() and np.dot(s.q, s.q) > 1e-12
-                ):
-                    bad += 1
-                    continue
-                samples.append(s)
-                frames.add(s.frame)
-                child = child or s.child
-            if not samples:
-                raise LogError(
-                    f"pose topic {topic!r} has no usable pose ({bad} with NaN or zero quaternion)"
-                )
-            if len(frames) > 1:
-                raise LogError(f"pose topic {topic!r} changes frame: {sorted(frames)!r}")
-            res = PoseSource(
-                topic, frames.pop(), child, Track.from_samples(samples), tf, from_header, offsets
-            )
+            got = _PoseTopic(topic, self.topics[topic].msgtype)
+            tf = self._tf_buffer(topic, got.take)
+            res = got.source(tf)
         self._poses[topic] = res
         return res
 
