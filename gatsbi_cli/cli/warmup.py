@@ -5,8 +5,11 @@ real job pays for it. This command pays it up front: in a temporary folder it si
 flight past a small bridge and runs the commands on it (``run`` with the covering model, ``plan
 --model paper``, OctoMap ``.bt``/``.ot`` parsing; with ``--large`` also the solver's kernels for
 instances above 4000 vertices, which compile for many minutes), the same
-code paths and argument types as a real job. It then lists the kernels still without a compiled
-version (``not_compiled``): a kernel only the experimental two-thread mapper uses is one.
+code paths and argument types as a real job. The few kernels those commands do not reach (the
+two-thread mapper, grid look-ups, the report's scoring, the voxel EDT) are then called once on
+tiny inputs with their callers' argument types. Last it lists the kernels still without a
+compiled version (``not_compiled``) and fails when there is one: every kernel of
+:data:`KERNEL_MODULES` must be reached (:data:`LARGE_ONLY` only with ``--large``).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import Any
 import click
 
 from gatsbi_cli.cli.common import echo_json, note
+from gatsbi_cli.errors import GatsbiError
 
 #: The short flight the commands run on: small, but every stage has work to do.
 SIM_ARGS = [
@@ -49,10 +53,14 @@ KERNEL_MODULES = (
     "gtsp._klns",
     "gtsp._klocal",
     "gtsp._kernels",
+    "inspect._cover_kernels",
     "inspect._kernels",
     "inspect._surface_kernels",
     "motion._edt",
 )
+
+#: Kernels only ``--large`` compiles (the distance called from the on-the-fly solver kernels).
+LARGE_ONLY = ("gtsp._kdist._formula_call",)
 
 
 def _gatsbi(args: list[str]) -> None:
@@ -75,6 +83,37 @@ def _octomap_files(gmap: Path, tmp: Path) -> None:
         read_tree(path, compiled_above=0)
 
 
+def _direct_kernels(large: bool) -> None:
+    """Call the kernels no command reaches on the short flight once, on tiny inputs with the
+    dtypes and layouts their real callers pass (so the cached version is the one they load)."""
+    import numpy as np
+
+    from gatsbi_cli.grid.occupancy import OccupancyGrid
+    from gatsbi_cli.inspect import _surface_kernels as S
+    from gatsbi_cli.motion import _edt
+
+    pts = np.array([[1.0, 2.0, 3.0], [3.0, 1.0, 0.5]])
+    for threads in (1, 2):  # two threads: OccupancyGrid(threads=2), library only
+        grid = OccupancyGrid(0.5, max_range=10.0, threads=threads)
+        grid.insert_scan(pts, np.zeros(3))
+        grid.logodds_at_keys(np.zeros((2, 3), dtype=np.int64))
+    _edt.voxel_sq_distance(np.zeros((3, 3, 3), dtype=bool))
+    offs = np.ascontiguousarray(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.int64))
+    # the argument types mission.score.truth_inspectable passes
+    S.free_candidates(
+        np.ones((6, 6, 6), dtype=bool), np.zeros(3), 0.5, pts, np.array([[0.0, 0.0, 1.0]] * 2),
+        offs, np.zeros(2, dtype=np.int64), 0.5, 2.0, 0.5, 8,
+    )  # fmt: skip
+    if large:
+        from gatsbi_cli.gtsp._kdist import _formula_call
+        from gatsbi_cli.gtsp.instance import GtspInstance
+        from gatsbi_cli.gtsp.solver import pack_coords
+
+        xyz = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0]])
+        inst = GtspInstance("warm-up", 2, [np.array([0]), np.array([1])], "EUC_3D", coords=xyz)
+        _formula_call(pack_coords(inst), np.int64(0), np.int64(1))
+
+
 def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
     from gatsbi_cli.gtsp.solver import DENSE_MAX, ensure_compiled
 
@@ -92,6 +131,7 @@ def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
     ]
     if large:
         steps.append((f"solver above {DENSE_MAX} vertices", lambda: ensure_compiled("formula")))
+    steps.append(("kernels no command above reaches", lambda: _direct_kernels(large)))
     return steps
 
 
@@ -143,9 +183,12 @@ def cmd(large: bool, as_json: bool) -> None:
             note(f"warm-up: {label} ({times[label]:.1f} s)")
     left = not_compiled()
     total = time.perf_counter() - t0
+    later = [k for k in left if k in LARGE_ONLY and not large]
+    missed = [k for k in left if k not in later]
     note(
         f"warm-up: done in {total:.1f} s; kernels without a compiled version: "
-        + (", ".join(left) or "none")
+        + (", ".join(missed) or "none")
+        + (f" (and {', '.join(later)}, compiled by --large)" if later else "")
     )
     summary: dict[str, Any] = {
         "time_s": round(total, 2),
@@ -155,3 +198,8 @@ def cmd(large: bool, as_json: bool) -> None:
     }
     if as_json:
         echo_json(summary)
+    if missed:
+        raise GatsbiError(
+            f"warm-up left {', '.join(missed)} without a compiled version: no warm-up step "
+            "reaches it (a bug in gatsbi warm-up; please report it)"
+        )

@@ -111,16 +111,13 @@ def _passthrough(items: Iterable[Any], label: str, length: int | None) -> Iterab
 
 
 def _scan_count(src: Any, topic: str | None) -> int | None:
-    """Best-effort number of messages of the cloud topic, for the progress bar."""
+    """Best-effort number of messages of the cloud topic, for the progress bar (from the log's
+    index: describing the whole log for it would read the TF topics once more)."""
     try:
-        desc = src.describe()
-        if topic is None:
-            topic = desc["choice"]["cloud"]["topic"]
-        for t in desc["topics"]:
-            if t["name"] == topic:
-                return int(t["count"])
+        info = src.topics.get(topic if topic is not None else src.choose_cloud_topic(None))
     except Exception:  # noqa: BLE001 - a progress bar length is never worth failing for
         return None
+    return None if info is None else int(info.count)
     return None
 
 

@@ -48,3 +48,45 @@ def test_empty_cache_lists_every_kernel_and_no_inline_helper(tmp_path: Path) -> 
     assert r.returncode == 0, r.stderr
     assert set(json.loads(r.stdout)) == _cached_kernels()
     assert "grid._kernels.integrate_scan" in _cached_kernels()
+
+
+def test_every_module_defining_a_kernel_is_checked_by_warm_up() -> None:
+    """Each module of the package that defines a numba dispatcher (``@njit`` or ``= njit(``)
+    is one of the modules warm-up checks (it also lists gtsp._kernels, which re-exports them);
+    a new kernel module left out would fail here."""
+    from gatsbi_cli.cli.warmup import KERNEL_MODULES
+
+    pkg = ROOT / "gatsbi_cli"
+    defining = set()
+    for path in pkg.rglob("*.py"):
+        if re.search(r"^(?:@(?:numba\.)?njit\b|\w+ = (?:numba\.)?njit\()", path.read_text(), re.M):
+            defining.add(".".join(path.relative_to(pkg).with_suffix("").parts))
+    assert "inspect._cover_kernels" in defining
+    assert defining <= set(KERNEL_MODULES), sorted(defining - set(KERNEL_MODULES))
+
+
+def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
+    """The warm-up step for the kernels the commands leave out gives each a compiled version
+    (the five the flight never reaches, ``_formula_call`` with --large)."""
+    names = [
+        "grid._kernels.lookup",
+        "grid._kernels_mt.integrate_two",
+        "gtsp._kdist._formula_call",
+        "inspect._surface_kernels.free_candidates",
+        "motion._edt.voxel_sq_distance",
+    ]
+    code = (
+        "import importlib, json\n"
+        "from gatsbi_cli.cli.warmup import _direct_kernels\n"
+        f"names = {names!r}\n"
+        "_direct_kernels(True)\n"
+        "def sigs(n):\n"
+        "    mod, fn = n.rsplit('.', 1)\n"
+        "    return len(getattr(importlib.import_module('gatsbi_cli.' + mod), fn).signatures)\n"
+        "print(json.dumps({n: sigs(n) for n in names}))\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.splitlines()[-1]) == dict.fromkeys(names, 1)
