@@ -93,3 +93,28 @@ def test_deflated_gmap_of_earlier_versions_still_loads(tmp_path: Path) -> None:
     for name in ("keys", "logodds", "classes", "trajectory", "bridge_keys"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert a.meta_json() == b.meta_json()
+
+
+def test_poses_and_tf_in_one_pass_and_no_fallback_typestore() -> None:
+    """Placing the sample log's scans reads TF and the pose topic in one pass, then the clouds;
+    the log defines its own types, so rosbags' fallback typestores are never built (they are
+    on first need: ``fallbacks`` holds ROS2 humble's definitions)."""
+    from gatsbi_cli.logs import open_log
+    from gatsbi_cli.logs.formats import RosbagsBackend, _LazyStore
+
+    calls: list[list[str]] = []
+    with open_log(SAMPLE_DATA / "box_girder.mcap") as src:
+        backend = src.backend
+        assert isinstance(backend, RosbagsBackend)
+        read = backend.messages
+
+        def spy(topics, *args, **kwargs):  # type: ignore[no-untyped-def]
+            calls.append(sorted(topics))
+            return read(topics, *args, **kwargs)
+
+        backend.messages = spy  # type: ignore[method-assign]
+        assert sum(1 for _ in src.iter_scans(end=5)) == 5  # 1 Hz clouds in [0, 5) s
+        assert backend._fallbacks is None
+        assert "sensor_msgs/msg/PointCloud2" in _LazyStore(backend).fielddefs
+        assert backend._fallbacks is not None and len(backend._fallbacks) == 2
+    assert calls == [["/pose", "/tf", "/tf_static"], ["/lidar/points"]]
