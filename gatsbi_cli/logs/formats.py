@@ -19,9 +19,13 @@ import struct
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gatsbi_cli.errors import LogError
+
+if TYPE_CHECKING:
+    from rosbags.interfaces.typing import Typesdict
+    from rosbags.typesys.store import Typestore
 
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -114,7 +118,7 @@ class RosbagsBackend(Backend):
         self.paths = list(paths)
         self.ros1 = ros1
         stores = [Stores.ROS1_NOETIC] if ros1 else [Stores.ROS2_HUMBLE, Stores.ROS2_JAZZY]
-        self._fallbacks: list[Any] | None = None
+        self._fallbacks: list[Typestore] | None = None
         self._fallback_stores = stores
         self.fallback_names = [s.value for s in stores]
         try:
@@ -143,7 +147,7 @@ class RosbagsBackend(Backend):
             self.end_ns = int(self.reader.end_time)
 
     @property
-    def fallbacks(self) -> list[Any]:
+    def fallbacks(self) -> list[Typestore]:
         """rosbags' typestores for types the log does not define, built on first need (~1 s)."""
         if self._fallbacks is None:
             from rosbags.typesys import get_typestore
@@ -234,7 +238,7 @@ class _LazyStore:
         self._backend = backend
 
     @property
-    def fielddefs(self) -> Any:
+    def fielddefs(self) -> Typesdict:
         return self._backend.fallbacks[0].fielddefs
 
 
