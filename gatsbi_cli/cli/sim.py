@@ -95,7 +95,7 @@ def _heights(text: str | None) -> tuple[float, ...] | None:
     "--span",
     type=float,
     default=None,
-    help="Bridge span in metres [default: per kind: arch 40, box_girder 50, covered 30, iron_truss 45, steel 55].",
+    help="Bridge span in metres, 10 to 1000; the flight is held in memory until the log is written (a 500 m box girder at --decimate 10: 761 scans, 0.33 GB peak) [default: per kind: arch 40, box_girder 50, covered 30, iron_truss 45, steel 55].",
 )
 @click.option(
     "--width",

@@ -26,6 +26,8 @@ from gatsbi_cli.sim.mesh import LABEL_GROUND, LABEL_NAMES, LABEL_OTHER, MeshBuil
 
 TRUTH_FORMAT = "gatsbi-sim-world"
 TRUTH_VERSION = 1
+#: Longest span simulated: the whole flight (every scan) is held in memory until the log is written.
+MAX_SPAN_M = 1000.0
 
 
 @dataclass
@@ -180,7 +182,7 @@ def make_world(
     span = d_span if span is None else float(span)
     width = d_width if width is None else float(width)
     height = d_height if height is None else float(height)
-    _check_positive("span", span, 10.0, 200.0, "--span")
+    _check_positive("span", span, 10.0, MAX_SPAN_M, "--span")
     _check_positive("width", width, 3.0, 40.0, "--width")
     _check_positive("deck height", height, 3.0, 40.0, "--deck-height")
     _check_positive("terrain relief", terrain, 0.0, 5.0, "--terrain")

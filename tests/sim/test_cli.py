@@ -83,7 +83,7 @@ def test_small_run_writes_log_and_truth(tmp_path: Path) -> None:
         (["--bridge", "arch", "--offset", "1,2"], 2, "--offset '1,2' must be 3"),
         (["--bridge", "arch", "--height", "abc"], 2, "--height 'abc'"),
         (["--bridge", "arch", "--laps", "0"], 2, "--laps 0"),
-        (["--bridge", "arch", "--span", "500"], 2, "--span between 10 and 200"),
+        (["--bridge", "arch", "--span", "1500"], 2, "--span between 10 and 1000"),
         (["--bridge", "arch", "--compression", "zstd"], 2, "not available for ros1"),
         (["--bridge", "arch", "--standoff", "1", "--height", "5"], 2, "passes .* m from the world"),
     ],
