@@ -150,3 +150,14 @@ def test_flight_through_an_obstacle_is_refused() -> None:
     w = make_world("arch", seed=0)
     with pytest.raises(SimError, match="passes .* m from the world"):
         simulate_flight(w, FlightConfig(heights=(5.0,), standoff=1.0, duration=60.0))
+
+
+def test_a_500_m_span_is_built_and_above_the_limit_is_refused() -> None:
+    """Spans up to MAX_SPAN_M are accepted: a 500 m box girder along x is 500 m long (plus its
+    abutment seats, as at 30 m); one metre above the limit gives a SimError naming --span."""
+    from gatsbi_cli.sim.world import MAX_SPAN_M
+
+    lo, hi = make_world("box_girder", span=500.0, offset=(0, 0, 0), obstacles=False).bridge_bounds()
+    assert 500.0 <= hi[0] - lo[0] <= 504.0
+    with pytest.raises(SimError, match="--span between 10 and 1000"):
+        make_world("box_girder", span=MAX_SPAN_M + 1.0)
