@@ -340,7 +340,7 @@ class OnlineLoop:
         cast0, cast_cpu0 = self.mapper.cast_s, self.mapper.cast_cpu_s
         self.mapper.scan_until(drone)
         sm_new = self.mapper.snapshot(self.home, self.rest, self.inspected)
-        new = mark_photos(sm_new, self.photos[n_ph0:], cfg)
+        new = mark_photos(sm_new, self.photos[n_ph0:], cfg, before=self.sm)
         before = len(self.inspected)
         fresh = np.setdiff1d(new, self.inspected)
         inspected = np.concatenate([self.inspected, fresh])

@@ -34,8 +34,11 @@ HORIZON_FACTOR = 1.5
 HORIZON_EXTRA_S = 10.0
 MIN_PHOTOS = 3
 #: legs RRT-Connect found no path for after which the horizon ends where it is (each costs the
-#: planner's full time twice; the rest of the tour is planned again next round)
+#: planner's full time twice; the rest of the tour is planned again next round) once it holds
+#: MIN_PHOTOS photo points; with fewer, up to MAX_FAILED_LEGS_SHORT (the box girder's first
+#: round ended after 3 failed legs with one photo point, a 12 s round instead of 60 s)
 MAX_FAILED_LEGS = 3
+MAX_FAILED_LEGS_SHORT = 8
 
 
 def photo_stop_s(yaw_rate_deg: float, hold_s: float) -> float:
@@ -90,7 +93,7 @@ def _walk(
     for v in tour[1:]:
         if t >= horizon_s and len(out) >= MIN_PHOTOS:
             break
-        if failed >= MAX_FAILED_LEGS and out:
+        if out and failed >= (MAX_FAILED_LEGS if len(out) >= MIN_PHOTOS else MAX_FAILED_LEGS_SHORT):
             break
         members = inst.sets[int(inst.set_of[v])]
         alive = members[loop.reach[members]]

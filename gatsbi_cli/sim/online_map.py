@@ -229,22 +229,47 @@ def bridge_voxel_keys(sm: SiteMap) -> NDArray[np.int64]:
     return np.asarray(sm.keys[(sm.classes == CLASS_BRIDGE) & sm.occupied], dtype=np.int64)
 
 
-def mark_photos(sm: SiteMap, photos: list[Photo], cfg: OnlineConfig) -> NDArray[np.int64]:
-    """Packed keys of the V_BN voxels the photos inspected (plus each photo's planned target)."""
+def mark_photos(
+    sm: SiteMap, photos: list[Photo], cfg: OnlineConfig, before: SiteMap | None = None
+) -> NDArray[np.int64]:
+    """Packed keys of the V_BN voxels of ``sm`` the photos inspected (plus each photo's planned
+    target).
+
+    ``before``: the map the round was planned on. A photo is taken while the map grows from
+    ``before`` to ``sm``; a voxel it inspects in either map (and that is still V_BN in ``sm``)
+    counts. Judging on ``sm`` alone loses voxels whose neighbourhood the later sweeps of the
+    round changed (a new occupied neighbour that covers the face, a new unknown voxel on the
+    line of sight): those were then planned again and again (measured on the box girder: up to
+    45 % of a round's planned voxels).
+    """
     bk = bridge_voxel_keys(sm)
     if len(bk) == 0 or not photos:
         return np.zeros(0, dtype=np.int64)
-    m = int(math.ceil(cfg.view_max / sm.res)) + 2
-    dense = sm.dense(lo_key=bk.min(axis=0) - m, hi_key=bk.max(axis=0) + m)
-    seen = np.zeros(len(bk), dtype=np.bool_)
     packed = pack_keys(bk)
+    order = np.argsort(packed)
+    # per map: its dense grid, the V_BN keys of ``sm`` it holds as bridge, their index in ``bk``
+    maps: list[tuple[DenseVoxels, NDArray[np.int64], NDArray[np.int64]]] = []
+    for m_sm in (sm, before):
+        if m_sm is None:
+            continue
+        k = bridge_voxel_keys(m_sm)
+        if m_sm is not sm:
+            k = k[np.isin(pack_keys(k), packed)]
+        if len(k) == 0:
+            continue
+        m = int(math.ceil(cfg.view_max / m_sm.res)) + 2
+        dense = m_sm.dense(lo_key=k.min(axis=0) - m, hi_key=k.max(axis=0) + m)
+        idx = order[np.searchsorted(packed[order], pack_keys(k))]
+        maps.append((dense, k, idx))
+    seen = np.zeros(len(bk), dtype=np.bool_)
     for ph in photos:
-        before = int(seen.sum())
-        seen |= photo_inspects(dense, bk, ph.position, ph.yaw, ph.pitch, cfg)
+        n0 = int(seen.sum())
+        for dense, k, idx in maps:
+            seen[idx[photo_inspects(dense, k, ph.position, ph.yaw, ph.pitch, cfg)]] = True
         if ph.target_voxel is not None:
             tk = pack_keys(np.floor(ph.target_voxel[None, :] / sm.res).astype(np.int64))
             seen |= packed == tk[0]
-        ph.new_voxels = int(seen.sum()) - before
+        ph.new_voxels = int(seen.sum()) - n0
     return np.asarray(packed[seen], dtype=np.int64)
 
 

@@ -23,6 +23,10 @@ if TYPE_CHECKING:
     from gatsbi_cli.route_file import Route
 
 
+#: how the planners say that nothing inspectable is left (not a failure to back off from)
+DONE_MESSAGES = ("none of the", "no photo sees any of the")
+
+
 def _quiet(_msg: str) -> None:
     return None
 
@@ -74,7 +78,9 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         plan = plan_viewpoints(st.sm, view, name=f"round{st.round}")
     except PlanError as exc:
         msg = str(exc)
-        done = msg.startswith("none of the")
+        # the paper model's "none of the N clusters", the covering model's "no photo sees any":
+        # nothing is left that a photo from the free space reachable from here could inspect
+        done = msg.startswith(DONE_MESSAGES)
         stop = "nothing inspectable left" if done else f"plan: {msg}"
         return Proposal(None, stop, plan_s=time.perf_counter() - t0, retry=not done)
     t1 = time.perf_counter()
@@ -98,7 +104,8 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         budget_scale=1.0 if init is None else cfg.warm_solve_budget,
     )
     t2 = time.perf_counter()
-    left = int(plan.counts.get("inspectable_voxels", 0))
+    # the paper model counts inspectable voxels, the covering model inspectable faces
+    left = int(plan.counts.get("inspectable_voxels", plan.counts.get("inspectable", 0)))
     out = Proposal(None, plan_s=t1 - t0, solve_s=t2 - t1, inspectable_left=left)
     st.memory.prev_targets = _targets(plan, res.tour)
     try:

@@ -3,7 +3,9 @@ half a wall hides from the start."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 
@@ -13,7 +15,14 @@ import pytest
 from gatsbi_cli.errors import SimError
 from gatsbi_cli.sim import LidarConfig, World
 from gatsbi_cli.sim.mesh import MeshBuilder
-from gatsbi_cli.sim.online import OnlineConfig, OnlineResult, simulate_online, write_outputs
+from gatsbi_cli.sim.online import (
+    OnlineConfig,
+    OnlineLoop,
+    OnlineResult,
+    simulate_online,
+    write_outputs,
+)
+from gatsbi_cli.sim.online_types import pack_keys, unpack_keys
 from tests.conftest import run_gatsbi
 
 START = (-4.0, -13.0, 7.0)
@@ -68,14 +77,50 @@ def gatsbi_run(world: World) -> OnlineResult:
     return simulate_online(world, tiny_cfg(budget_s=1200.0))
 
 
-def test_the_start_sees_none_of_the_hidden_half(world: World) -> None:
-    """The world is right: after the take-off scan the map holds only the deck's -x half."""
-    from gatsbi_cli.sim.online import OnlineLoop
-
+@pytest.fixture(scope="module")
+def takeoff(world: World) -> OnlineLoop:
+    """The loop after its take-off scan (no round flown)."""
     loop = OnlineLoop(world, tiny_cfg(hover_turn_s=2.0))
     loop.take_off()
-    x = (loop.first_keys[:, 0] + 0.5) * 0.5
+    return loop
+
+
+def test_the_start_sees_none_of_the_hidden_half(takeoff: OnlineLoop) -> None:
+    """The world is right: after the take-off scan the map holds only the deck's -x half."""
+    x = (takeoff.first_keys[:, 0] + 0.5) * 0.5
     assert len(x) > 20 and x.max() < 0.0 and x.min() < -5.0
+
+
+def test_a_photo_counts_what_it_saw_in_the_map_the_round_was_planned_on(
+    takeoff: OnlineLoop,
+) -> None:
+    """A photo of the deck's -y side from 4 m inspects its voxels; when the round's later sweeps
+    put an occupied slab between camera and deck, judging on the new map alone loses them, and
+    ``before=`` (the planning map) keeps them."""
+    from gatsbi_cli.sim.online import Photo
+    from gatsbi_cli.sim.online_map import mark_photos
+    from gatsbi_cli.sitemap import CLASS_OBSTACLE
+
+    sm, cfg = takeoff.sm, takeoff.cfg
+    ph = [Photo(0.0, np.array([-4.0, -6.0, 6.7]), math.pi / 2, 0.0, None, 0)]
+    seen = mark_photos(sm, ph, cfg)
+    assert len(seen) >= 10
+    y = unpack_keys(seen)[:, 1]
+    assert np.isin(y, [-5, -4]).all()  # the deck's -y side (y = -2 m) and no other part
+    # an occupied slab at y -4 m across the view (existing free voxels there turn occupied)
+    gx, gz = np.meshgrid(np.arange(-20, 8), np.arange(8, 20), indexing="ij")
+    slab = np.column_stack([gx.ravel(), np.full(gx.size, -8), gz.ravel()]).astype(np.int32)
+    keep = ~np.isin(pack_keys(sm.keys), pack_keys(slab))
+    assert sm.classes is not None
+    blocked = dataclasses.replace(
+        sm,
+        keys=np.vstack([sm.keys[keep], slab]),
+        logodds=np.concatenate([sm.logodds[keep], np.full(len(slab), 3.0, np.float32)]),
+        classes=np.concatenate([sm.classes[keep], np.full(len(slab), CLASS_OBSTACLE, np.int8)]),
+    )
+    assert len(mark_photos(blocked, ph, cfg)) == 0
+    both = mark_photos(blocked, ph, cfg, before=sm)
+    assert np.array_equal(np.sort(both), np.sort(seen))
 
 
 @SLOW
