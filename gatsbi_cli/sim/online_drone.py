@@ -11,7 +11,15 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import PlanError, RouteError
 from gatsbi_cli.sim.legs import Leg, point_route, route_to_leg
-from gatsbi_cli.sim.online_types import CORNER_DEG, DT, OnlineConfig, PassedPoint, Photo, wrap_angle
+from gatsbi_cli.sim.online_types import (
+    CORNER_DEG,
+    DT,
+    MAX_BACKTRACKS,
+    OnlineConfig,
+    PassedPoint,
+    Photo,
+    wrap_angle,
+)
 from gatsbi_cli.sitemap import SiteMap
 
 
@@ -235,9 +243,18 @@ def return_home(
     cfg: OnlineConfig,
     passed: list[PassedPoint],
 ) -> str:
-    """Route back to the start (the top of the take-off column), descend and land."""
+    """Route back to the start (the top of the take-off column), descend and land.
+
+    When no route leaves the drone's spot (the map changed around it), back off along the flown
+    path to earlier stops (up to :data:`MAX_BACKTRACKS`) and route from there; only when that
+    fails too, retrace the whole flown path (the box girder's first 60-minute run retraced 23
+    minutes of flight because its last spot was 0.83 m from a voxel the map no longer held free).
+    """
     note = ""
-    if np.linalg.norm(drone.pos - start) > 0.5 * cfg.res:
+    t_back: float | None = None
+    for attempt in range(MAX_BACKTRACKS + 1):
+        if np.linalg.norm(drone.pos - start) <= 0.5 * cfg.res:
+            break
         try:
             route = point_route(sm, drone.pos, start[None, :], cfg)
             leg = route_to_leg(route, upto_vertex=1)
@@ -245,7 +262,13 @@ def return_home(
                 raise RouteError("the start is not reachable in the map")
             drone.run(leg.points, None, 0.0)
             passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+            if attempt:
+                note = f"routed home after backing off {attempt} stop(s)"
+            break
         except (RouteError, PlanError) as exc:
+            if attempt < MAX_BACKTRACKS:
+                t_back = backtrack(drone, passed, t_back)
+                continue
             # retrace the flown path (the map held it free when it was flown) back to the start
             note = f"no route home ({str(exc)[:120]}); retraced the flown path"
             p = np.asarray(drone.p).reshape(-1, 3)
