@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import click
 
 from gatsbi_cli.cli.common import echo_json
+
+if TYPE_CHECKING:
+    from gatsbi_cli.logs.describe import DescriptionJson
+    from gatsbi_cli.logs.poses import TfEdge
 
 
 @click.command("info")
@@ -29,7 +33,7 @@ def cmd(log: tuple[str, ...], as_json: bool) -> None:
         click.echo(render(doc))
 
 
-def render(doc: dict[str, Any]) -> str:
+def render(doc: DescriptionJson) -> str:
     """The text form of :meth:`LogSource.describe`."""
     path = doc["path"] if isinstance(doc["path"], str) else ", ".join(doc["path"])
     lines = [
@@ -66,7 +70,7 @@ def render(doc: dict[str, Any]) -> str:
         lines.append(f"tf tree ({len(tf['frames'])} frames):")
         if tf.get("note"):
             lines.append(f"  ({tf['note']})")
-        children: dict[str, list[dict[str, Any]]] = {}
+        children: dict[str, list[TfEdge]] = {}
         for e in tf["edges"]:
             children.setdefault(e["parent"], []).append(e)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, TypedDict
+from typing import TypedDict, cast
 
 from gatsbi_cli.errors import LogError
 from gatsbi_cli.logs.formats import Backend, TopicInfo
@@ -17,6 +17,9 @@ from gatsbi_cli.logs.messages import (
     POINTCLOUD2,
     STAMP_DISAGREE_S,
     TFMESSAGE,
+    OdometryMsg,
+    PointCloud2Msg,
+    TFMessageMsg,
     cloud_from_msg,
     iso,
     msg_time,
@@ -397,13 +400,15 @@ def describe_topic(
             firsts[info.name] = (stamp_ns(header) * 1e-9, log_ns * 1e-9)
             row.header_minus_log_s = round(firsts[info.name][0] - firsts[info.name][1], 3)
     if info.msgtype == "nav_msgs/msg/Odometry":
-        row.child_frame_id = norm_frame(msg.child_frame_id)
+        row.child_frame_id = norm_frame(cast(OdometryMsg, msg).child_frame_id)
     if info.msgtype == POINTCLOUD2:
-        row.cloud = describe_cloud(info.name, msg, log_ns, warnings)
+        row.cloud = describe_cloud(info.name, cast(PointCloud2Msg, msg), log_ns, warnings)
     return row
 
 
-def describe_cloud(topic: str, msg: Any, log_ns: int, warnings: list[str]) -> CloudLayout:
+def describe_cloud(
+    topic: str, msg: PointCloud2Msg, log_ns: int, warnings: list[str]
+) -> CloudLayout:
     """Layout of a PointCloud2 message ``msg``, its valid points and per-point time field."""
     out = CloudLayout(
         height=int(msg.height),
@@ -439,7 +444,7 @@ def tf_sample(b: Backend, tol: float) -> TfBuffer:
             for i, (_t, log_ns, msg) in enumerate(b.messages([info.name])):
                 if i >= TF_SAMPLE_INFO and not static:
                     break
-                for s, _ in transforms_from_tf(msg, log_ns):
+                for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
                     tf.add(s, static)
         except LogError as exc:  # describe what could be read; the reason is kept
             if not getattr(b, "truncated", None) and str(exc) not in tf.warnings:

@@ -19,9 +19,12 @@ import struct
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gatsbi_cli.errors import LogError
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -59,15 +62,20 @@ class Backend:
 
     def messages(
         self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[str, int, Any]]:
-        """Decoded messages of ``topics`` in log-time order: ``(topic, log_time_ns, msg)``."""
+    ) -> Iterator[tuple[str, int, object]]:
+        """Decoded messages of ``topics`` in log-time order: ``(topic, log_time_ns, msg)``.
+
+        ``msg`` is whatever the format's decoder makes (a rosbags dataclass, a genpy object, a
+        ``mcap_ros2`` dynamic object); its type is the topic's, so a caller that knows the topic
+        type names it with a protocol of :mod:`gatsbi_cli.logs.messages`.
+        """
         raise NotImplementedError
 
     def close(self) -> None:
         """Release files."""
 
 
-def ros1_fallback_store() -> Any:
+def ros1_fallback_store() -> Typestore:
     """rosbags' ROS1 noetic typestore plus ``tf2_msgs/msg/TFMessage``, which it lacks."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -170,7 +178,7 @@ class RosbagsBackend(Backend):
 
     def messages(
         self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[str, int, Any]]:
+    ) -> Iterator[tuple[str, int, object]]:
         """``(topic, log time ns, decoded message)`` in log-time order, optionally within ``start_ns``..``stop_ns``."""
         conns = [c for c in self.reader.connections if c.topic in topics]
         if not conns:
@@ -276,7 +284,7 @@ class McapRos1Backend(Backend):
 
     def messages(
         self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[str, int, Any]]:
+    ) -> Iterator[tuple[str, int, object]]:
         """``(topic, log time ns, decoded message)`` in log-time order, optionally within ``start_ns``..``stop_ns``."""
         wanted = [t for t in topics if t in self.topics]
         if not wanted:
@@ -432,7 +440,7 @@ class McapStreamBackend(Backend):
 
     def messages(
         self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[str, int, Any]]:
+    ) -> Iterator[tuple[str, int, object]]:
         """``(topic, log time ns, decoded message)`` in log-time order, optionally within ``start_ns``..``stop_ns``."""
         wanted = {t for t in topics if t in self.topics}
         if not wanted:

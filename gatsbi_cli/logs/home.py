@@ -3,13 +3,17 @@ that :mod:`gatsbi_cli.geo` stays below :mod:`gatsbi_cli.logs`)."""
 
 from __future__ import annotations
 
-from typing import Any
+import os
+from collections.abc import Sequence
 
 from gatsbi_cli.geo import GeoHome, check_home_near
 
 
 def check_home_against_log(
-    home: GeoHome | None, log: Any, force: bool = False, pose_topic: str | None = None
+    home: GeoHome | None,
+    log: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    force: bool = False,
+    pose_topic: str | None = None,
 ) -> str | None:
     """:func:`gatsbi_cli.geo.check_home_near` against the first valid NavSatFix of ``log`` (a
     log path): None when close enough (or no home), a note with ``force``, else an error."""

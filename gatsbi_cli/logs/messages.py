@@ -7,13 +7,14 @@ otherwise, so small accessors here hide the difference.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
-from typing import Any
+from typing import Protocol, cast
 
 import numpy as np
 
-from gatsbi_cli.logs.pointcloud import Cloud, decode_pointcloud2
+from gatsbi_cli.logs.pointcloud import Cloud, FieldLike, Payload, decode_pointcloud2
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
@@ -25,21 +26,185 @@ POSE_TYPES = (
 )
 
 
+# The message fields gatsbi reads, as read-only protocols: a rosbags dataclass and a genpy
+# object from ``mcap_ros1`` both fit, and a test can hand in a ``SimpleNamespace``.
+
+
+class Ros2Time(Protocol):
+    """``builtin_interfaces/Time`` (rosbags, ROS2 and ROS1 alike): ``sec``, ``nanosec``."""
+
+    @property
+    def sec(self) -> int: ...
+    @property
+    def nanosec(self) -> int: ...
+
+
+class Ros1Time(Protocol):
+    """A genpy ``rospy.Time`` (``mcap_ros1``): ``secs``, ``nsecs``."""
+
+    @property
+    def secs(self) -> int: ...
+    @property
+    def nsecs(self) -> int: ...
+
+
+class HeaderMsg(Protocol):
+    """``std_msgs/Header``: the stamp and the frame name."""
+
+    @property
+    def stamp(self) -> Ros2Time | Ros1Time: ...
+    @property
+    def frame_id(self) -> str: ...
+
+
+class StampedMsg(Protocol):
+    """Any message with a ``header``."""
+
+    @property
+    def header(self) -> HeaderMsg: ...
+
+
+class PointCloud2Msg(StampedMsg, Protocol):
+    """``sensor_msgs/PointCloud2``: the layout and the payload."""
+
+    @property
+    def height(self) -> int: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def fields(self) -> Sequence[FieldLike]: ...
+    @property
+    def is_bigendian(self) -> bool: ...
+    @property
+    def point_step(self) -> int: ...
+    @property
+    def row_step(self) -> int: ...
+    @property
+    def data(self) -> Payload: ...
+    @property
+    def is_dense(self) -> bool: ...
+
+
+class XyzMsg(Protocol):
+    """``geometry_msgs/Point`` or ``Vector3``."""
+
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def z(self) -> float: ...
+
+
+class QuaternionMsg(XyzMsg, Protocol):
+    """``geometry_msgs/Quaternion``: x, y, z, w."""
+
+    @property
+    def w(self) -> float: ...
+
+
+class PoseMsg(Protocol):
+    """``geometry_msgs/Pose``."""
+
+    @property
+    def position(self) -> XyzMsg: ...
+    @property
+    def orientation(self) -> QuaternionMsg: ...
+
+
+class PoseStampedMsg(StampedMsg, Protocol):
+    """``geometry_msgs/PoseStamped``."""
+
+    @property
+    def pose(self) -> PoseMsg: ...
+
+
+class PoseWithCovarianceMsg(Protocol):
+    """``geometry_msgs/PoseWithCovariance`` (the covariance is not read)."""
+
+    @property
+    def pose(self) -> PoseMsg: ...
+
+
+class PoseWithCovarianceStampedMsg(StampedMsg, Protocol):
+    """``geometry_msgs/PoseWithCovarianceStamped``."""
+
+    @property
+    def pose(self) -> PoseWithCovarianceMsg: ...
+
+
+class OdometryMsg(PoseWithCovarianceStampedMsg, Protocol):
+    """``nav_msgs/Odometry`` (the twist is not read)."""
+
+    @property
+    def child_frame_id(self) -> str: ...
+
+
+#: The message types :data:`POSE_TYPES` name, in that order.
+PoseTypeMsg = PoseStampedMsg | PoseWithCovarianceStampedMsg | OdometryMsg
+
+
+class TransformMsg(Protocol):
+    """``geometry_msgs/Transform``."""
+
+    @property
+    def translation(self) -> XyzMsg: ...
+    @property
+    def rotation(self) -> QuaternionMsg: ...
+
+
+class TransformStampedMsg(StampedMsg, Protocol):
+    """``geometry_msgs/TransformStamped``."""
+
+    @property
+    def child_frame_id(self) -> str: ...
+    @property
+    def transform(self) -> TransformMsg: ...
+
+
+class TFMessageMsg(Protocol):
+    """``tf2_msgs/TFMessage``."""
+
+    @property
+    def transforms(self) -> Sequence[TransformStampedMsg]: ...
+
+
+class NavSatStatusMsg(Protocol):
+    """``sensor_msgs/NavSatStatus``: ``status`` -1 no fix, >= 0 fix."""
+
+    @property
+    def status(self) -> int: ...
+
+
+class NavSatFixMsg(StampedMsg, Protocol):
+    """``sensor_msgs/NavSatFix``."""
+
+    @property
+    def latitude(self) -> float: ...
+    @property
+    def longitude(self) -> float: ...
+    @property
+    def altitude(self) -> float: ...
+    @property
+    def status(self) -> NavSatStatusMsg: ...
+
+
 def norm_frame(name: str) -> str:
     """TF frame names are compared without a leading ``/`` (tf1 style ``/base_link``)."""
     return str(name).lstrip("/")
 
 
-def stamp_ns(header: Any) -> int:
+def stamp_ns(header: HeaderMsg) -> int:
     """Header stamp in integer nanoseconds (0 when unset)."""
     st = header.stamp
-    sec = getattr(st, "sec", None)
-    if sec is None:
-        return int(st.secs) * 1_000_000_000 + int(st.nsecs)
-    return int(sec) * 1_000_000_000 + int(st.nanosec)
+    if hasattr(st, "sec"):  # rosbags (both ROS versions)
+        t2 = cast(Ros2Time, st)
+        return int(t2.sec) * 1_000_000_000 + int(t2.nanosec)
+    t1 = cast(Ros1Time, st)  # genpy, from mcap_ros1
+    return int(t1.secs) * 1_000_000_000 + int(t1.nsecs)
 
 
-def msg_time(header: Any, log_ns: int) -> tuple[float, bool]:
+def msg_time(header: HeaderMsg, log_ns: int) -> tuple[float, bool]:
     """(stamp seconds, from_header): the header stamp, or the log time when the header's is zero."""
     ns = stamp_ns(header)
     if ns == 0:
@@ -47,7 +212,7 @@ def msg_time(header: Any, log_ns: int) -> tuple[float, bool]:
     return ns * 1e-9, True
 
 
-def cloud_from_msg(msg: Any, stamp: float) -> Cloud:
+def cloud_from_msg(msg: PointCloud2Msg, stamp: float) -> Cloud:
     """Decode a PointCloud2 message (either flavour) at ``stamp``."""
     return decode_pointcloud2(
         msg.height,
@@ -76,32 +241,34 @@ class PoseSample:
     q: np.ndarray
 
 
-def _vec(v: Any) -> np.ndarray:
+def _vec(v: XyzMsg) -> np.ndarray:
     return np.array([float(v.x), float(v.y), float(v.z)], dtype=np.float64)
 
 
-def _quat(q: Any) -> np.ndarray:
+def _quat(q: QuaternionMsg) -> np.ndarray:
     return np.array([float(q.x), float(q.y), float(q.z), float(q.w)], dtype=np.float64)
 
 
-def pose_from_msg(msg: Any, msgtype: str, log_ns: int) -> tuple[PoseSample, bool]:
+def pose_from_msg(msg: PoseTypeMsg, msgtype: str, log_ns: int) -> tuple[PoseSample, bool]:
     """PoseStamped / PoseWithCovarianceStamped / Odometry -> (PoseSample, stamp_from_header)."""
     stamp, from_header = msg_time(msg.header, log_ns)
+    pose: PoseMsg
     if msgtype.endswith("/PoseStamped"):
-        pose, child = msg.pose, ""
+        pose, child = cast(PoseStampedMsg, msg).pose, ""
     elif msgtype.endswith("/Odometry"):
-        pose, child = msg.pose.pose, norm_frame(msg.child_frame_id)
+        odom = cast(OdometryMsg, msg)
+        pose, child = odom.pose.pose, norm_frame(odom.child_frame_id)
     else:
-        pose, child = msg.pose.pose, ""
+        pose, child = cast(PoseWithCovarianceStampedMsg, msg).pose.pose, ""
     sample = PoseSample(
         stamp, norm_frame(msg.header.frame_id), child, _vec(pose.position), _quat(pose.orientation)
     )
     return sample, from_header
 
 
-def transforms_from_tf(msg: Any, log_ns: int) -> list[tuple[PoseSample, bool]]:
+def transforms_from_tf(msg: TFMessageMsg, log_ns: int) -> list[tuple[PoseSample, bool]]:
     """Every TransformStamped of a TFMessage as (PoseSample parent->child, stamp_from_header)."""
-    out = []
+    out: list[tuple[PoseSample, bool]] = []
     for tr in msg.transforms:
         stamp, from_header = msg_time(tr.header, log_ns)
         out.append(
@@ -139,7 +306,7 @@ class Fix:
         )
 
 
-def fix_from_msg(msg: Any, log_ns: int) -> Fix:
+def fix_from_msg(msg: NavSatFixMsg, log_ns: int) -> Fix:
     """A :class:`Fix` from a ``sensor_msgs/NavSatFix`` message (stamp from its header, else ``log_ns``)."""
     stamp, _ = msg_time(msg.header, log_ns)
     return Fix(

@@ -16,7 +16,7 @@ import math
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +31,12 @@ from gatsbi_cli.logs.messages import (
     STAMP_DISAGREE_S,
     TFMESSAGE,
     Fix,
+    NavSatFixMsg,
+    PointCloud2Msg,
     PoseSample,
+    PoseTypeMsg,
+    StampedMsg,
+    TFMessageMsg,
     cloud_from_msg,
     fix_from_msg,
     iso,
@@ -49,6 +54,9 @@ from gatsbi_cli.logs.poses import (
     TfBuffer,
     Track,
 )
+
+if TYPE_CHECKING:
+    from gatsbi_cli.logs.describe import DescriptionJson
 
 
 @dataclass
@@ -108,7 +116,7 @@ class LogSource:
         found = [t for t in self.topics.values() if t.msgtype in types and t.count > 0]
         return sorted(found, key=lambda t: t.name)
 
-    def _first(self, topic: str) -> tuple[int, Any] | None:
+    def _first(self, topic: str) -> tuple[int, object] | None:
         for _t, log_ns, msg in self.backend.messages([topic]):
             return log_ns, msg
         return None
@@ -207,7 +215,7 @@ class LogSource:
             topics = self._tf_topics()
             static = {t.name for t in topics if t.name.endswith("tf_static")}
             for topic, log_ns, msg in self.backend.messages([t.name for t in topics]):
-                for s, _ in transforms_from_tf(msg, log_ns):
+                for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
                     tf.add(s, topic in static)
             tf.finalize()
             self._tf = tf
@@ -231,7 +239,7 @@ class LogSource:
             from_header = True
             bad = 0
             for _t, log_ns, msg in self.backend.messages([topic]):
-                s, fh = pose_from_msg(msg, msgtype, log_ns)
+                s, fh = pose_from_msg(cast(PoseTypeMsg, msg), msgtype, log_ns)
                 from_header = from_header and fh
                 if fh:
                     offsets.append(s.stamp - log_ns * 1e-9)
@@ -267,7 +275,8 @@ class LogSource:
         """Decoded clouds in their sensor frame (no poses needed), invalid returns removed."""
         topic = self.choose_cloud_topic(cloud_topic)
         lo, hi = self._window(start, end)
-        for _t, log_ns, msg in self.backend.messages([topic], lo, hi):
+        for _t, log_ns, raw in self.backend.messages([topic], lo, hi):
+            msg = cast(PointCloud2Msg, raw)
             stamp, _ = msg_time(msg.header, log_ns)
             yield cloud_from_msg(msg, stamp)
 
@@ -309,7 +318,8 @@ class LogSource:
         stamps: list[float] = []
         offsets: list[float] = []
         header_count = 0
-        for _t, log_ns, msg in self.backend.messages([topic], lo, hi):
+        for _t, log_ns, raw in self.backend.messages([topic], lo, hi):
+            msg = cast(PointCloud2Msg, raw)
             stamp, from_header = msg_time(msg.header, log_ns)
             if from_header:
                 header_count += 1
@@ -405,7 +415,7 @@ class LogSource:
             first = self._first(topic)
             if first is None:
                 raise LogError(f"cloud topic {topic!r} has no message")
-            self._frames[topic] = norm_frame(first[1].header.frame_id)
+            self._frames[topic] = norm_frame(cast(StampedMsg, first[1]).header.frame_id)
         return self._frames[topic]
 
     def _body_position(
@@ -445,7 +455,7 @@ class LogSource:
         if topic is None:
             return
         for _t, log_ns, msg in self.backend.messages([topic]):
-            yield fix_from_msg(msg, log_ns)
+            yield fix_from_msg(cast(NavSatFixMsg, msg), log_ns)
 
     def geo_home(
         self,
@@ -488,7 +498,7 @@ class LogSource:
         return None
 
     # -- description ----------------------------------------------------------------------
-    def describe(self) -> dict[str, Any]:
+    def describe(self) -> DescriptionJson:
         """Everything ``gatsbi info`` shows, as its JSON document (see :mod:`.describe`)."""
         from gatsbi_cli.logs.describe import describe_log
 
@@ -497,7 +507,7 @@ class LogSource:
             "pose": self.choose_pose_topic,
             "geo": self.choose_geo_topic,
         }
-        return dict(describe_log(self.backend, self.tol, self._tf, choosers).to_json())
+        return describe_log(self.backend, self.tol, self._tf, choosers).to_json()
 
 
 def _span(lo: float, hi: float) -> str:
