@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -42,7 +41,7 @@ from gatsbi_cli.errors import GatsbiError, UsageError
 from gatsbi_cli.sitemap import KEY_HALF, PHOTO_COLUMNS, SiteMap
 
 if TYPE_CHECKING:
-    from gatsbi_cli.grid.mapping import MapConfig, MapStats
+    from gatsbi_cli.grid.mapping import MapConfig, MapStats, ProgressFn
     from gatsbi_cli.mission.score import Judge, MissionPhotos
     from gatsbi_cli.sim.world import World
 
@@ -249,7 +248,7 @@ def map_next_flight(
     map_cfg: MapConfig,
     cfg: FlightsConfig,
     prev: SiteMap | None = None,
-    progress: Callable[[Iterable[object], str, int | None], Iterable[object]] | None = None,
+    progress: ProgressFn | None = None,
     stats: MapStats | None = None,
 ) -> SiteMap:
     """The earlier map with flight ``log``'s scans inserted and its photos recorded

@@ -14,10 +14,10 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,7 +28,14 @@ from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.grid.occupancy import BLOCK, BLOCK_VOXELS, TREE_MAX, OccupancyGrid, SensorModel
 from gatsbi_cli.sitemap import SiteMap
 
-ProgressFn = Callable[[Iterable[Any], str, "int | None"], Iterable[Any]]
+T = TypeVar("T")
+
+
+class ProgressFn(Protocol):
+    """A progress display around a loop: ``progress(items, label, length)`` yields ``items``
+    unchanged while it shows ``label`` and how far through ``length`` (None: unknown) it is."""
+
+    def __call__(self, items: Iterable[T], label: str, length: int | None, /) -> Iterable[T]: ...
 
 
 @dataclass(frozen=True)
@@ -106,7 +113,7 @@ class MapStats:
     log: dict[str, Any] = field(default_factory=dict)
 
 
-def _passthrough(items: Iterable[Any], label: str, length: int | None) -> Iterable[Any]:
+def _passthrough(items: Iterable[T], label: str, length: int | None, /) -> Iterable[T]:
     return items
 
 
