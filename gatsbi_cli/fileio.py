@@ -18,7 +18,7 @@ import os
 import stat
 import sys
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -224,7 +224,7 @@ def _umask() -> int:
 
 
 def write_json_artifact(
-    path: str | os.PathLike[str], kind: str, version: int, body: dict[str, Any]
+    path: str | os.PathLike[str], kind: str, version: int, body: Mapping[str, object]
 ) -> None:
     """Write ``body`` as a JSON artifact tagged ``{"format": kind, "version": version}``."""
     doc = {"format": kind, "version": version, **body}

@@ -41,6 +41,7 @@ from gatsbi_cli.errors import GatsbiError, UsageError
 from gatsbi_cli.sitemap import KEY_HALF, PHOTO_COLUMNS, SiteMap
 
 if TYPE_CHECKING:
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.grid.mapping import MapConfig, MapStats, ProgressFn
     from gatsbi_cli.mission.score import Judge, MissionPhotos
     from gatsbi_cli.sim.world import World
@@ -328,7 +329,7 @@ def _fractions(
 
 def flights_coverage(
     sm: SiteMap,
-    plan_meta: dict[str, object],
+    plan_meta: PlanMeta,
     plan_photos: MissionPhotos | None = None,
     world: World | None = None,
 ) -> dict[str, object]:
@@ -365,7 +366,7 @@ def flights_coverage(
 
 def flights_coverage_of_mission(
     sm: SiteMap,
-    plan_meta: dict[str, object],
+    plan_meta: PlanMeta,
     mission: str | os.PathLike[str],
     launch: tuple[float, float, float],
     world: World | None = None,

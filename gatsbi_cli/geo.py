@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gatsbi_cli.documents import HomeJson
 from gatsbi_cli.errors import GatsbiError
 
 
@@ -46,7 +47,7 @@ class GeoHome:
                 f"home {self.lat!r},{self.lon!r},{self.alt!r} is not a valid latitude,longitude,altitude"
             )
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> HomeJson:
         """The home as stored in artifacts (degrees, ellipsoidal metres, the map point it sits at)."""
         return {
             "lat": self.lat,

@@ -445,7 +445,11 @@ class _Run:
         tg = self.plan.meta.get("takeoff_ground")
         if rd.takeoff_ground is None and tg:
             rd.takeoff_ground = (float(tg[0]), float(tg[1]), float(tg[2]))
-        launch = tuple(tg) if tg and cfg.mission.launch is None else cfg.mission.launch
+        launch = (
+            (float(tg[0]), float(tg[1]), float(tg[2]))
+            if tg and cfg.mission.launch is None
+            else cfg.mission.launch
+        )
         self.mcfg = dataclasses.replace(cfg.mission, launch=launch)
         self.rd: RouteData = rd
         self.mission = build_mission(rd, self.mcfg)

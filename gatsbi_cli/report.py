@@ -11,8 +11,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,6 +31,7 @@ from gatsbi_cli.wording import (
 )
 
 if TYPE_CHECKING:
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.route_file import RouteData
 
 REPORT_KIND = "gatsbi-report"
@@ -63,14 +65,14 @@ def flight_time_s(
 def build_report(
     *,
     sm: SiteMap | None = None,
-    plan_meta: dict[str, Any] | None = None,
+    plan_meta: PlanMeta | None = None,
     route: RouteData | None = None,
-    tour: dict[str, Any] | None = None,
-    mission: dict[str, Any] | None = None,
+    tour: Mapping[str, object] | None = None,
+    mission: Mapping[str, object] | None = None,
     stages: dict[str, float] | None = None,
     speed: float = 3.0,
     hold_s: float = 1.0,
-    coverage: dict[str, Any] | None = None,
+    coverage: Mapping[str, object] | None = None,
     source: str = "",
 ) -> dict[str, Any]:
     """The report body (JSON-ready). ``route`` is a :class:`gatsbi_cli.mission.RouteData`."""
@@ -343,7 +345,7 @@ def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
     return rows
 
 
-def write_report(doc: dict[str, Any], outdir: str | os.PathLike[str]) -> Path:
+def write_report(doc: Mapping[str, object], outdir: str | os.PathLike[str]) -> Path:
     """Write ``report.json`` (versioned artifact) into ``outdir``; returns its path."""
     path = Path(outdir) / ARTIFACTS["report"]
     write_json_artifact(path, REPORT_KIND, REPORT_VERSION, doc)
@@ -353,7 +355,7 @@ def write_report(doc: dict[str, Any], outdir: str | os.PathLike[str]) -> Path:
 def render_pictures(
     outdir: str | os.PathLike[str],
     sm: SiteMap | None,
-    plan_meta: dict[str, Any] | None,
+    plan_meta: PlanMeta | None,
     route: RouteData | None,
     title: str = "",
 ) -> list[Path]:
@@ -416,9 +418,11 @@ def render_outdir(
     if not (math.isfinite(speed) and speed > 0):
         raise GatsbiError(f"speed {speed!r} m/s must be > 0")
     sm = SiteMap.load(found["map"]) if "map" in found else None
-    plan_meta = None
+    plan_meta: PlanMeta | None = None
     if "plan" in found or (d / (ARTIFACTS["plan"] + ".json")).is_file():
-        plan_meta = read_json_artifact(d / (ARTIFACTS["plan"] + ".json"), "gatsbi-plan", 1)
+        plan_meta = cast(
+            "PlanMeta", read_json_artifact(d / (ARTIFACTS["plan"] + ".json"), "gatsbi-plan", 1)
+        )
     route = load_route(found["route"]) if "route" in found else None
     tg = (plan_meta or {}).get("takeoff_ground")
     if route is not None and route.takeoff_ground is None and tg:

@@ -31,6 +31,7 @@ from typing import Any, TypedDict, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.documents import HomeJson
 from gatsbi_cli.errors import MissionError, RouteError
 from gatsbi_cli.fileio import read_json_artifact, write_json_artifact
 from gatsbi_cli.geo import GeoHome
@@ -168,7 +169,7 @@ class Route:
     """
 
     frame: str
-    home: JsonDict | None
+    home: HomeJson | None
     params: JsonDict
     waypoints: list[Waypoint]
     summary: RouteSummary = field(default_factory=lambda: RouteSummary())
@@ -212,7 +213,7 @@ class Route:
         home = doc.get("home")
         return cls(
             frame=str(doc.get("frame", "map")),
-            home=home if isinstance(home, dict) else None,
+            home=cast(HomeJson, home) if isinstance(home, dict) else None,
             params=dict(doc.get("params") or {}),
             waypoints=out,
             summary=cast(RouteSummary, dict(doc.get("summary") or {})),

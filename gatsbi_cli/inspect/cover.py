@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.documents import PlanCounts, PlanMeta
 from gatsbi_cli.errors import PlanError
 from gatsbi_cli.inspect.surface import (
     ORIENT_NAMES,
@@ -346,10 +347,11 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     for j in ch.photo:
         planned[ch.faces(int(j))] = True
     counts = _counts(sm, surf, insp, planned, ch, inst.weight_type, len(vx.pos))
-    counts.update(
-        lattice_m=round(stride * res, 4), lattice_positions=n_lat, fill_positions=n_fill,
-        orientations=len(o_yaw), candidates_found=len(lists.pos), sight_lines=len(lists.face),
-    )  # fmt: skip
+    counts.update({
+        "lattice_m": round(stride * res, 4), "lattice_positions": n_lat, "fill_positions": n_fill,
+        "orientations": len(o_yaw), "candidates_found": len(lists.pos),
+        "sight_lines": len(lists.face),
+    })  # fmt: skip
     counts["photographed_before_area_m2"] = _round_dict(surf.class_area(insp & done))
     counts["time_s"] = {
         **{k: round(v, 4) for k, v in timings.items()},
@@ -392,7 +394,7 @@ def _instance(
 def _counts(
     sm: SiteMap, surf: Surface, insp: NDArray[np.bool_], planned: NDArray[np.bool_],
     ch: _Choice, weight_type: str, n_vertices: int,
-) -> dict[str, Any]:  # fmt: skip
+) -> PlanCounts:  # fmt: skip
     area_insp = surf.class_area(insp)
     area_plan = surf.class_area(insp & planned)
     assert sm.classes is not None
@@ -424,8 +426,8 @@ def _counts(
 
 def _meta(
     name: str, sm: SiteMap, cfg: ViewConfig, weight_type: str, takeoff: NDArray[np.float64],
-    view: dict[str, Any], vx: _Vertices, surf: Surface, counts: dict[str, Any],
-) -> dict[str, Any]:  # fmt: skip
+    view: dict[str, Any], vx: _Vertices, surf: Surface, counts: PlanCounts,
+) -> PlanMeta:  # fmt: skip
     from gatsbi_cli.inspect.plan import COST_RULE, _rows
 
     fc, res = surf.center, surf.res
@@ -447,6 +449,9 @@ def _meta(
     voxel = (surf.fvox[near_face] + 0.5 + surf.grid.origin_key) * res
     n_view = len(pos)
     gsd = cfg.camera.gsd_mm(dist)
+    gsd_col: list[float | None] = [None] * (n_view + 1)
+    if gsd is not None:
+        gsd_col[1:] = [round(float(v), 3) for v in gsd]
     first = np.searchsorted(vx.set_of, np.arange(int(vx.set_of[-1]) + 1))
     return {
         "name": name, "model": "cover", "frame": sm.frame, "res": res, "map_source": sm.source,
@@ -468,7 +473,7 @@ def _meta(
             "angle": [0.0] + [round(float(v), 4) for v in inc],
             "faces": [0] + [int(len(fs)) for fs in fs_all],
             "area_m2": [0.0] + [round(float(surf.area[fs].sum()), 4) for fs in fs_all],
-            "gsd_mm": [None] + ([round(float(v), 3) for v in gsd] if gsd is not None else [None] * n_view),
+            "gsd_mm": gsd_col,
         },
         "clusters": {
             "center": _rows(np.vstack([vx.pos[:1], target[first[1:] - 1]])),

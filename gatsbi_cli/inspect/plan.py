@@ -18,11 +18,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.documents import PlanCounts, PlanMeta
 from gatsbi_cli.errors import PlanError
 from gatsbi_cli.fileio import atomic_group, read_json_artifact, write_json_artifact
 from gatsbi_cli.gtsp import GtspInstance
@@ -46,8 +47,8 @@ class Plan:
     """A GTSP instance with its sidecar body ``meta`` and the summary ``counts``."""
 
     instance: GtspInstance
-    meta: dict[str, Any]
-    counts: dict[str, Any]
+    meta: PlanMeta
+    counts: PlanCounts
 
     @property
     def positions(self) -> NDArray[np.float64]:
@@ -127,7 +128,7 @@ def plan_paper(
 
     assert sm.classes is not None
     n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
-    counts: dict[str, Any] = {
+    counts: PlanCounts = {
         "bridge_voxels": n_bridge,
         "inspected_voxels_skipped": int(((sm.classes == CLASS_INSPECTED) & sm.occupied).sum()),
         "clusters_to_inspect": int(len(cand.reason)),
@@ -157,7 +158,7 @@ def plan_paper(
     view["alt_reference_z"] = alt_ref
     view["alt_reference"] = alt_src
     ccent = cand.cluster_center[inspectable]
-    meta: dict[str, Any] = {
+    meta: PlanMeta = {
         "name": nm,
         "model": "paper",
         "frame": sm.frame,
@@ -276,4 +277,5 @@ def read_plan(path: str | os.PathLike[str]) -> Plan:
             )
     meta.pop("format", None)
     meta.pop("version", None)
-    return Plan(inst, meta, dict(meta.get("counts", {})))
+    doc = cast(PlanMeta, meta)  # vertices checked above; the rest is read where it is used
+    return Plan(inst, doc, PlanCounts(**doc.get("counts", {})))

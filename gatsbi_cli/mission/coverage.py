@@ -28,6 +28,7 @@ from gatsbi_cli.errors import GatsbiError
 if TYPE_CHECKING:
     from open3d.t.geometry import RaycastingScene
 
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.route_file import RouteData
     from gatsbi_cli.sim.world import World
     from gatsbi_cli.sitemap import SiteMap
@@ -289,7 +290,7 @@ def evaluate(
 
 
 def inspectable_voxel_keys(
-    sm: SiteMap, plan_meta: dict[str, Any]
+    sm: SiteMap, plan_meta: PlanMeta
 ) -> tuple[NDArray[np.float64], float, NDArray[np.int64]]:
     """The plan's inspectable cell centres ``(C, 3)``, cell size, and the map's bridge voxel keys
     ``(K, 3)`` inside those cells (the voxels the plan called inspectable)."""
@@ -317,7 +318,7 @@ def inspectable_voxel_keys(
 def evaluate_route(
     world: World,
     sm: SiteMap,
-    plan_meta: dict[str, Any],
+    plan_meta: PlanMeta,
     route: RouteData,
     model: CameraModel | None = None,
 ) -> CoverageResult:

@@ -42,6 +42,7 @@ from gatsbi_cli.geo import GeoHome
 if TYPE_CHECKING:
     from open3d.t.geometry import RaycastingScene
 
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.inspect.camera import Camera
     from gatsbi_cli.inspect.surface import Surface
     from gatsbi_cli.sim.world import World
@@ -226,7 +227,7 @@ def _photo_gsd(
     return out
 
 
-def judge_of(plan_meta: dict[str, Any]) -> tuple[Judge, Camera]:
+def judge_of(plan_meta: PlanMeta) -> tuple[Judge, Camera]:
     """The judge of a plan: its camera's field of view, its band and incidence limit; and the
     :class:`Camera`."""
     from gatsbi_cli.inspect.camera import Camera
@@ -261,7 +262,7 @@ def readback_geo(path: str | os.PathLike[str], launch: Sequence[float]) -> GeoHo
 def score_written_mission(
     path: str | os.PathLike[str],
     sm: SiteMap,
-    plan_meta: dict[str, Any],
+    plan_meta: PlanMeta,
     launch: Sequence[float],
     world: World | None = None,
 ) -> tuple[dict[str, Any], list[float | None]]:

@@ -8,6 +8,7 @@ no planner.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -52,7 +53,7 @@ class PlanVertices:
         return len(self.pos)
 
 
-def _column(meta: dict[str, Any], name: str, n: int) -> list[Any]:
+def _column(meta: Mapping[str, Any], name: str, n: int) -> list[Any]:
     cols = meta.get("vertices") or {}
     col = cols.get(name)
     if col is None:
@@ -64,7 +65,7 @@ def _column(meta: dict[str, Any], name: str, n: int) -> list[Any]:
     return list(col)
 
 
-def plan_vertices(meta: dict[str, Any], n: int) -> PlanVertices:
+def plan_vertices(meta: Mapping[str, Any], n: int) -> PlanVertices:
     """The vertex columns of the plan sidecar ``meta`` for an instance of ``n`` vertices.
 
     Raises
@@ -88,7 +89,7 @@ def plan_vertices(meta: dict[str, Any], n: int) -> PlanVertices:
     return PlanVertices(pos, yaw, pitch, target, start)
 
 
-def alt_reference(sm: SiteMap, meta: dict[str, Any]) -> float:
+def alt_reference(sm: SiteMap, meta: Mapping[str, Any]) -> float:
     """Map-frame z the plan's altitude limits are measured from (home p_map z, else take-off)."""
     view = meta.get("view") or {}
     if view.get("alt_reference_z") is not None:
@@ -156,7 +157,7 @@ class RouteLimits:
 
 
 def route_limits(
-    sm: SiteMap, meta: dict[str, Any], pos: NDArray[np.float64], cfg: RouteConfig
+    sm: SiteMap, meta: Mapping[str, Any], pos: NDArray[np.float64], cfg: RouteConfig
 ) -> RouteLimits:
     """The limits of the route stage for viewpoints ``pos (n, 3)`` of a plan with sidecar ``meta``.
 

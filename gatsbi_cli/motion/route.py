@@ -46,6 +46,7 @@ from gatsbi_cli.route_file import (
 from gatsbi_cli.sitemap import SiteMap
 
 if TYPE_CHECKING:
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.gtsp import GtspInstance
     from gatsbi_cli.motion.grid import SafeGrid
     from gatsbi_cli.motion.reach import LegCheck
@@ -68,7 +69,7 @@ class PlanLike(Protocol):
     """What the route stage needs of a plan: the instance and the sidecar body."""
 
     instance: GtspInstance
-    meta: dict[str, Any]
+    meta: PlanMeta
 
 
 @dataclass

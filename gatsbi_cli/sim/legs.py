@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.gtsp import GtspInstance
     from gatsbi_cli.motion import RouteConfig
     from gatsbi_cli.route_file import Route
@@ -132,4 +133,4 @@ def _route_config(cfg: OnlineConfig) -> RouteConfig:
 @dataclass
 class _PointPlan:
     instance: GtspInstance
-    meta: dict[str, Any]
+    meta: PlanMeta

@@ -26,6 +26,7 @@ from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, SiteMap, centers_o
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.route_file import RouteData
 
 STATE_COLORS = {
@@ -122,7 +123,7 @@ def nice_length(span_m: float) -> float:
 
 
 def scene_from(
-    sm: SiteMap | None, plan_meta: dict[str, Any] | None, route: RouteData | None, title: str = ""
+    sm: SiteMap | None, plan_meta: PlanMeta | None, route: RouteData | None, title: str = ""
 ) -> Scene:
     """Collect a :class:`Scene` from a segmented map, a plan sidecar body and a RouteData."""
     sc = Scene(title=title)
