@@ -31,7 +31,8 @@ def fn_count(f):
     return c + n_any(f.returns)
 
 
-# module-level aliases whose value mentions Any count as Any where used (e.g. JsonDict)
+# module-level aliases whose value mentions Any count as Any where used (e.g. JsonDict), plain
+# or annotated with TypeAlias
 aliases = set()
 for f in sorted(root.rglob("*.py")):
     for node in ast.parse(f.read_text()).body:
@@ -41,6 +42,14 @@ for f in sorted(root.rglob("*.py")):
             and isinstance(node.targets[0], ast.Name)
         ) and re.search(r"\bAny\b", ast.unparse(node.value)):
             aliases.add(node.targets[0].id)
+        elif (  # `X: TypeAlias = ...` hides Any just as well
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and node.value is not None
+            and "TypeAlias" in ast.unparse(node.annotation)
+            and re.search(r"\bAny\b", ast.unparse(node.value))
+        ):
+            aliases.add(node.target.id)
 per = collections.Counter()
 for f in sorted(root.rglob("*.py")):
     rel = f.relative_to(root.parent)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,8 +79,13 @@ class Camera:
     def tilts_up(self) -> bool:
         return self.gimbal_pitch[1] > 0.0
 
-    def gsd_mm(self, distance: float | NDArray[np.float64]) -> Any:
-        """Ground sampling distance (mm per pixel) at ``distance`` metres, straight on."""
+    @overload
+    def gsd_mm(self, distance: float) -> float | None: ...
+    @overload
+    def gsd_mm(self, distance: NDArray[np.float64]) -> NDArray[np.float64] | None: ...
+    def gsd_mm(self, distance: float | NDArray[np.float64]) -> float | NDArray[np.float64] | None:
+        """Ground sampling distance (mm per pixel) at ``distance`` metres, straight on (a float
+        for a float, an array for an array); None when the camera's pixel width is unknown."""
         if self.width_px is None:
             return None
         d = np.asarray(distance, dtype=np.float64)

@@ -223,7 +223,8 @@ def _photo_gsd(
             out.append(None)
             continue
         d = float(np.median(np.linalg.norm(fc[fs] - p, axis=1)))
-        out.append(round(float(camera.gsd_mm(d)), 3))
+        g = camera.gsd_mm(d)  # not None: the pixel width is known
+        out.append(None if g is None else round(g, 3))
     return out
 
 

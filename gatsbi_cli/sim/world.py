@@ -13,7 +13,7 @@ import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,9 @@ from gatsbi_cli.errors import SimError
 from gatsbi_cli.fileio import atomic_write
 from gatsbi_cli.sim import bridges
 from gatsbi_cli.sim.mesh import LABEL_GROUND, LABEL_NAMES, LABEL_OTHER, MeshBuilder, rot_z
+
+if TYPE_CHECKING:
+    from open3d.t.geometry import RaycastingScene
 
 TRUTH_FORMAT = "gatsbi-sim-world"
 TRUTH_VERSION = 1
@@ -98,7 +101,7 @@ class World:
         return world
 
     # -- queries -----------------------------------------------------------------------------
-    def scene(self) -> Any:
+    def scene(self) -> RaycastingScene:
         """open3d ``RaycastingScene`` of the mesh (built once; geometry id 0)."""
         if self._scene is None:
             import open3d as o3d

@@ -13,13 +13,16 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.fileio import atomic_write
 from gatsbi_cli.viz.pictures import STATE_COLORS, Scene
+
+if TYPE_CHECKING:
+    from plotly.graph_objects import Figure
 
 MAX_OBSTACLES = 30000  # more voxels than this are thinned evenly (the file stays small)
 MARGIN = 8.0  # m of map shown around the bridge and the route
@@ -91,7 +94,7 @@ def _thin(pts: NDArray[np.float64], limit: int) -> NDArray[np.float64]:
     return pts[idx]
 
 
-def figure(sc: Scene, kinds: list[str] | None = None) -> Any:
+def figure(sc: Scene, kinds: list[str] | None = None) -> Figure:
     """The plotly Figure of a :class:`Scene`."""
     import plotly.graph_objects as go
 
