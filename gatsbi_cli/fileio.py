@@ -263,6 +263,37 @@ def read_json_artifact(
     return doc
 
 
+def json_default(o: object) -> object:
+    """The ``default=`` of :func:`json.dump` for gatsbi's documents: numpy integers, floats and
+    arrays become their Python values.
+
+    Parameters
+    ----------
+    o : object
+        A value :mod:`json` cannot write by itself.
+
+    Returns
+    -------
+    object
+        ``int(o)``, ``float(o)`` or ``o.tolist()`` (nested lists, or a scalar for a 0-d array).
+
+    Raises
+    ------
+    TypeError
+        Any other type, as :mod:`json` itself would (a document never turns an unknown object
+        into a string silently).
+    """
+    import numpy as np
+
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
 def parse_json(
     text: str, where: str, kind: str = "JSON", error: type[GatsbiError] = GatsbiError
 ) -> Any:

@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 import click
 
 from gatsbi_cli.errors import UsageError
+from gatsbi_cli.fileio import json_default
 
 T = TypeVar("T")
 
@@ -38,19 +39,7 @@ def progress(items: Iterable[T], label: str, length: int | None = None) -> Itera
 
 def echo_json(doc: Any) -> None:
     """Print ``doc`` as one JSON document on stdout."""
-    click.echo(json.dumps(doc, indent=1, allow_nan=False, default=_json_default))
-
-
-def _json_default(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    click.echo(json.dumps(doc, indent=1, allow_nan=False, default=json_default))
 
 
 def parse_floats(text: str, n: int, option: str, example: str) -> tuple[float, ...]:

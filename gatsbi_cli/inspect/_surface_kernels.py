@@ -8,6 +8,7 @@ boolean ``(nx, ny, nz)``; outside the box nothing is passable.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -201,16 +202,28 @@ def segment_clear(
     return False
 
 
+class SightFaces(NamedTuple):
+    """What a visibility test looks through and at, in the voxel units of the box.
+
+    ``passable (nx, ny, nz) bool``; per face ``fc (F, 3)`` centres, ``fdir (F,)`` axis index into
+    :data:`NORMALS`, ``nrm (F, 3)`` surface normals; the faces bucketed in cubic cells of
+    ``cell_size`` voxels: ``cell_ptr`` CSR over the cells of ``cell_shape (3,)`` (C order) into
+    ``cell_faces``.
+    """
+
+    passable: np.ndarray
+    fc: np.ndarray
+    fdir: np.ndarray
+    nrm: np.ndarray
+    cell_ptr: np.ndarray
+    cell_faces: np.ndarray
+    cell_shape: np.ndarray
+    cell_size: float
+
+
 @njit(cache=True)
 def visible_from(
-    passable: np.ndarray,
-    fc: np.ndarray,
-    fdir: np.ndarray,
-    nrm: np.ndarray,
-    cell_ptr: np.ndarray,
-    cell_faces: np.ndarray,
-    cell_shape: np.ndarray,
-    cell_size: float,
+    sf: SightFaces,
     p: np.ndarray,
     near: float,
     far: float,
@@ -220,10 +233,10 @@ def visible_from(
     centre in ``[near, far]`` (voxel units), in front of the face, angle between the sight line
     and the surface normal ``nrm`` at most ``acos(cos_max)``, and a clear line of sight.
 
-    Faces are bucketed in cubic cells of ``cell_size`` voxels (``cell_ptr`` CSR over the cells
-    of ``cell_shape``, C order). Returns face indices ``(K,)`` and unit directions camera->face
-    ``(K, 3)``.
+    ``sf``: the passable grid and the faces, bucketed in cubic cells (see :class:`SightFaces`).
+    Returns face indices ``(K,)`` and unit directions camera->face ``(K, 3)``.
     """
+    passable, fc, fdir, nrm, cell_ptr, cell_faces, cell_shape, cell_size = sf
     cx0 = int(math.floor((p[0] - far) / cell_size))
     cx1 = int(math.floor((p[0] + far) / cell_size))
     cy0 = int(math.floor((p[1] - far) / cell_size))
@@ -274,14 +287,7 @@ def visible_from(
 
 @njit(cache=True)
 def visibility_lists(
-    passable: np.ndarray,
-    fc: np.ndarray,
-    fdir: np.ndarray,
-    nrm: np.ndarray,
-    cell_ptr: np.ndarray,
-    cell_faces: np.ndarray,
-    cell_shape: np.ndarray,
-    cell_size: float,
+    sf: SightFaces,
     pos: np.ndarray,
     near: float,
     far: float,
@@ -294,10 +300,7 @@ def visibility_lists(
     parts_i = []
     parts_d = []
     for i in range(n_p):
-        fi, di = visible_from(
-            passable, fc, fdir, nrm, cell_ptr, cell_faces, cell_shape, cell_size, pos[i],
-            near, far, cos_max,
-        )  # fmt: skip
+        fi, di = visible_from(sf, pos[i], near, far, cos_max)
         parts_i.append(fi)
         parts_d.append(di)
         ptr[i + 1] = ptr[i] + fi.shape[0]

@@ -152,8 +152,7 @@ class _Lists:
         assert surf.cell_ptr is not None and surf.cell_faces is not None
         assert surf.cell_shape is not None
         ptr, face, dirs = K.visibility_lists(
-            surf.passable, surf.center_v, surf.fdir, surf.normal, surf.cell_ptr, surf.cell_faces,
-            surf.cell_shape, surf.cell_size, np.ascontiguousarray(pos_v, dtype=np.float64),
+            surf.sight_faces(), np.ascontiguousarray(pos_v, dtype=np.float64),
             lim.near_v, lim.far_v, lim.cos_inc,
         )  # fmt: skip
         self.pos = np.vstack([self.pos, pos_v])

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +40,9 @@ from gatsbi_cli.sitemap import (
     DenseVoxels,
     SiteMap,
 )
+
+if TYPE_CHECKING:
+    from gatsbi_cli.inspect._surface_kernels import SightFaces
 
 ORIENT_NAMES: tuple[str, ...] = ("top", "side", "underside")
 #: |normal z| above this (sin 45 deg) makes a surface top or underside
@@ -108,6 +112,18 @@ class Surface:
             name: float(self.area[m & (self.orient == k)].sum())
             for k, name in enumerate(ORIENT_NAMES)
         }
+
+    def sight_faces(self) -> SightFaces:
+        """The grid and the bucketed faces as the visibility kernels take them (after
+        :meth:`bucket`)."""
+        from gatsbi_cli.inspect._surface_kernels import SightFaces
+
+        assert self.cell_ptr is not None and self.cell_faces is not None
+        assert self.cell_shape is not None
+        return SightFaces(
+            self.passable, self.center_v, self.fdir, self.normal,
+            self.cell_ptr, self.cell_faces, self.cell_shape, float(self.cell_size),
+        )  # fmt: skip
 
     def bucket(self, far_v: float) -> None:
         """Bucket the faces in cubic cells of about ``far_v`` voxels (for :func:`visible_from`)."""
@@ -223,16 +239,10 @@ def faces_seen(
     cos_max = math.cos(math.radians(max_incidence_deg))
     seen = np.zeros(surf.n, dtype=bool)
     per: list[NDArray[np.int64]] = []
+    sight = surf.sight_faces()
     for i in range(len(pos)):
         fi, di = K.visible_from(
-            surf.passable,
-            surf.center_v,
-            surf.fdir,
-            surf.normal,
-            surf.cell_ptr,
-            surf.cell_faces,
-            surf.cell_shape,
-            surf.cell_size,
+            sight,
             np.ascontiguousarray(pos[i]),
             near / res,
             far / res,

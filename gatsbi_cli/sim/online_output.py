@@ -126,7 +126,7 @@ def write_outputs(
     import json
     from pathlib import Path
 
-    from gatsbi_cli.fileio import atomic_write
+    from gatsbi_cli.fileio import atomic_write, json_default
     from gatsbi_cli.mission import build_mission, write_mission
     from gatsbi_cli.mission.build import MissionConfig
     from gatsbi_cli.sim.rosio import write_log
@@ -183,20 +183,10 @@ def write_outputs(
         "files": [Path(f).name for f in files] + ["report.json"],
     }
     with atomic_write(out / "report.json", "w") as fh:
-        json.dump(doc, fh, indent=1, allow_nan=False, default=_json_default)
+        json.dump(doc, fh, indent=1, allow_nan=False, default=json_default)
         fh.write("\n")
     files.append(str(out / "report.json"))
     return files
-
-
-def _json_default(o: object) -> object:
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def plot_curves(result: OnlineResult, out: Path) -> list[str]:
