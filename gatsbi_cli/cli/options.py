@@ -462,27 +462,30 @@ def _drone_homes(
 # --------------------------------------------------------------------------- several flights
 
 
+def _path_option(name: str, metavar: str, help: str, folder: bool = False) -> Callable[[F], F]:
+    """An optional path option (no default): a folder with ``folder``, else a file."""
+    kind = click.Path(file_okay=False) if folder else click.Path(dir_okay=False)
+    return click.option(name, type=kind, default=None, metavar=metavar, help=help)
+
+
 def flight_options(for_run: bool = False) -> Callable[[F], F]:
     """``--into`` (and ``--previous`` for run), ``--photo-topic``, ``--flown-mission``."""
     opts = []
     if for_run:
         opts.append(
-            click.option(
+            _path_option(
                 "--previous",
-                type=click.Path(file_okay=False),
-                default=None,
-                metavar="OUTDIR",
-                help="Output folder of the earlier 'gatsbi run' of this site: insert LOG's scans "
+                "OUTDIR",
+                "Output folder of the earlier 'gatsbi run' of this site: insert LOG's scans "
                 "into its map, mark what LOG's photos saw as inspected, plan only the rest.",
+                folder=True,
             )
         )
     opts += [
-        click.option(
+        _path_option(
             "--into",
-            type=click.Path(dir_okay=False),
-            default=None,
-            metavar="MAP",
-            help="Site map (.gmap) of the earlier flights: LOG's scans are inserted into it and "
+            "MAP",
+            "Site map (.gmap) of the earlier flights: LOG's scans are inserted into it and "
             "LOG's photos recorded (one frame through NavSatFix; another site is refused).",
         ),
         click.option(
@@ -491,12 +494,10 @@ def flight_options(for_run: bool = False) -> Callable[[F], F]:
             help="The photo events of LOG: a mavros_msgs/CameraImageCaptured topic, or a "
             "sensor_msgs/Image / CompressedImage topic (with --flown-mission) [default: the only one].",
         ),
-        click.option(
+        _path_option(
             "--flown-mission",
-            type=click.Path(dir_okay=False),
-            default=None,
-            metavar="MISSION",
-            help="The mission LOG flew (.plan / .waypoints): gimbal pitch for image stamps, or, "
+            "MISSION",
+            "The mission LOG flew (.plan / .waypoints): gimbal pitch for image stamps, or, "
             "without photo events, its photo points the flight passed within their acceptance "
             "radius.",
         ),

@@ -82,3 +82,29 @@ def test_route_default_clearance_without_a_plan_value() -> None:
     assert s["min_surface_clearance_bound_m"] == pytest.approx(
         s["min_clearance_m"] - sm.res, abs=1e-3
     )
+
+
+@pytest.mark.parametrize(
+    ("cmd", "name", "metavar", "folder"),
+    [
+        ("run", "previous", "OUTDIR", True),
+        ("run", "into", "MAP", False),
+        ("map", "into", "MAP", False),
+        ("run", "flown_mission", "MISSION", False),
+        ("map", "flown_mission", "MISSION", False),
+    ],
+)
+def test_flight_path_options(cmd: str, name: str, metavar: str, folder: bool) -> None:
+    p = _params(cmd)[name]
+    assert isinstance(p, click.Option) and isinstance(p.type, click.Path)
+    assert p.default is None and p.metavar == metavar and p.help
+    assert (p.type.file_okay, p.type.dir_okay) == ((False, True) if folder else (True, False))
+
+
+def test_flight_path_option_refuses_the_wrong_kind(tmp_path) -> None:
+    log = tmp_path / "x.mcap"
+    log.write_bytes(b"")
+    code, _, err = run_cli(["map", str(log), "--into", str(tmp_path)])
+    assert code == 2 and "--into" in err and "directory" in err, err
+    code, _, err = run_cli(["run", str(log), "--previous", str(log), "-o", str(tmp_path / "o")])
+    assert code == 2 and "--previous" in err and "file" in err, err
