@@ -50,7 +50,18 @@ ARTIFACTS = {
 
 
 def polyline_length(points: ArrayLike) -> float:
-    """Length in metres of a polyline ``(N, 3)``."""
+    """Length of a polyline.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        The vertices in order, metres.
+
+    Returns
+    -------
+    float
+        Metres; 0 for fewer than two points.
+    """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
@@ -58,7 +69,26 @@ def polyline_length(points: ArrayLike) -> float:
 def flight_time_s(
     flown_m: float, climb_m: float, photos: int, speed: float, hold_s: float
 ) -> float:
-    """Estimated flight time: (flown + 2 * climb) / speed + photos * hold."""
+    """Estimated flight time: ``(flown + 2 * climb) / speed + photos * hold``.
+
+    Parameters
+    ----------
+    flown_m : float
+        Flown length, metres.
+    climb_m : float
+        Take-off climb (the final descent is the same), metres; negative counts as 0.
+    photos : int
+        Photo points.
+    speed : float
+        Speed, m/s.
+    hold_s : float
+        Hold per photo, seconds.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
     return (flown_m + 2.0 * max(climb_m, 0.0)) / speed + photos * hold_s
 
 
@@ -75,7 +105,32 @@ def build_report(
     coverage: Mapping[str, object] | None = None,
     source: str = "",
 ) -> dict[str, Any]:
-    """The report body (JSON-ready). ``route`` is a :class:`gatsbi_cli.mission.RouteData`."""
+    """The report body (JSON-ready) from whichever stage results are given.
+
+    Parameters
+    ----------
+    sm : SiteMap, optional
+        The site map: the ``map`` section (voxel counts).
+    plan_meta : PlanMeta, optional
+        The plan sidecar body: the ``plan`` section, and the photographed clusters with ``route``.
+    route : RouteData, optional
+        The route: the ``route`` and ``flight`` sections.
+    tour, mission, coverage : mapping, optional
+        The solver's, export's and coverage read-back's summaries, copied as they are.
+    stages : dict of str to float, optional
+        Seconds per stage: ``stages_s`` and ``total_s``.
+    speed : float
+        Cruise speed for the flight-time estimate, m/s.
+    hold_s : float
+        Hold per photo, seconds.
+    source : str
+        The log or map the run started from.
+
+    Returns
+    -------
+    dict
+        The body of ``report.json`` (see ``gatsbi report --json``).
+    """
     doc: dict[str, Any] = {"source": source}
     if sm is not None:
         assert sm.classes is not None
@@ -194,7 +249,18 @@ def _fmt(v: object) -> str:
 
 
 def report_table(doc: dict[str, Any]) -> str:
-    """The report as an aligned two-column text table."""
+    """The report as an aligned two-column text table (what ``gatsbi report`` prints).
+
+    Parameters
+    ----------
+    doc : dict
+        A :func:`build_report` body.
+
+    Returns
+    -------
+    str
+        One row per figure, then the glossary of lengths when a tour or route is in ``doc``.
+    """
     rows: list[tuple[str, object]] = []
     m, p, r, f, t = (doc.get(k, {}) for k in ("map", "plan", "route", "flight", "tour"))
     if m:
@@ -303,7 +369,18 @@ def _pct(v: float | None) -> str:
 
 
 def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
-    """Table rows of the surface coverage read back from the mission file (map, true mesh)."""
+    """Table rows of the surface coverage read back from the mission file (map, true mesh).
+
+    Parameters
+    ----------
+    cov : dict, optional
+        The ``coverage`` section of a report.
+
+    Returns
+    -------
+    list of (str, object)
+        Label and value per row; none without ``cov``.
+    """
     rows: list[tuple[str, object]] = []
     if not cov:
         return rows
@@ -346,7 +423,25 @@ def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
 
 
 def write_report(doc: Mapping[str, object], outdir: str | os.PathLike[str]) -> Path:
-    """Write ``report.json`` (versioned artifact) into ``outdir``; returns its path."""
+    """Write ``report.json`` (artifact ``gatsbi-report`` version 1) into a folder, atomically.
+
+    Parameters
+    ----------
+    doc : mapping
+        The report body.
+    outdir : str or os.PathLike
+        The folder.
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    GatsbiError
+        The file cannot be written.
+    """
     path = Path(outdir) / ARTIFACTS["report"]
     write_json_artifact(path, REPORT_KIND, REPORT_VERSION, doc)
     return path
@@ -359,7 +454,27 @@ def render_pictures(
     route: RouteData | None,
     title: str = "",
 ) -> list[Path]:
-    """Top and side views and the 3D ``view.html`` into ``outdir`` (matplotlib/plotly imported here)."""
+    """Top and side views (PNG) and the 3D ``view.html`` into a folder; matplotlib and plotly
+    are imported here.
+
+    Parameters
+    ----------
+    outdir : str or os.PathLike
+        The folder.
+    sm : SiteMap, optional
+        The map: voxels by class.
+    plan_meta : PlanMeta, optional
+        The plan: viewpoints, clusters, uninspectable ones.
+    route : RouteData, optional
+        The route and its photo points.
+    title : str
+        The pictures' title.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     from gatsbi_cli.viz.pictures import render, scene_from
     from gatsbi_cli.viz.view3d import write_view
 
@@ -381,8 +496,28 @@ def render_outdir(
     """Re-read the artifacts of a ``gatsbi run`` folder, rewrite ``report.json`` and the pictures.
 
     Stage times, tour and coverage figures, the run's id, its flights and sorties are kept from an
-    existing ``report.json``; speed and hold default to the effective parameters in
-    ``params.json``.
+    existing ``report.json``; the map coverage is counted again from the mission file.
+
+    Parameters
+    ----------
+    outdir : str or os.PathLike
+        The output folder of ``gatsbi run``.
+    speed, hold_s : float, optional
+        Cruise speed (m/s) and hold per photo (s); default: the effective parameters in
+        ``params.json``, else the old report's.
+    pictures : bool
+        Render the pictures too.
+
+    Returns
+    -------
+    dict
+        The new report body (also written to ``report.json``).
+
+    Raises
+    ------
+    GatsbiError
+        ``outdir`` is not a folder, holds none of the map, plan and route, ``params.json`` is not
+        JSON, or the speed is not > 0.
     """
     from gatsbi_cli.route_file import load_route
 

@@ -256,7 +256,23 @@ def _read_sets(lines: list[str], n: int, m: int, where: str) -> list[np.ndarray]
 
 
 def read_gtsplib(path: str | os.PathLike[str]) -> GtspInstance:
-    """Read a GTSPLIB file (``-``: standard input) into a :class:`GtspInstance`."""
+    """Read a GTSPLIB file (``TYPE : GTSP``; EXPLICIT matrices or coordinates).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; ``-`` reads standard input.
+
+    Returns
+    -------
+    GtspInstance
+
+    Raises
+    ------
+    InstanceError
+        The file is missing or unreadable, a header is missing or malformed, a section holds a
+        non-number, or the sets do not partition the vertices.
+    """
     text, where = _read_text(path)
     if not text.strip():
         raise InstanceError(f"{where}: empty file; expected a GTSPLIB instance")
@@ -326,7 +342,21 @@ def read_gtsplib(path: str | os.PathLike[str]) -> GtspInstance:
 
 
 def write_gtsplib(inst: GtspInstance, path: str | os.PathLike[str]) -> None:
-    """Write ``inst`` as GTSPLIB (EXPLICIT FULL_MATRIX, or NODE_COORD_SECTION) atomically."""
+    """Write an instance as GTSPLIB (EXPLICIT FULL_MATRIX, or a NODE_COORD_SECTION),
+    atomically.
+
+    Parameters
+    ----------
+    inst : GtspInstance
+        The instance.
+    path : str or os.PathLike
+        The file; ``-`` writes standard output.
+
+    Raises
+    ------
+    GatsbiError
+        The file cannot be written.
+    """
     use_coords = inst.coords is not None and not inst.overrides
     with atomic_write(path) as fh:
         fh.write(f"NAME : {inst.name}\n")
@@ -372,6 +402,15 @@ class TourFile:
 
         A tour file is data: its ``Instance File`` line must not send gatsbi to read (and a
         route stage to trust) a file anywhere on disk. Pass ``--instance`` to use another one.
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        UsageError
+            The tour names no instance, was read from stdin, or names one outside its folder.
         """
         if self.instance_path is None:
             raise UsageError(
@@ -401,9 +440,20 @@ def write_tour(
     instance_path: str | os.PathLike[str] | None = None,
     name: str = "",
 ) -> None:
-    """Write ``result`` in GLNS's format (1-based vertices) plus an ``Instance File`` line.
+    """Write a tour in GLNS's format (1-based vertices) plus an ``Instance File`` line.
 
     The instance path is written relative to the tour file's folder (absolute for stdout).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The tour file; ``-`` writes standard output.
+    result : SolveResult
+        The tour and its cost.
+    instance_path : str or os.PathLike, optional
+        The instance it solves.
+    name : str
+        The instance's name, for the header.
     """
     lines = []
     if name:
@@ -421,7 +471,23 @@ def write_tour(
 
 
 def read_tour(path: str | os.PathLike[str]) -> TourFile:
-    """Read a GLNS-style tour file (``Tour Cost : c``, ``Tour : [v1, ...]`` 1-based)."""
+    """Read a GLNS-style tour file (``Tour Cost : c``, ``Tour : [v1, ...]`` 1-based).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The tour file; ``-`` reads standard input.
+
+    Returns
+    -------
+    TourFile
+        Cost, 0-based tour and the instance it names.
+
+    Raises
+    ------
+    InstanceError
+        No ``Tour`` line, or vertices that are not positive integers.
+    """
     text, where = _read_text(path)
     cost: int | None = None
     tour: list[int] | None = None

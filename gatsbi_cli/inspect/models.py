@@ -21,9 +21,27 @@ def plan_viewpoints(
     progress: Callable[[str], None] | None = None,
 ) -> Plan:
     """The plan of ``cfg.model``: the covering model (:func:`gatsbi_cli.inspect.cover.plan_cover`)
-    or the paper's one set per bridge cluster (:func:`plan_paper`).
+    or the paper's one set per bridge cluster (:func:`gatsbi_cli.inspect.plan.plan_paper`).
 
-    ``progress(message)`` is told the step being worked on.
+    Parameters
+    ----------
+    sm : SiteMap
+        A segmented map.
+    cfg : ViewConfig
+        The View model; ``cfg.model`` picks the planner.
+    name : str, optional
+        The instance's ``NAME``; default: from the map's source.
+    progress : callable, optional
+        ``progress(message)`` is told the step being worked on.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    PlanError
+        The map is not segmented or nothing can be inspected.
     """
     if cfg.gsd is not None:
         cfg = dataclasses.replace(cfg, view_max=cfg.far)

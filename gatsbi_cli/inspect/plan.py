@@ -44,7 +44,18 @@ COST_RULE = "nint(100 * Euclidean distance in metres)"
 
 @dataclass
 class Plan:
-    """A GTSP instance with its sidecar body ``meta`` and the summary ``counts``."""
+    """A GTSP instance with its sidecar body and the summary counts.
+
+    Attributes
+    ----------
+    instance : GtspInstance
+        Set 1 (index 0) is the start vertex; then one set per inspectable cluster (paper model) or
+        per chosen photo with its alternatives (cover model).
+    meta : PlanMeta
+        The sidecar body written to ``site.gtsp.json`` (see :mod:`gatsbi_cli.documents`).
+    counts : PlanCounts
+        The ``gatsbi plan --json`` summary (also ``meta["counts"]``).
+    """
 
     instance: GtspInstance
     meta: PlanMeta
@@ -63,8 +74,24 @@ class Plan:
 def gtsp_instance(
     name: str, sets: list[NDArray[np.int64]], pos: NDArray[np.float64], comment: str
 ) -> GtspInstance:
-    """The GTSP over vertex positions ``pos (n, 3)``: a FULL_MATRIX of :func:`cost_matrix` up to
-    :data:`FULL_MATRIX_MAX` vertices, EUC_3D coordinates in centimetres above."""
+    """The GTSP over vertex positions: a FULL_MATRIX of :func:`cost_matrix` up to
+    :data:`FULL_MATRIX_MAX` vertices, EUC_3D coordinates in centimetres above (same costs).
+
+    Parameters
+    ----------
+    name : str
+        The instance's ``NAME``.
+    sets : list of ndarray of int64
+        The vertices (0-based) of each set; set 0 is the start.
+    pos : ndarray, shape (n, 3)
+        Vertex positions, map frame, metres.
+    comment : str
+        The ``COMMENT`` line.
+
+    Returns
+    -------
+    GtspInstance
+    """
     n = len(pos)
     if n <= FULL_MATRIX_MAX:
         return GtspInstance(name, n, sets, "EXPLICIT", matrix=cost_matrix(pos), comment=comment)
@@ -74,7 +101,17 @@ def gtsp_instance(
 
 
 def cost_matrix(pos: NDArray[np.float64]) -> NDArray[np.int64]:
-    """Rounded Euclidean distances in centimetres ``(n, n) int64`` of positions ``(n, 3)`` metres."""
+    """Rounded Euclidean distances in centimetres, ``nint(100 * metres)``.
+
+    Parameters
+    ----------
+    pos : ndarray, shape (n, 3)
+        Positions, metres.
+
+    Returns
+    -------
+    ndarray, shape (n, n), int64
+    """
     from scipy.spatial.distance import cdist
 
     return np.floor(cdist(pos * 100.0, pos * 100.0) + 0.5).astype(np.int64)
@@ -92,9 +129,29 @@ def plan_paper(
     name: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Plan:
-    """Viewpoints of every bridge cluster and the GTSP instance over them (see module doc).
+    """The paper's plan: candidate viewpoints of every bridge cluster, one GTSP set per
+    inspectable cluster (see the module docstring for the files).
 
-    ``progress(message)`` is told the step being worked on.
+    Parameters
+    ----------
+    sm : SiteMap
+        A segmented map.
+    cfg : ViewConfig
+        The View model (distance band, cone, clearance, altitude limits, start).
+    name : str, optional
+        The instance's ``NAME``; default: from the map's source.
+    progress : callable, optional
+        ``progress(message)`` is told the step being worked on.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    PlanError
+        The map is not segmented, no cluster can be inspected (the message counts the reasons),
+        or no start position is in free space.
     """
     say = progress or (lambda _m: None)
     t0 = time.perf_counter()
@@ -229,12 +286,38 @@ def _rows(a: NDArray[np.float64]) -> list[list[float]]:
 
 
 def sidecar_path(path: str | os.PathLike[str]) -> Path:
-    """The sidecar beside instance ``path``: ``path + '.json'``."""
+    """The sidecar beside an instance: ``path + '.json'``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The instance file.
+
+    Returns
+    -------
+    Path
+    """
     return Path(str(path) + ".json")
 
 
 def write_plan(plan: Plan, path: str | os.PathLike[str]) -> None:
-    """Write the GTSPLIB instance to ``path`` and the sidecar to ``path + '.json'`` (atomically)."""
+    """Write the GTSPLIB instance to ``path`` and the sidecar to ``path + '.json'``, both or
+    neither (atomically).
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan to write.
+    path : str or os.PathLike
+        The instance file (``-`` is refused: a plan is two files).
+
+    Raises
+    ------
+    PlanError
+        ``path`` is ``-``.
+    GatsbiError
+        A file cannot be written.
+    """
     from gatsbi_cli.gtsp import write_gtsplib
 
     if str(path) == "-":
@@ -247,7 +330,24 @@ def write_plan(plan: Plan, path: str | os.PathLike[str]) -> None:
 
 
 def read_plan(path: str | os.PathLike[str]) -> Plan:
-    """Read an instance and its sidecar (``path`` may name either) and check they match."""
+    """Read an instance and its sidecar and check they describe the same vertices and sets.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The instance (``site.gtsp``) or its sidecar (``site.gtsp.json``).
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    PlanError
+        A file is missing, of another kind or version, or the two come from different runs.
+    InstanceError
+        The instance is not valid GTSPLIB.
+    """
     from gatsbi_cli.gtsp import read_gtsplib
 
     p = str(path)
