@@ -51,8 +51,26 @@ def atomic_write(path: PathLike, mode: str = "w") -> Iterator[IO[Any]]:
     ``path == "-"`` yields standard output (text mode only). A character device or FIFO
     (``/dev/null``) is written through; a directory or other non-regular file is refused. A
     symbolic link is kept and its target replaced. On any exception the temporary file is
-    removed and the target is left untouched; an ``OSError`` (disk full, read-only) becomes one
-    :class:`GatsbiError` line.
+    removed and the target is left untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    mode : {"w", "wb"}
+        Text or binary.
+
+    Yields
+    ------
+    file object
+
+    Raises
+    ------
+    UsageError
+        ``path`` is a directory or another non-regular file, or its folder is missing or not
+        writable.
+    GatsbiError
+        An ``OSError`` while writing (disk full, read-only), as one line.
     """
     if str(path) == "-":
         if "b" in mode:
@@ -101,7 +119,23 @@ def atomic_write(path: PathLike, mode: str = "w") -> Iterator[IO[Any]]:
 def atomic_group(*paths: PathLike) -> Iterator[list[Path]]:
     """Temporary paths beside each of ``paths``, all renamed into place only if the block ends
     without an exception (else all removed): files that belong together (an instance and its
-    sidecar) appear together or not at all."""
+    sidecar) appear together or not at all.
+
+    Parameters
+    ----------
+    *paths : str or os.PathLike
+        The files to write.
+
+    Yields
+    ------
+    list of Path
+        One temporary path per file, in the same order.
+
+    Raises
+    ------
+    GatsbiError
+        A file cannot be written or renamed.
+    """
     targets = [Path(os.path.realpath(p)) for p in paths]
     through = [t.exists() and not t.is_file() for t in targets]  # /dev/null: write through
     tmps = [
@@ -149,12 +183,28 @@ def check_output(
 ) -> None:
     """Refuse, before any work, an output that would destroy an input or cannot be written.
 
-    ``output`` (``None`` or ``-``: stdout, nothing to check) and the extra files the command
-    writes beside it (``sidecars``, e.g. a plan's ``.json``) must not be any of ``inputs``, a
-    ``.json`` sidecar of an input, or lie inside an input that is a folder (a ROS 2 bag
-    directory); with ``folder`` the output is a folder (``gatsbi run``). The destination's folder must
-    exist and be writable, and an existing destination must be a regular file (or a device such
-    as ``/dev/null``, written through). Raises :class:`UsageError` (exit status 2).
+    The output and the extra files the command writes beside it must not be any of the inputs,
+    a ``.json`` sidecar of an input, or lie inside an input that is a folder (a ROS 2 bag
+    directory). The destination's folder must exist and be writable, and an existing
+    destination must be a regular file (or a device such as ``/dev/null``, written through).
+
+    Parameters
+    ----------
+    output : str or os.PathLike, optional
+        The output (``None`` or ``-``: stdout, nothing to check).
+    inputs : sequence of str or os.PathLike
+        The command's inputs (None entries are skipped).
+    sidecars : sequence of str or os.PathLike
+        Files written beside the output, e.g. a plan's ``.json``.
+    option : str
+        The option that named the output, for the message.
+    folder : bool
+        The output is a folder (``gatsbi run``).
+
+    Raises
+    ------
+    UsageError
+        The first rule broken (exit status 2).
     """
     if output is None or str(output) == "-":
         return
@@ -226,7 +276,27 @@ def _umask() -> int:
 def write_json_artifact(
     path: str | os.PathLike[str], kind: str, version: int, body: Mapping[str, object]
 ) -> None:
-    """Write ``body`` as a JSON artifact tagged ``{"format": kind, "version": version}``."""
+    """Write ``body`` as a JSON artifact tagged ``{"format": kind, "version": version}``,
+    atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; ``-`` writes standard output.
+    kind : str
+        The artifact kind, e.g. ``gatsbi-plan``.
+    version : int
+        Its format version.
+    body : mapping
+        JSON-ready values (no NaN).
+
+    Raises
+    ------
+    GatsbiError
+        The file cannot be written.
+    ValueError
+        ``body`` holds NaN or infinity.
+    """
     doc = {"format": kind, "version": version, **body}
     with atomic_write(path) as fh:
         json.dump(doc, fh, indent=1, allow_nan=False)
@@ -239,7 +309,29 @@ def read_json_artifact(
     max_version: int,
     error: type[GatsbiError] = GatsbiError,
 ) -> dict[str, Any]:
-    """Read a JSON artifact written by :func:`write_json_artifact`, checking kind and version."""
+    """Read a JSON artifact written by :func:`write_json_artifact`, checking kind and version.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; ``-`` reads standard input.
+    kind : str
+        The kind it must be.
+    max_version : int
+        The newest version this gatsbi reads.
+    error : type of GatsbiError
+        The error raised (a stage's own, e.g. :class:`PlanError`).
+
+    Returns
+    -------
+    dict
+        The whole document, ``format`` and ``version`` included.
+
+    Raises
+    ------
+    GatsbiError
+        Of type ``error``: missing, unreadable, not JSON, another kind or an unknown version.
+    """
     p = Path(path)
     if str(path) == "-":
         text = sys.stdin.read()
@@ -297,7 +389,29 @@ def json_default(o: object) -> object:
 def parse_json(
     text: str, where: str, kind: str = "JSON", error: type[GatsbiError] = GatsbiError
 ) -> Any:
-    """``json.loads`` whose every failure (syntax, absurd nesting, huge integers) is one line."""
+    """``json.loads`` whose every failure (syntax, absurd nesting, huge integers) is one line.
+
+    Parameters
+    ----------
+    text : str
+        The document.
+    where : str
+        Where it came from, for the message.
+    kind : str
+        What it should be, for the message.
+    error : type of GatsbiError
+        The error raised.
+
+    Returns
+    -------
+    Any
+        What the JSON holds (any JSON value).
+
+    Raises
+    ------
+    GatsbiError
+        Of type ``error``, naming the line of a syntax error.
+    """
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
@@ -342,7 +456,17 @@ def available_memory() -> int:
 
 
 def gib(n: float) -> str:
-    """``n`` bytes as a short human figure ("3.2 GiB", "512 MiB")."""
+    """Bytes as a short human figure ("3.2 GiB", "512 MiB").
+
+    Parameters
+    ----------
+    n : float
+        Bytes.
+
+    Returns
+    -------
+    str
+    """
     if n >= 1 << 30:
         g = n / (1 << 30)
         return f"{g:.1f} GiB" if g < 1e4 else f"{g:.2g} GiB"

@@ -158,7 +158,7 @@ class Route:
     ----------
     frame : str
         Name of the map frame the positions are in.
-    home : dict or None
+    home : HomeJson or None
         Geo-reference (``GeoHome.to_json()`` body) or None when the log had none.
     params : dict
         Effective options of the route stage that made it.
@@ -193,12 +193,32 @@ class Route:
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the route as a JSON artifact (kind ``gatsbi-route`` version 1), atomically."""
+        """Write the route as a JSON artifact (kind ``gatsbi-route`` version 1), atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; ``-`` writes standard output.
+
+        Raises
+        ------
+        GatsbiError
+            The file cannot be written.
+        """
         write_json_artifact(path, ROUTE_KIND, ROUTE_VERSION, self.to_json())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Route:
         """Read a route file, checking kind, version and every waypoint.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; ``-`` reads standard input.
+
+        Returns
+        -------
+        Route
 
         Raises
         ------
@@ -397,7 +417,16 @@ def route_from_json(doc: JsonDict, source: str = "route") -> RouteData:
 
 
 def load_route(path: str | os.PathLike[str]) -> RouteData:
-    """Read a ``.route`` file (``-`` = stdin) as :class:`RouteData`.
+    """Read a ``.route`` file as :class:`RouteData`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; ``-`` reads standard input.
+
+    Returns
+    -------
+    RouteData
 
     Raises
     ------
@@ -410,6 +439,15 @@ def load_route(path: str | os.PathLike[str]) -> RouteData:
 
 def as_route_data(route: RouteData | Route | JsonDict | str | os.PathLike[str]) -> RouteData:
     """A :class:`RouteData` from a path, a file body, a :class:`Route` or a RouteData.
+
+    Parameters
+    ----------
+    route : RouteData, Route, dict, str or os.PathLike
+        What to turn into parallel arrays; a RouteData is returned as it is.
+
+    Returns
+    -------
+    RouteData
 
     Raises
     ------

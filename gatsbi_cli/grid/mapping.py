@@ -87,11 +87,25 @@ class MapConfig:
         self.sensor()  # validate the sensor model now
 
     def sensor(self) -> SensorModel:
+        """The OctoMap sensor model of these options.
+
+        Returns
+        -------
+        SensorModel
+            Hit and miss probabilities and the clamping bounds as log-odds.
+        """
         return SensorModel(
             self.prob_hit, self.prob_miss, self.clamp_min, self.clamp_max, self.threshold
         )
 
     def to_json(self) -> dict[str, Any]:
+        """The options as written into the map's ``params`` and ``params.json``.
+
+        Returns
+        -------
+        dict
+            One key per field, JSON-ready.
+        """
         d = asdict(self)
         d["bridge_labels"] = list(self.bridge_labels)
         d["extrinsic"] = list(self.extrinsic) if self.extrinsic is not None else None
@@ -165,7 +179,20 @@ MEMORY_SHARE = 0.7
 
 
 def check_origin(origin: NDArray[np.float64], res: float) -> None:
-    """Refuse a sensor origin outside the key range (65,536 voxels per axis around 0)."""
+    """Refuse a sensor origin outside the key range (65,536 voxels per axis around 0).
+
+    Parameters
+    ----------
+    origin : ndarray, shape (3,)
+        Sensor position, map frame, metres.
+    res : float
+        Voxel size, metres.
+
+    Raises
+    ------
+    MapError
+        The origin lies outside the range the 16-bit keys can hold at ``res``.
+    """
     reach = float(np.max(np.abs(origin)))
     half = TREE_MAX * res
     if reach >= half:
@@ -196,6 +223,22 @@ def estimate_scan_bytes(
     apart around the origin add up (a lower bound); up to ``max_shells`` spheres are sampled and
     the sum scaled to all of them, with at most ``max_rays`` rays (fewer rays, fewer blocks).
     The end points' distinct blocks bound it from below too.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        The scan's end points, map frame.
+    origin : ndarray, shape (3,)
+        The sensor position.
+    cfg : MapConfig
+        Resolution and ranges.
+    max_rays, max_shells : int
+        Sampling limits of the estimate.
+
+    Returns
+    -------
+    int
+        Bytes, a lower bound.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     o = np.asarray(origin, dtype=np.float64).reshape(3)
@@ -300,12 +343,31 @@ def build_map(
 ) -> SiteMap:
     """Map a log: every scan into the environment grid, bridge points into the bridge grid.
 
-    ``shift``: added to every point, sensor origin and pose (a later flight whose local frame
-    lies elsewhere in the map frame; see :mod:`gatsbi_cli.flights`).
+    Parameters
+    ----------
+    log_path : str, os.PathLike or sequence of them
+        The log (a ROS1 bag, several split bags, a ROS2 bag directory, ``.db3`` or ``.mcap``).
+    cfg : MapConfig
+        Resolution, sensor model, ranges, topics, time window, bridge source.
+    progress : ProgressFn, optional
+        Wraps the scan iterator, e.g. :func:`gatsbi_cli.cli.common.progress`.
+    stats : MapStats, optional
+        Receives the counts as the mapping goes.
+    shift : (float, float, float), optional
+        Added to every point, sensor origin and pose (a later flight whose local frame lies
+        elsewhere in the map frame; see :mod:`gatsbi_cli.flights`).
 
-    ``progress(iterable, label, length)`` wraps the scan iterator (e.g. ``cli.common.progress``);
-    ``stats`` (optional) receives counts. Raises :class:`LogError` (from the log reader) when no
-    scan can be placed, :class:`MapError` on bad options.
+    Returns
+    -------
+    SiteMap
+        Unsegmented unless the bridge came from labels or a topic with ``cfg`` asking for it.
+
+    Raises
+    ------
+    LogError
+        The log cannot be read, or no scan can be placed.
+    MapError
+        Bad options, or a map that would not fit in memory.
     """
     from gatsbi_cli.logs import open_log
 
@@ -420,7 +482,25 @@ def grid_from_scans(
     max_range: float | None = None,
     min_range: float = 0.0,
 ) -> OccupancyGrid:
-    """Integrate ``(points (N, 3), origin (3,))`` world-frame scans into a fresh grid."""
+    """Integrate scans given as arrays into a fresh grid.
+
+    Parameters
+    ----------
+    scans : iterable of (points, origin)
+        ``points (N, 3)`` and the sensor ``origin (3,)``, map frame, metres.
+    res : float
+        Voxel size, metres.
+    sensor : SensorModel, optional
+        Default: OctoMap's.
+    max_range : float, optional
+        Rays longer than this clear space only up to it (None: no limit).
+    min_range : float
+        Returns closer than this are dropped.
+
+    Returns
+    -------
+    OccupancyGrid
+    """
     g = OccupancyGrid(res, sensor, max_range, min_range)
     for pts, origin in scans:
         g.insert_scan(pts, origin)

@@ -123,7 +123,23 @@ class LogSource:
 
     # -- topic choice ---------------------------------------------------------------------
     def choose_cloud_topic(self, cloud_topic: str | None = None) -> str:
-        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate."""
+        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate.
+
+        Parameters
+        ----------
+        cloud_topic : str, optional
+            The topic asked for (``--cloud-topic``).
+
+        Returns
+        -------
+        str
+
+        Raises
+        ------
+        LogError
+            The topic is missing or not a PointCloud2, or there are none or several candidates (the
+            message lists them as ``--cloud-topic X``).
+        """
         cands = self._of_type(POINTCLOUD2)
         if cloud_topic is not None:
             info = self.topics.get(cloud_topic)
@@ -153,7 +169,23 @@ class LogSource:
         return cands[0].name
 
     def choose_pose_topic(self, pose_topic: str | None = None) -> str:
-        """A pose topic, or ``'/tf'`` for TF; the only pose topic, else TF when the log has TF."""
+        """A pose topic, or ``'/tf'`` for TF: ``pose_topic`` checked, else the only pose topic,
+        else TF when the log has TF.
+
+        Parameters
+        ----------
+        pose_topic : str, optional
+            The topic asked for (``--pose-topic``).
+
+        Returns
+        -------
+        str
+
+        Raises
+        ------
+        LogError
+            The topic is missing or of another type, or the choice is ambiguous or empty.
+        """
         cands = self._of_type(*POSE_TYPES)
         tf_topics = self._tf_topics()
         if pose_topic is not None:
@@ -186,7 +218,23 @@ class LogSource:
         )
 
     def choose_geo_topic(self, geo_topic: str | None = None) -> str | None:
-        """The NavSatFix topic (None when the log has none)."""
+        """The NavSatFix topic: ``geo_topic`` checked, else the only one.
+
+        Parameters
+        ----------
+        geo_topic : str, optional
+            The topic asked for.
+
+        Returns
+        -------
+        str or None
+            None when the log has no NavSatFix topic.
+
+        Raises
+        ------
+        LogError
+            The topic is missing or not a NavSatFix, or there are several.
+        """
         cands = self._of_type(NAVSATFIX)
         if geo_topic is not None:
             if geo_topic not in {t.name for t in cands}:
@@ -272,7 +320,24 @@ class LogSource:
     def iter_clouds(
         self, cloud_topic: str | None = None, start: float | None = None, end: float | None = None
     ) -> Iterator[Cloud]:
-        """Decoded clouds in their sensor frame (no poses needed), invalid returns removed."""
+        """Decoded clouds in their sensor frame (no poses needed), invalid returns removed.
+
+        Parameters
+        ----------
+        cloud_topic : str, optional
+            See :meth:`choose_cloud_topic`.
+        start, end : float, optional
+            Seconds from the first message of the log (log time).
+
+        Yields
+        ------
+        Cloud
+
+        Raises
+        ------
+        LogError
+            No such topic, an empty window, or a message that cannot be decoded.
+        """
         topic = self.choose_cloud_topic(cloud_topic)
         lo, hi = self._window(start, end)
         for _t, log_ns, raw in self.backend.messages([topic], lo, hi):
@@ -301,12 +366,30 @@ class LogSource:
     ) -> Iterator[Scan]:
         """Scans in the map frame, streamed one message at a time.
 
-        ``start``/``end``: seconds from the first message of the log (log time). Poses and TF
-        are read first (one pass over those topics only). With ``per_point_time`` and a
-        per-point time field (see :func:`point_times`) each point is placed with the pose at
-        its own time (1 ms bins); ``origin`` is the sensor at the scan stamp. After the loop
-        :attr:`last_stats` holds ``scans, placed, skipped_no_pose, points, ...``. No placeable
-        scan -> LogError.
+        Poses and TF are read first (one pass over those topics only). With ``per_point_time`` and
+        a per-point time field (see :func:`point_times`) each point is placed with the pose at its
+        own time (1 ms bins); ``origin`` is the sensor at the scan stamp. After the loop
+        :attr:`last_stats` holds ``scans, placed, skipped_no_pose, points, ...``.
+
+        Parameters
+        ----------
+        cloud_topic, pose_topic : str, optional
+            See :meth:`choose_cloud_topic` and :meth:`choose_pose_topic`.
+        extrinsic : sequence of float, optional
+            Body -> sensor ``x, y, z, roll, pitch, yaw`` (metres, radians) when TF lacks it.
+        start, end : float, optional
+            Seconds from the first message of the log (log time).
+        per_point_time : bool
+            Place each point with the pose at its own time when the cloud has a time field.
+
+        Yields
+        ------
+        Scan
+
+        Raises
+        ------
+        LogError
+            A topic cannot be chosen, the poses are unusable, or no scan can be placed.
         """
         topic = self.choose_cloud_topic(cloud_topic)
         poses = self._load_poses(pose_topic)
@@ -432,9 +515,23 @@ class LogSource:
     def first_position(
         self, pose_topic: str | None = None, cloud_topic: str | None = None
     ) -> NDArray[np.float64]:
-        """(3,) float64 map-frame position of the first pose (the take-off point).
+        """Map-frame position of the first pose (the take-off point).
 
         With TF poses it is the moving body frame above the cloud frame at the start of TF coverage.
+
+        Parameters
+        ----------
+        pose_topic, cloud_topic : str, optional
+            See :meth:`choose_pose_topic` and :meth:`choose_cloud_topic`.
+
+        Returns
+        -------
+        ndarray, shape (3,), float64
+
+        Raises
+        ------
+        LogError
+            No usable pose.
         """
         poses = self._load_poses(pose_topic if pose_topic is not None else self._last[1])
         if poses.track is not None:
@@ -450,7 +547,17 @@ class LogSource:
         return T[:3, 3].copy()
 
     def fixes(self, geo_topic: str | None = None) -> Iterator[Fix]:
-        """Every message of the NavSatFix topic (``geo_topic`` or the automatic choice) as a :class:`Fix`, valid or not, in log order."""
+        """Every message of the NavSatFix topic as a :class:`Fix`, valid or not, in log order.
+
+        Parameters
+        ----------
+        geo_topic : str, optional
+            See :meth:`choose_geo_topic`; nothing is yielded without a NavSatFix topic.
+
+        Yields
+        ------
+        Fix
+        """
         topic = self.choose_geo_topic(geo_topic)
         if topic is None:
             return
@@ -465,8 +572,16 @@ class LogSource:
     ) -> GeoHome | None:
         """The first valid NavSatFix (status >= 0, finite) paired with the local pose at its stamp.
 
-        None when the log has no NavSatFix topic or no valid fix inside the pose coverage
-        (the reason is kept in :attr:`geo_reason`).
+        Parameters
+        ----------
+        pose_topic, geo_topic, cloud_topic : str, optional
+            See the ``choose_*_topic`` methods.
+
+        Returns
+        -------
+        GeoHome or None
+            None when the log has no NavSatFix topic or no valid fix inside the pose coverage (the
+            reason is kept in :attr:`geo_reason`).
         """
         topic = self.choose_geo_topic(geo_topic)
         if topic is None:
@@ -524,6 +639,22 @@ def _disagree(offset: float) -> str:
 
 
 def open_log(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> LogSource:
-    """Open a log: ROS1 ``.bag`` (or a list / directory of split bags), ROS2 bag directory,
-    ``.db3``, ``.mcap`` (ros1 or ros2 profile). Unreadable input -> LogError."""
+    """Open a log; the reader is chosen by what the path is (see :mod:`gatsbi_cli.logs.formats`).
+
+    Parameters
+    ----------
+    path : str, os.PathLike or sequence of them
+        A ROS1 ``.bag`` (or a list / directory of split bags), a ROS2 bag directory, a ``.db3``,
+        or an ``.mcap`` (ros1 or ros2 profile).
+
+    Returns
+    -------
+    LogSource
+        Use it as a context manager so its files are released.
+
+    Raises
+    ------
+    LogError
+        Missing, empty, unreadable or of no known format.
+    """
     return LogSource(open_backend(path))

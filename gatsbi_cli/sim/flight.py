@@ -381,9 +381,26 @@ def check_clearance(world: World, traj: Trajectory, min_clearance: float) -> flo
 def simulate_flight(
     world: World, cfg: FlightConfig, progress: SweepProgress | None = None
 ) -> Flight:
-    """Fly ``cfg`` around ``world`` and simulate every kept LiDAR sweep (seeded by ``cfg.seed``).
+    """Fly a survey around ``world`` and simulate every kept LiDAR sweep (seeded by ``cfg.seed``).
 
-    ``progress``: optional wrapper ``progress(iterable, length) -> iterable`` for a progress bar.
+    Parameters
+    ----------
+    world : World
+        The world to scan.
+    cfg : FlightConfig
+        Laps, heights, speeds, LiDAR model, rates, decimation, home.
+    progress : callable, optional
+        ``progress(iterable, length) -> iterable`` around the sweep loop (a progress bar).
+
+    Returns
+    -------
+    Flight
+        Poses, sweeps and fixes, ready for :func:`gatsbi_cli.sim.rosio.write_log`.
+
+    Raises
+    ------
+    SimError
+        Bad options, or a survey path that would pass closer to the world than allowed.
     """
     cfg.validate()
     traj = build_trajectory(world, cfg)

@@ -96,7 +96,24 @@ __all__ = [
 
 def world_from_meshes(bridge: str, obstacles: str | None = None) -> World:
     """A World from the user's bridge mesh (label 1) and optional obstacle mesh (label 0), any
-    format open3d reads (PLY, OBJ, STL, OFF, GLB)."""
+    format open3d reads.
+
+    Parameters
+    ----------
+    bridge : str
+        The bridge mesh (PLY, OBJ, STL, OFF, GLB), map frame, metres, z up.
+    obstacles : str, optional
+        Everything else (trees, ground) as one mesh.
+
+    Returns
+    -------
+    World
+
+    Raises
+    ------
+    SimError
+        A file is missing or holds no triangles open3d can read.
+    """
     import os
 
     import open3d as o3d
@@ -139,6 +156,22 @@ def default_start(world: World, clearance: float) -> NDArray[np.float64]:
 
     Worlds of :func:`make_world` put the take-off 25 m off the deck edge: start above it at deck
     height; other worlds try 20 m off each side of the bridge box at mid height.
+
+    Parameters
+    ----------
+    world : World
+        The world, with bridge triangles.
+    clearance : float
+        Distance to keep from the mesh, metres.
+
+    Returns
+    -------
+    ndarray, shape (3,), float64
+
+    Raises
+    ------
+    SimError
+        No candidate keeps the clearance.
     """
     lo, hi = world.bridge_bounds()
     mid_z = 0.5 * (lo[2] + hi[2])
@@ -170,7 +203,31 @@ def simulate_online(
     cfg: OnlineConfig,
     say: Callable[[str], None] | None = None,
 ) -> OnlineResult:
-    """Fly the online inspection of ``world`` with ``cfg.planner`` (see the module docstring)."""
+    """Fly the online inspection of ``world`` with ``cfg.planner`` (see the module docstring):
+    hover and scan at the start, then round by round map, plan, fly ``cfg.rpt`` seconds and mark
+    what the photos saw, until nothing is left, the budget is used or two rounds make no progress.
+
+    Parameters
+    ----------
+    world : World
+        The true world (its mesh feeds the simulated LiDAR and the true scores).
+    cfg : OnlineConfig
+        Planner, replanning time, speeds, budget, View model, map resolution, seed.
+    say : callable, optional
+        ``say(message)`` is told each round's progress.
+
+    Returns
+    -------
+    OnlineResult
+        Trajectory, scans, photos, rounds, the map-side scores and why it stopped.
+
+    Raises
+    ------
+    UsageError
+        A bad option of ``cfg``.
+    SimError
+        The world has no bridge, or the start is inside geometry or sees no bridge.
+    """
     loop = OnlineLoop(world, cfg, say)
     loop.take_off()
     loop.stop = loop.fly_rounds()

@@ -358,13 +358,33 @@ def write_log(
     bridge_topic: bool = False,
     compression: str = "auto",
 ) -> dict[str, Any]:
-    """Write ``flight`` to ``path`` as ``fmt`` (ros1 | ros2 | mcap; default by suffix); return a summary.
+    """Write a simulated flight as a log; files are written beside the target and renamed into
+    place (an existing file is replaced; a ROS2 bag directory must not exist yet).
 
-    ``bridge_topic``: also write ``/lidar/bridge_points`` (the label-1 points of each sweep).
+    Parameters
+    ----------
+    flight : Flight
+        What :func:`gatsbi_cli.sim.flight.simulate_flight` flew.
+    path : str or os.PathLike
+        ``NAME.bag`` (ROS1), ``NAME.mcap`` (bare MCAP) or a new directory ``NAME`` (ROS2 bag).
+    fmt : {"ros1", "ros2", "mcap"}, optional
+        Default: by the suffix of ``path``.
+    bridge_topic : bool
+        Also write ``/lidar/bridge_points`` (the label-1 points of each sweep).
+    compression : str
+        auto (lz4 chunks for ros1, zstd chunks for ros2/mcap), none, lz4 or bz2 (ros1 only),
+        zstd (ros2/mcap only).
 
-    Files are written beside the target and renamed into place (an existing file is replaced);
-    a ROS2 bag directory must not exist yet. ``compression``: auto (lz4 chunks for ros1, zstd
-    chunks for ros2/mcap), none, lz4 or bz2 (ros1 only), zstd (ros2/mcap only).
+    Returns
+    -------
+    dict
+        The flight's summary plus ``path``, ``format``, ``topics``, ``compression``, ``bytes``.
+
+    Raises
+    ------
+    SimError
+        The folder is missing, the format and compression do not go together, or a ROS2 bag
+        directory exists already.
     """
     kind, compression = resolve_output(path, fmt, compression)
     target = Path(path)

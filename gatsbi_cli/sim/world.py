@@ -60,7 +60,18 @@ class World:
 
     # -- persistence -------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the truth file (.npz: vertices, triangles, labels, meta JSON) atomically."""
+        """Write the truth file (.npz: vertices, triangles, labels, meta JSON) atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Raises
+        ------
+        GatsbiError
+            The file cannot be written.
+        """
         meta = {"format": TRUTH_FORMAT, "version": TRUTH_VERSION, **self.meta}
         with atomic_write(path, "wb") as fh:
             np.savez_compressed(
@@ -73,7 +84,22 @@ class World:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> World:
-        """Read a truth file written by :meth:`save`; SimError when missing or of another kind."""
+        """Read a truth file written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Returns
+        -------
+        World
+
+        Raises
+        ------
+        SimError
+            The file is missing or of another kind.
+        """
         p = Path(path)
         if not p.is_file():
             raise SimError(f"world file {str(path)!r} does not exist or is not a file")
@@ -169,13 +195,37 @@ def make_world(
     terrain: float = 0.4,
     ground_margin: float = 60.0,
 ) -> World:
-    """Build bridge ``kind`` (one of :data:`KINDS`) with ground and obstacles around it.
+    """Build a sim bridge with ground and obstacles around it.
 
-    ``span``/``width``/``height`` (deck top above ground) default per kind; ``offset`` (x, y, z)
-    is the bridge centre in the map frame (default: the take-off point, the origin, is 25 m off
-    the deck edge, a quarter span from mid-span, clear of the creek under mid-span); ``heading_deg`` the span direction, degrees
-    counter-clockwise from east. ``terrain`` is the relief amplitude of the ground (metres, 0 = flat);
-    ``obstacles`` adds approach embankments, trees and utility poles (label 0).
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS` (arch, box_girder, covered, iron_truss, steel).
+    span, width, height : float, optional
+        Span, deck width and deck top above the ground, metres; default per kind.
+    seed : int
+        Seed of the tree placement and the terrain.
+    offset : (float, float, float), optional
+        The bridge centre in the map frame; default: the take-off point, the origin, is 25 m off
+        the deck edge, a quarter span from mid-span, clear of the creek under mid-span.
+    heading_deg : float
+        Span direction, degrees counter-clockwise from east.
+    obstacles : bool
+        Add approach embankments, trees and utility poles (label 0).
+    terrain : float
+        Relief amplitude of the ground, metres (0 = flat).
+    ground_margin : float
+        How far the ground reaches beyond the bridge, metres.
+
+    Returns
+    -------
+    World
+        Triangles labelled 1 (bridge) and 0 (everything else).
+
+    Raises
+    ------
+    SimError
+        An unknown kind, a size or relief out of range, or a heading that is not finite.
     """
     if kind not in bridges.KINDS:
         raise SimError(f"unknown bridge kind {kind!r}; choose one of {', '.join(bridges.KINDS)}")
