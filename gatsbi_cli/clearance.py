@@ -17,18 +17,56 @@ SURFACE_CLEARANCE_M = 1.0
 
 
 def default_clearance(res: float) -> float:
-    """The default distance (metres) from viewpoints and legs to occupied/unknown voxel boxes."""
+    """The default distance from viewpoints and legs to occupied and unknown voxel boxes:
+    1 m + one voxel, so that the real surface is at least 1 m away.
+
+    Parameters
+    ----------
+    res : float
+        Map resolution, metres.
+
+    Returns
+    -------
+    float
+        Metres.
+    """
     return SURFACE_CLEARANCE_M + float(res)
 
 
 def surface_bound(box_clearance: float, res: float) -> float:
-    """Lower bound (metres) on the distance to the real surface of a point ``box_clearance``
-    from the nearest occupied voxel box of a map at resolution ``res``."""
+    """Lower bound on the distance to the real surface of a point ``box_clearance`` from the
+    nearest occupied voxel box (the surface may lie anywhere in a voxel's box).
+
+    Parameters
+    ----------
+    box_clearance : float
+        Distance to the nearest occupied voxel box, metres.
+    res : float
+        Map resolution, metres.
+
+    Returns
+    -------
+    float
+        Metres, at least 0.
+    """
     return max(0.0, float(box_clearance) - float(res))
 
 
 def below_default_warning(clearance: float, res: float) -> str | None:
-    """A warning line when ``clearance`` gives less than the safe default, else None."""
+    """A warning line when ``clearance`` gives less than the safe default.
+
+    Parameters
+    ----------
+    clearance : float
+        The clearance asked for, metres.
+    res : float
+        Map resolution, metres.
+
+    Returns
+    -------
+    str or None
+        The warning (with the surface distance it still guarantees), else None.
+    """
     safe = default_clearance(res)
     if clearance + 1e-9 >= safe:
         return None

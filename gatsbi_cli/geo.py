@@ -28,7 +28,26 @@ from gatsbi_cli.errors import GatsbiError
 
 @dataclass(frozen=True)
 class GeoHome:
-    """WGS84 position ``(lat, lon, alt)`` of the map-frame point ``p_map``."""
+    """WGS84 position of the map-frame point ``p_map``.
+
+    Attributes
+    ----------
+    lat, lon : float
+        Degrees.
+    alt : float
+        Metres above the WGS84 ellipsoid (what a NavSatFix reports).
+    p_map : (float, float, float)
+        The map-frame point at that position, metres.
+    source : str
+        Where it came from (``--home``, a NavSatFix topic).
+    extra : dict
+        Anything else a caller keeps with it (not written by :meth:`to_json`).
+
+    Raises
+    ------
+    GatsbiError
+        Latitude or longitude out of range, or an altitude that is not finite.
+    """
 
     lat: float
     lon: float
@@ -59,7 +78,23 @@ class GeoHome:
 
     @classmethod
     def from_json(cls, d: dict[str, Any] | None) -> GeoHome | None:
-        """The inverse of :meth:`to_json`; None stays None."""
+        """The inverse of :meth:`to_json`.
+
+        Parameters
+        ----------
+        d : dict, optional
+            A :meth:`to_json` body; ``p_map`` defaults to the origin, ``source`` to empty.
+
+        Returns
+        -------
+        GeoHome or None
+            None when ``d`` is None.
+
+        Raises
+        ------
+        GatsbiError
+            Values out of range.
+        """
         if d is None:
             return None
         x, y, z = (float(v) for v in d.get("p_map", (0.0, 0.0, 0.0)))
@@ -68,7 +103,18 @@ class GeoHome:
         )
 
     def map_to_geodetic(self, p_map: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Map-frame points ``(N, 3)`` -> ``(N, 3)`` of lat, lon (degrees), alt (metres)."""
+        """Map-frame points to WGS84.
+
+        Parameters
+        ----------
+        p_map : ndarray, shape (N, 3)
+            Map-frame points (ENU), metres.
+
+        Returns
+        -------
+        ndarray, shape (N, 3), float64
+            Latitude, longitude (degrees) and ellipsoidal height (metres).
+        """
         import pymap3d
 
         p = np.asarray(p_map, dtype=np.float64).reshape(-1, 3) - np.asarray(self.p_map)
@@ -78,7 +124,18 @@ class GeoHome:
         return np.column_stack([lat, lon, alt])
 
     def geodetic_to_map(self, lla: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``(N, 3)`` lat, lon, alt -> map-frame points ``(N, 3)``."""
+        """WGS84 positions to map-frame points.
+
+        Parameters
+        ----------
+        lla : ndarray, shape (N, 3)
+            Latitude, longitude (degrees) and ellipsoidal height (metres).
+
+        Returns
+        -------
+        ndarray, shape (N, 3), float64
+            Map-frame points (ENU), metres.
+        """
         import pymap3d
 
         q = np.asarray(lla, dtype=np.float64).reshape(-1, 3)
@@ -106,7 +163,17 @@ def _grid_dirs() -> list[Path]:
 
 
 def geoid_grid() -> Path:
-    """Path of the EGM96 grid file; raises with the install hint when none is found."""
+    """Path of the EGM96 grid file (Debian's ``proj-data`` ``egm96_15.gtx``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    GatsbiError
+        No grid found; the message says what to install.
+    """
     for d in _grid_dirs():
         for name in GEOID_GRIDS:
             if (d / name).is_file():
@@ -131,9 +198,22 @@ def _geoid_transformer() -> Any:
 
 
 def geoid_undulation(lat: ArrayLike, lon: ArrayLike) -> NDArray[np.float64]:
-    """EGM96 geoid height ``N`` (metres above the WGS84 ellipsoid) at ``lat``, ``lon`` degrees.
+    """EGM96 geoid height ``N`` (metres above the WGS84 ellipsoid): ``h_ellipsoid = h_msl + N``.
 
-    ``h_ellipsoid = h_msl + N``. Arrays of any matching shape; returns float64 of that shape.
+    Parameters
+    ----------
+    lat, lon : array_like
+        Degrees, of one shape.
+
+    Returns
+    -------
+    ndarray of float64
+        The shape of ``lat``.
+
+    Raises
+    ------
+    GatsbiError
+        The EGM96 grid is missing.
     """
     la = np.asarray(lat, dtype=np.float64)
     lo = np.asarray(lon, dtype=np.float64)
@@ -147,12 +227,38 @@ def geoid_undulation(lat: ArrayLike, lon: ArrayLike) -> NDArray[np.float64]:
 
 
 def ellipsoid_to_msl(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
-    """Ellipsoidal height -> EGM96 mean-sea-level altitude (metres)."""
+    """Ellipsoidal height to EGM96 mean-sea-level altitude.
+
+    Parameters
+    ----------
+    lat, lon : array_like
+        Degrees.
+    h : array_like
+        Metres above the WGS84 ellipsoid.
+
+    Returns
+    -------
+    ndarray of float64
+        Metres above mean sea level.
+    """
     return np.asarray(h, dtype=np.float64) - geoid_undulation(lat, lon)
 
 
 def msl_to_ellipsoid(lat: ArrayLike, lon: ArrayLike, h: ArrayLike) -> NDArray[np.float64]:
-    """EGM96 mean-sea-level altitude -> ellipsoidal height (metres)."""
+    """EGM96 mean-sea-level altitude to ellipsoidal height.
+
+    Parameters
+    ----------
+    lat, lon : array_like
+        Degrees.
+    h : array_like
+        Metres above mean sea level.
+
+    Returns
+    -------
+    ndarray of float64
+        Metres above the WGS84 ellipsoid.
+    """
     return np.asarray(h, dtype=np.float64) + geoid_undulation(lat, lon)
 
 
@@ -192,7 +298,18 @@ def parse_home(text: str, alt_is_msl: bool = True) -> GeoHome:
 
 
 def distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
-    """Geodesic distance in metres between two WGS84 points (pymap3d's Vincenty)."""
+    """Geodesic distance between two WGS84 points (pymap3d's Vincenty).
+
+    Parameters
+    ----------
+    lat1, lon1, lat2, lon2 : float
+        Degrees.
+
+    Returns
+    -------
+    float
+        Metres.
+    """
     from pymap3d.vincenty import vdist
 
     if (lat1, lon1) == (lat2, lon2):
@@ -206,8 +323,27 @@ def check_home_near(
 ) -> str | None:
     """Refuse a ``--home`` more than ``max_km`` from the log's own geo-reference.
 
-    ``reference`` is the log's NavSatFix home (``None``: nothing to compare, passes). Returns a
-    note when ``force`` lets a far home through, else ``None``.
+    Parameters
+    ----------
+    home : GeoHome
+        The home given.
+    reference : GeoHome, optional
+        The log's NavSatFix home; None: nothing to compare, the home passes.
+    force : bool
+        Let a far home through with a note.
+    max_km : float
+        The distance allowed.
+
+    Returns
+    -------
+    str or None
+        The note when ``force`` lets a far home through, else None.
+
+    Raises
+    ------
+    GatsbiError
+        The home is farther than ``max_km`` and ``force`` is not set (the message names the
+        distance and a likely swap of latitude and longitude).
     """
     if reference is None:
         return None
@@ -232,11 +368,33 @@ def check_home_near(
 
 
 def yaw_enu_to_mavlink(yaw_enu_rad: float) -> float:
-    """ENU yaw (radians, counter-clockwise from east) -> MAVLink heading (degrees clockwise from north, [0, 360))."""
+    """ENU yaw to a MAVLink heading: ``(90 - degrees(yaw)) mod 360``.
+
+    Parameters
+    ----------
+    yaw_enu_rad : float
+        Radians, counter-clockwise from east.
+
+    Returns
+    -------
+    float
+        Degrees clockwise from north, in ``[0, 360)``.
+    """
     return (90.0 - math.degrees(yaw_enu_rad)) % 360.0
 
 
 def yaw_mavlink_to_enu(heading_deg: float) -> float:
-    """MAVLink heading (degrees clockwise from north) -> ENU yaw in radians in (-pi, pi]."""
+    """MAVLink heading to ENU yaw.
+
+    Parameters
+    ----------
+    heading_deg : float
+        Degrees clockwise from north.
+
+    Returns
+    -------
+    float
+        Radians counter-clockwise from east, in ``(-pi, pi]``.
+    """
     a = math.radians(90.0 - heading_deg)
     return math.atan2(math.sin(a), math.cos(a))

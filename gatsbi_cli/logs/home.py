@@ -15,8 +15,31 @@ def check_home_against_log(
     force: bool = False,
     pose_topic: str | None = None,
 ) -> str | None:
-    """:func:`gatsbi_cli.geo.check_home_near` against the first valid NavSatFix of ``log`` (a
-    log path): None when close enough (or no home), a note with ``force``, else an error."""
+    """:func:`gatsbi_cli.geo.check_home_near` against the first valid NavSatFix of a log.
+
+    Parameters
+    ----------
+    home : GeoHome, optional
+        The ``--home`` given; None passes.
+    log : str, os.PathLike or sequence of them
+        The log (see :func:`gatsbi_cli.logs.open_log`).
+    force : bool
+        Let a far home through with a note.
+    pose_topic : str, optional
+        The pose topic the NavSatFix is matched with.
+
+    Returns
+    -------
+    str or None
+        A note when ``force`` lets a far home through, else None.
+
+    Raises
+    ------
+    GatsbiError
+        The home is far from the log's NavSatFix.
+    LogError
+        The log cannot be read.
+    """
     if home is None:
         return None
     from gatsbi_cli.logs import open_log
