@@ -427,7 +427,13 @@ def parse_json(
 
 def available_memory() -> int:
     """Bytes this process can still allocate: the smaller of the kernel's ``MemAvailable`` and
-    the head room under its address-space and data limits (``ulimit -v``, ``-d``)."""
+    the head room under its address-space and data limits (``ulimit -v``, ``-d``).
+
+    Returns
+    -------
+    int
+        Bytes; very large when nothing can be read.
+    """
     import resource
 
     avail = 1 << 62

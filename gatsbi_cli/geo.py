@@ -67,7 +67,13 @@ class GeoHome:
             )
 
     def to_json(self) -> HomeJson:
-        """The home as stored in artifacts (degrees, ellipsoidal metres, the map point it sits at)."""
+        """The home as stored in artifacts.
+
+        Returns
+        -------
+        HomeJson
+            Degrees, ellipsoidal metres, the map point it sits at and its source.
+        """
         return {
             "lat": self.lat,
             "lon": self.lon,

@@ -139,6 +139,10 @@ def make_waypoint(
         Camera yaw (radians, ENU) and gimbal pitch (degrees); photos only.
     target : array, shape (3,), optional
         Map-frame point the camera looks at.
+
+    Returns
+    -------
+    Waypoint
     """
     return {
         "position": [float(x) for x in position],
@@ -175,15 +179,32 @@ class Route:
     summary: RouteSummary = field(default_factory=lambda: RouteSummary())
 
     def positions(self) -> NDArray[np.float64]:
-        """Waypoint positions, shape ``(W, 3)``, map frame."""
+        """Waypoint positions in flight order.
+
+        Returns
+        -------
+        ndarray, shape (W, 3), float64
+            Map frame, metres.
+        """
         return np.array([w["position"] for w in self.waypoints], dtype=np.float64).reshape(-1, 3)
 
     def photos(self) -> list[Waypoint]:
-        """The photo waypoints, in flight order."""
+        """The photo waypoints, in flight order.
+
+        Returns
+        -------
+        list of Waypoint
+        """
         return [w for w in self.waypoints if w["kind"] == "photo"]
 
     def to_json(self) -> JsonDict:
-        """The file body (without ``format``/``version``)."""
+        """The file body.
+
+        Returns
+        -------
+        dict
+            ``frame``, ``home``, ``params``, ``waypoints``, ``summary`` (no ``format``/``version``).
+        """
         return {
             "frame": self.frame,
             "home": self.home,
@@ -300,7 +321,13 @@ class RouteData:
         return [i for i, k in enumerate(self.kinds) if k == "photo"]
 
     def to_json(self) -> JsonDict:
-        """The ``gatsbi-route`` body (without format/version)."""
+        """The ``gatsbi-route`` body, waypoints rebuilt from the arrays.
+
+        Returns
+        -------
+        dict
+            As :meth:`Route.to_json` (no ``format``/``version``).
+        """
         wps = [
             make_waypoint(
                 self.positions[i],
@@ -355,6 +382,10 @@ def route_from_json(doc: JsonDict, source: str = "route") -> RouteData:
         The file body (as :meth:`Route.to_json` gives it).
     source : str
         Name used in error messages.
+
+    Returns
+    -------
+    RouteData
 
     Raises
     ------

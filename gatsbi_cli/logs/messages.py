@@ -190,12 +190,33 @@ class NavSatFixMsg(StampedMsg, Protocol):
 
 
 def norm_frame(name: str) -> str:
-    """TF frame names are compared without a leading ``/`` (tf1 style ``/base_link``)."""
+    """A TF frame name as compared: without a leading ``/`` (tf1 style ``/base_link``).
+
+    Parameters
+    ----------
+    name : str
+        The frame name.
+
+    Returns
+    -------
+    str
+    """
     return str(name).lstrip("/")
 
 
 def stamp_ns(header: HeaderMsg) -> int:
-    """Header stamp in integer nanoseconds (0 when unset)."""
+    """A header stamp in integer nanoseconds.
+
+    Parameters
+    ----------
+    header : HeaderMsg
+        Either flavour (``sec``/``nanosec`` or ``secs``/``nsecs``).
+
+    Returns
+    -------
+    int
+        0 when the stamp is unset.
+    """
     st = header.stamp
     if hasattr(st, "sec"):  # rosbags (both ROS versions)
         t2 = cast(Ros2Time, st)
@@ -205,7 +226,22 @@ def stamp_ns(header: HeaderMsg) -> int:
 
 
 def msg_time(header: HeaderMsg, log_ns: int) -> tuple[float, bool]:
-    """(stamp seconds, from_header): the header stamp, or the log time when the header's is zero."""
+    """A message's time: the header stamp, or the log time when the header's is zero.
+
+    Parameters
+    ----------
+    header : HeaderMsg
+        The message's header.
+    log_ns : int
+        The log time of the message, nanoseconds.
+
+    Returns
+    -------
+    stamp : float
+        Seconds.
+    from_header : bool
+        False when the log time was used.
+    """
     ns = stamp_ns(header)
     if ns == 0:
         return log_ns * 1e-9, False
@@ -213,7 +249,25 @@ def msg_time(header: HeaderMsg, log_ns: int) -> tuple[float, bool]:
 
 
 def cloud_from_msg(msg: PointCloud2Msg, stamp: float) -> Cloud:
-    """Decode a PointCloud2 message (either flavour) at ``stamp``."""
+    """Decode a PointCloud2 message (either flavour).
+
+    Parameters
+    ----------
+    msg : PointCloud2Msg
+        The message.
+    stamp : float
+        Its time, seconds (see :func:`msg_time`).
+
+    Returns
+    -------
+    Cloud
+        Points in the sensor frame, invalid returns removed, every other field kept.
+
+    Raises
+    ------
+    LogError
+        No ``x``, ``y``, ``z`` fields, or a payload that does not match the layout.
+    """
     return decode_pointcloud2(
         msg.height,
         msg.width,
@@ -250,7 +304,24 @@ def _quat(q: QuaternionMsg) -> np.ndarray:
 
 
 def pose_from_msg(msg: PoseTypeMsg, msgtype: str, log_ns: int) -> tuple[PoseSample, bool]:
-    """PoseStamped / PoseWithCovarianceStamped / Odometry -> (PoseSample, stamp_from_header)."""
+    """A pose sample of a PoseStamped, PoseWithCovarianceStamped or Odometry message.
+
+    Parameters
+    ----------
+    msg : PoseStampedMsg, PoseWithCovarianceStampedMsg or OdometryMsg
+        The message.
+    msgtype : str
+        Its type name (ROS2 spelling, one of :data:`POSE_TYPES`).
+    log_ns : int
+        Its log time, nanoseconds.
+
+    Returns
+    -------
+    sample : PoseSample
+        The pose in the header's frame; ``child`` is Odometry's ``child_frame_id``, else ''.
+    from_header : bool
+        False when the log time stood in for a zero header stamp.
+    """
     stamp, from_header = msg_time(msg.header, log_ns)
     pose: PoseMsg
     if msgtype.endswith("/PoseStamped"):
@@ -267,7 +338,20 @@ def pose_from_msg(msg: PoseTypeMsg, msgtype: str, log_ns: int) -> tuple[PoseSamp
 
 
 def transforms_from_tf(msg: TFMessageMsg, log_ns: int) -> list[tuple[PoseSample, bool]]:
-    """Every TransformStamped of a TFMessage as (PoseSample parent->child, stamp_from_header)."""
+    """Every TransformStamped of a TFMessage as a pose sample parent -> child.
+
+    Parameters
+    ----------
+    msg : TFMessageMsg
+        The message.
+    log_ns : int
+        Its log time, nanoseconds.
+
+    Returns
+    -------
+    list of (PoseSample, bool)
+        Per transform the sample and whether its stamp came from its header.
+    """
     out: list[tuple[PoseSample, bool]] = []
     for tr in msg.transforms:
         stamp, from_header = msg_time(tr.header, log_ns)
@@ -307,7 +391,20 @@ class Fix:
 
 
 def fix_from_msg(msg: NavSatFixMsg, log_ns: int) -> Fix:
-    """A :class:`Fix` from a ``sensor_msgs/NavSatFix`` message (stamp from its header, else ``log_ns``)."""
+    """A :class:`Fix` from a ``sensor_msgs/NavSatFix`` message.
+
+    Parameters
+    ----------
+    msg : NavSatFixMsg
+        The message.
+    log_ns : int
+        Its log time, nanoseconds (used when the header stamp is zero).
+
+    Returns
+    -------
+    Fix
+        Valid or not (see :attr:`Fix.valid`).
+    """
     stamp, _ = msg_time(msg.header, log_ns)
     return Fix(
         stamp,
@@ -319,7 +416,18 @@ def fix_from_msg(msg: NavSatFixMsg, log_ns: int) -> Fix:
 
 
 def iso(t: float) -> str:
-    """Seconds since the epoch -> ISO 8601 UTC with milliseconds."""
+    """Seconds since the epoch as ISO 8601 UTC with milliseconds.
+
+    Parameters
+    ----------
+    t : float
+        Seconds since the Unix epoch.
+
+    Returns
+    -------
+    str
+        E.g. ``2023-11-14T22:13:20.000Z``.
+    """
     return (
         datetime.fromtimestamp(t, tz=timezone.utc)
         .isoformat(timespec="milliseconds")

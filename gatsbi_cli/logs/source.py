@@ -614,7 +614,13 @@ class LogSource:
 
     # -- description ----------------------------------------------------------------------
     def describe(self) -> DescriptionJson:
-        """Everything ``gatsbi info`` shows, as its JSON document (see :mod:`.describe`)."""
+        """Everything ``gatsbi info`` shows (see :mod:`gatsbi_cli.logs.describe`).
+
+        Returns
+        -------
+        DescriptionJson
+            The ``gatsbi info --json`` document.
+        """
         from gatsbi_cli.logs.describe import describe_log
 
         choosers = {

@@ -58,7 +58,24 @@ _FIELDS = [
 
 
 def format_for(path: str | os.PathLike[str], fmt: str | None = None) -> str:
-    """``fmt`` if given, else by suffix: ``.bag`` ros1, ``.mcap`` bare mcap, no suffix ros2 bag dir."""
+    """The log format of an output path.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output: ``.bag`` is ros1, ``.mcap`` bare mcap, no suffix a ros2 bag directory.
+    fmt : str, optional
+        ``ros1``, ``ros2`` or ``mcap`` (or ``auto``/None: by the suffix).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SimError
+        An unknown format, or a suffix that says none.
+    """
     if fmt not in (None, "auto"):
         if fmt not in FORMATS:
             raise SimError(f"log format {fmt!r} unknown; choose auto, {', '.join(FORMATS)}")
@@ -433,7 +450,27 @@ COMPRESSIONS = ("auto", "none", "lz4", "bz2", "zstd")
 def resolve_output(
     path: str | os.PathLike[str], fmt: str | None, compression: str
 ) -> tuple[str, str]:
-    """``(format, compression)`` for an output path, checked before any simulation runs."""
+    """The format and compression of an output path, checked before any simulation runs.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output (see :func:`format_for`).
+    fmt : str, optional
+        The format asked for.
+    compression : str
+        ``auto``, ``none``, ``lz4``, ``bz2`` or ``zstd``.
+
+    Returns
+    -------
+    format, compression : str
+        ``auto`` resolved (lz4 for ros1, zstd for ros2 and mcap).
+
+    Raises
+    ------
+    SimError
+        An unknown format or compression, or one the format cannot use.
+    """
     kind = format_for(path, fmt)
     return kind, _compression_for(kind, compression)
 

@@ -128,7 +128,12 @@ class World:
 
     # -- queries -----------------------------------------------------------------------------
     def scene(self) -> RaycastingScene:
-        """open3d ``RaycastingScene`` of the mesh (built once; geometry id 0)."""
+        """The open3d ray-casting scene of the mesh (built once; geometry id 0).
+
+        Returns
+        -------
+        open3d.t.geometry.RaycastingScene
+        """
         if self._scene is None:
             import open3d as o3d
 
@@ -141,19 +146,45 @@ class World:
         return self._scene
 
     def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Unsigned distance ``(N,)`` from points ``(N, 3)`` to the mesh."""
+        """Unsigned distance from points to the mesh.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N, 3)
+            Map-frame points, metres.
+
+        Returns
+        -------
+        ndarray, shape (N,), float64
+            Metres.
+        """
         q = _tensor(np.asarray(points, dtype=np.float32).reshape(-1, 3))
         return np.asarray(self.scene().compute_distance(q).numpy(), dtype=np.float64)
 
     def bridge_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Axis-aligned ``(lo (3,), hi (3,))`` of the bridge triangles' vertices."""
+        """Axis-aligned bounds of the bridge triangles' vertices.
+
+        Returns
+        -------
+        lo, hi : ndarray, shape (3,), float64
+
+        Raises
+        ------
+        SimError
+            The world has no bridge triangles (label 1).
+        """
         v = self.vertices[np.unique(self.triangles[self.labels == 1])]
         if len(v) == 0:
             raise SimError("world has no bridge triangles (label 1)")
         return v.min(axis=0), v.max(axis=0)
 
     def counts(self) -> dict[str, int]:
-        """Triangles per label name."""
+        """Triangles per label name.
+
+        Returns
+        -------
+        dict of str to int
+        """
         return {
             LABEL_NAMES.get(int(k), str(int(k))): int(n)
             for k, n in zip(*np.unique(self.labels, return_counts=True), strict=True)
@@ -168,11 +199,31 @@ class Placement:
     heading: float  # radians, ENU (counter-clockwise from east) direction of the span
 
     def apply(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Bridge-local points (N, 3) to the world frame."""
+        """Bridge-local points to the map frame.
+
+        Parameters
+        ----------
+        p : ndarray, shape (N, 3)
+            Bridge-local points, metres.
+
+        Returns
+        -------
+        ndarray, shape (N, 3), float64
+        """
         return np.asarray(p, dtype=np.float64) @ rot_z(self.heading).T + np.asarray(self.offset)
 
     def to_local(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """World points (N, 3) to the bridge-local frame."""
+        """Map-frame points to the bridge-local frame.
+
+        Parameters
+        ----------
+        p : ndarray, shape (N, 3)
+            Map-frame points, metres.
+
+        Returns
+        -------
+        ndarray, shape (N, 3), float64
+        """
         return (np.asarray(p, dtype=np.float64) - np.asarray(self.offset)) @ rot_z(self.heading)
 
 
