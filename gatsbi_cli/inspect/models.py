@@ -25,18 +25,16 @@ def plan_viewpoints(
 
     Parameters
     ----------
-    sm : SiteMap
-        A segmented map.
+    sm, name, progress
+        As for :func:`~gatsbi_cli.inspect.plan.plan_paper`.
     cfg : ViewConfig
-        The View model; ``cfg.model`` picks the planner.
-    name : str, optional
-        The instance's ``NAME``; default: from the map's source.
-    progress : callable, optional
-        ``progress(message)`` is told the step being worked on.
+        The View model; ``cfg.model`` picks the planner, a ``cfg.gsd`` sets the far end of
+        the distance band.
 
     Returns
     -------
     Plan
+        Either model's plan; the sidecar's ``model`` says which.
 
     Raises
     ------
