@@ -68,7 +68,23 @@ class Box:
 
     @classmethod
     def of(cls, spec: BoxSpec) -> Box:
-        """A Box from a Box or ``(lo, hi[, yaw_deg])``."""
+        """A Box from a Box or a spec tuple.
+
+        Parameters
+        ----------
+        spec : Box or (lo, hi) or (lo, hi, yaw_deg)
+            Corners in the map frame (metres) and the yaw about the centre (degrees).
+
+        Returns
+        -------
+        Box
+            ``spec`` itself when it is a Box.
+
+        Raises
+        ------
+        SegmentError
+            Not two or three parts, corners that are not finite 3-vectors, or an inverted box.
+        """
         if isinstance(spec, Box):
             return spec
         if len(spec) not in (2, 3):
@@ -84,7 +100,17 @@ class Box:
         return (np.asarray(self.lo) + np.asarray(self.hi)) / 2.0
 
     def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
-        """Mask ``(N,)``: points ``(N, 3)`` inside the (closed) box."""
+        """Which points lie inside the (closed) box, yaw included.
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 3)
+            Map-frame points, metres.
+
+        Returns
+        -------
+        ndarray of bool, shape (N,)
+        """
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3) - self.center
         half = (np.asarray(self.hi) - np.asarray(self.lo)) / 2.0
         if self.yaw_deg:
@@ -95,7 +121,13 @@ class Box:
         return np.all(np.abs(p) <= half, axis=1)
 
     def to_json(self) -> dict[str, list[float] | float]:
-        """The box as recorded in the map (lo, hi, yaw in degrees)."""
+        """The box as recorded in the map.
+
+        Returns
+        -------
+        dict
+            ``lo``, ``hi`` (metres) and ``yaw_deg``.
+        """
         return {"lo": list(self.lo), "hi": list(self.hi), "yaw_deg": self.yaw_deg}
 
     def __str__(self) -> str:
@@ -137,7 +169,22 @@ class SegmentConfig:
                 Box.of(b)
 
     def box_list(self, which: str) -> list[Box]:
-        """The boxes of field ``which`` as :class:`Box` objects."""
+        """The boxes of one field as :class:`Box` objects.
+
+        Parameters
+        ----------
+        which : str
+            The field name (``boxes``, ``exclude_boxes`` or ``inspected_boxes``).
+
+        Returns
+        -------
+        list of Box
+
+        Raises
+        ------
+        SegmentError
+            A malformed box spec.
+        """
         return [Box.of(b) for b in getattr(self, which)]
 
 

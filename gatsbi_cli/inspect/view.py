@@ -186,13 +186,34 @@ class ViewConfig:
         return float(self.view_max)
 
     def clearance_for(self, res: float) -> float:
-        """The effective clearance in metres (1 m + one voxel when unset, see
-        :mod:`gatsbi_cli.clearance`)."""
+        """The effective clearance: the option, else 1 m + one voxel (see
+        :mod:`gatsbi_cli.clearance`).
+
+        Parameters
+        ----------
+        res : float
+            Map resolution, metres.
+
+        Returns
+        -------
+        float
+            Metres.
+        """
         from gatsbi_cli.clearance import default_clearance
 
         return default_clearance(res) if self.clearance is None else float(self.clearance)
 
     def to_json(self) -> dict[str, Any]:
+        """The options as written into the plan sidecar's ``view`` (and ``params.json``), with the
+        effective gimbal range and far distance added.
+
+        Returns
+        -------
+        dict
+            One key per field (boxes and tuples as lists, the camera as
+            :meth:`~gatsbi_cli.inspect.camera.Camera.to_json`), plus ``gimbal_effective`` and
+            ``view_max_effective``.
+        """
         d = asdict(self)
         d["keep_out"] = [[list(lo), list(hi)] for lo, hi in self.keep_out]
         d["gimbal_pitch"] = list(self.gimbal_pitch) if self.gimbal_pitch is not None else None
@@ -204,6 +225,23 @@ class ViewConfig:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> ViewConfig:
+        """The inverse of :meth:`to_json`; keys that are not fields are ignored, a missing
+        ``model`` is the paper's (sidecars of gatsbi 0.1).
+
+        Parameters
+        ----------
+        d : dict
+            A :meth:`to_json` body, e.g. a plan sidecar's ``view``.
+
+        Returns
+        -------
+        ViewConfig
+
+        Raises
+        ------
+        UsageError
+            A value out of range (as the options would be refused).
+        """
         keys = {f for f in cls.__dataclass_fields__}
         kw = {k: v for k, v in d.items() if k in keys}
         if kw.get("keep_out"):
@@ -220,16 +258,38 @@ class ViewConfig:
 
 
 def auto_max_candidates(n_clusters: int) -> int:
-    """Automatic per-cluster cap: keep the instance near 3000 vertices, between 4 and 30 each."""
+    """The automatic per-cluster cap on candidates: keep the instance near 3000 vertices,
+    between 4 and 30 a cluster.
+
+    Parameters
+    ----------
+    n_clusters : int
+        Clusters to inspect.
+
+    Returns
+    -------
+    int
+    """
     if n_clusters <= 0:
         return AUTO_MAX_CANDIDATES
     return int(min(AUTO_MAX_CANDIDATES, max(4, 3000 // n_clusters)))
 
 
 def camera_angles(vec: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Yaw (rad, ENU, CCW from east) and pitch (deg, 0 level, negative down) along ``vec (N, 3)``.
+    """Yaw and pitch of a camera looking along each vector; a straight-down or straight-up
+    view has yaw 0.
 
-    A straight-down or straight-up view has yaw 0.
+    Parameters
+    ----------
+    vec : ndarray, shape (N, 3)
+        Viewing directions (any length > 0).
+
+    Returns
+    -------
+    yaw : ndarray, shape (N,)
+        Radians, ENU, counter-clockwise from east.
+    pitch : ndarray, shape (N,)
+        Degrees, 0 level, negative down.
     """
     v = np.asarray(vec, dtype=np.float64).reshape(-1, 3)
     horiz = np.hypot(v[:, 0], v[:, 1])
@@ -255,7 +315,22 @@ class OffsetTable:
 
 
 def offset_table(face: int, res: float, cfg: ViewConfig) -> OffsetTable:
-    """All voxel offsets whose centre is in the band, the cone and the gimbal range of ``face``."""
+    """All voxel offsets whose centre is in the band, the cone and the gimbal range of one
+    face direction, nearest first.
+
+    Parameters
+    ----------
+    face : int
+        Face direction, an index into :data:`FACE_NAMES`.
+    res : float
+        Map resolution, metres.
+    cfg : ViewConfig
+        The View model.
+
+    Returns
+    -------
+    OffsetTable
+    """
     r = int(math.ceil(cfg.view_max / res)) + 1
     ax = np.arange(-r, r + 1, dtype=np.int64)
     o = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)

@@ -59,7 +59,22 @@ GROUND_STATION = f"gatsbi {__version__}"
 def format_for(path: str | os.PathLike[str], fmt: str | None) -> str:
     """The export format: ``fmt`` if given, else from the suffix of ``path`` (``-``: plan).
 
-    An unknown suffix, or one that does not fit ``fmt`` (``mission.kmz`` with ``plan``), is refused.
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The mission file.
+    fmt : str, optional
+        One of :data:`FORMATS`.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    MissionError
+        An unknown format or suffix, one that does not fit ``fmt`` (``mission.kmz`` with
+        ``plan``), or a binary format to standard output.
     """
     if fmt is not None and fmt not in FORMATS:
         raise MissionError(f"format {fmt!r} must be one of {', '.join(FORMATS)}")
@@ -111,7 +126,18 @@ def _item_json(it: MissionItem, jump_id: int) -> dict[str, Any]:
 
 
 def plan_document(m: Mission) -> dict[str, Any]:
-    """The QGroundControl ``.plan`` JSON document of a mission."""
+    """The QGroundControl ``.plan`` JSON document of a mission.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+
+    Returns
+    -------
+    dict
+        ``fileType: Plan`` with the mission items, the planned home and the geofence (if any).
+    """
     polygons = []
     if m.geofence:
         polygons.append(
@@ -138,7 +164,17 @@ def plan_document(m: Mission) -> dict[str, Any]:
 
 
 def plan_text(m: Mission) -> str:
-    """The QGroundControl ``.plan`` JSON text of ``m``."""
+    """The QGroundControl ``.plan`` JSON text of a mission.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+
+    Returns
+    -------
+    str
+    """
     return json.dumps(plan_document(m), indent=4, allow_nan=False) + "\n"
 
 
@@ -147,7 +183,17 @@ def _num(v: float, digits: int) -> str:
 
 
 def wpl_text(m: Mission) -> str:
-    """``QGC WPL 110``: line 0 the home (AMSL), then every item; 12 tab-separated fields."""
+    """``QGC WPL 110`` text: line 0 the home (AMSL), then every item; 12 tab-separated fields.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+
+    Returns
+    -------
+    str
+    """
     lines = ["QGC WPL 110"]
     lat, lon, alt = m.home_lla
     lines.append(
@@ -182,7 +228,17 @@ def wpl_text(m: Mission) -> str:
 
 
 def geojson_document(m: Mission) -> dict[str, Any]:
-    """GeoJSON FeatureCollection: the route line, the home and one Point per photo."""
+    """GeoJSON FeatureCollection: the route line, the home and one Point per photo.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+
+    Returns
+    -------
+    dict
+    """
     feats: list[dict[str, Any]] = [
         {
             "type": "Feature",
@@ -237,7 +293,17 @@ def geojson_document(m: Mission) -> dict[str, Any]:
 
 
 def kml_text(m: Mission) -> str:
-    """KML: the route as an absolute-altitude LineString and one Placemark per photo."""
+    """KML: the route as an absolute-altitude LineString and one Placemark per photo.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+
+    Returns
+    -------
+    str
+    """
     coords = " ".join(f"{lon:.9f},{lat:.9f},{alt:.3f}" for lat, lon, alt in m.route_lla)
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
@@ -296,7 +362,18 @@ CSV_COLUMNS = [
 
 
 def csv_text(m: Mission) -> str:
-    """One row per photo point: lat, lon, altitude, heading, gimbal pitch, target voxel, map position."""
+    """One CSV row per photo point: lat, lon, altitude, heading, gimbal pitch, target voxel, map
+    position.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+
+    Returns
+    -------
+    str
+    """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
@@ -321,7 +398,24 @@ def csv_text(m: Mission) -> str:
 
 
 def mission_text(m: Mission, fmt: str) -> str:
-    """The mission rendered in ``fmt`` (a text format of :data:`FORMATS`)."""
+    """The mission rendered in a text format.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+    fmt : str
+        A text format of :data:`FORMATS`.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    MissionError
+        A binary format, or a Litchi mission that needs several parts.
+    """
     to_msl(m)
     if fmt in BINARY_FORMATS:
         raise MissionError(f"{fmt} is a binary archive, not text; write it with write_mission")
@@ -351,8 +445,30 @@ def mission_text(m: Mission, fmt: str) -> str:
 def mission_files(
     m: Mission, path: str | os.PathLike[str], fmt: str, drone: str = "m350"
 ) -> list[tuple[str | os.PathLike[str], str | bytes]]:
-    """Every file (path, contents) that writing ``m`` to ``path`` in ``fmt`` makes, all
-    rendered (and validated) before any is written."""
+    """Every file that writing a mission makes, all rendered (and validated) before any is
+    written.
+
+    Parameters
+    ----------
+    m : Mission
+        A validated mission.
+    path : str or os.PathLike
+        The mission file (several Litchi parts get numbered names beside it).
+    fmt : str
+        One of :data:`FORMATS`.
+    drone : str
+        The DJI drone preset (KMZ only).
+
+    Returns
+    -------
+    list of (path, contents)
+        Text or bytes per file.
+
+    Raises
+    ------
+    MissionError
+        What the format cannot hold (too many waypoints, an unknown drone, ...).
+    """
     to_msl(m)
     if fmt == "kmz":
         from gatsbi_cli.mission.wpml import kmz_bytes
