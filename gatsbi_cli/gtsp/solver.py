@@ -428,17 +428,45 @@ def solve(
     budget_scale: float = 1.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> SolveResult:
-    """Solve ``inst``; returns the best tour found (0-based, one vertex per set, from set 0).
+    """Solve a GTSP instance: the best tour found, 0-based, one vertex per set, from set 0.
 
-    mode: fast | default | slow (trial budgets); time_limit: seconds cap per search (None: none);
-    seed: RNG seed (same seed, same tour, unless the time limit or Ctrl-C cut the search);
-    jobs: independent searches in processes (seeds seed..seed+jobs-1), best kept; capped at
-    the CPUs available (``stats["jobs_capped_from"]`` then says how many were asked for); a
-    search whose process dies (killed, out of memory) is reported in ``stats["dead_jobs"]``
-    and the best tour of the others is returned (all dead: :class:`SolverError`);
-    init_tour: a previous tour (0-based vertices, one per set) to start warm from; the search
-    then polishes it and runs the mode's warm runs only (no fresh cold restarts);
-    progress: ``progress(trials_done, trials_total)`` after every chunk of trials (jobs=1 only).
+    Parameters
+    ----------
+    inst : GtspInstance
+        The instance; set 0 holds the start.
+    mode : {"fast", "default", "slow"}
+        The trial budget (:data:`MODES`).
+    time_limit : float, optional
+        Seconds per search at most (None: the mode's budget only).
+    seed : int
+        RNG seed: the same seed gives the same tour unless the time limit or Ctrl-C cut the search.
+    jobs : int
+        Independent searches in processes (seeds ``seed .. seed + jobs - 1``), the best kept;
+        capped at the CPUs available (``stats["jobs_capped_from"]`` then says how many were asked
+        for). A search whose process dies (killed, out of memory) is reported in
+        ``stats["dead_jobs"]`` and the best tour of the others is returned.
+    init_tour : sequence of int, optional
+        A previous tour (0-based vertices, one per set) to start warm from: the search polishes it
+        and runs the mode's warm runs only (no fresh cold restarts).
+    budget_scale : float
+        Multiplies the mode's trial budget.
+    progress : callable, optional
+        ``progress(trials_done, trials_total)`` after every chunk of trials (``jobs=1`` only).
+
+    Returns
+    -------
+    SolveResult
+        Cost (the instance's units), tour, wall time, seed, mode and statistics (trials, times,
+        compile and prepare seconds, forbidden edges used).
+
+    Raises
+    ------
+    UsageError
+        A bad mode, time limit, job count or seed.
+    InstanceError
+        ``init_tour`` is not a tour of ``inst``.
+    SolverError
+        Every search process died, or an internal cost check failed.
     """
     if mode not in MODES:
         raise UsageError(f"mode {mode!r} unknown; use one of {', '.join(MODES)}")

@@ -296,7 +296,33 @@ def _vertices(
 
 
 def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = None) -> Plan:
-    """The covering plan of ``sm`` (see the module docstring)."""
+    """The covering plan of a map: photos chosen to cover the inspectable bridge surface, one
+    GTSP set per photo with its alternatives (the steps are in the module docstring).
+
+    Parameters
+    ----------
+    sm : SiteMap
+        A segmented map; faces already photographed (``sm.photos``) are left out.
+    cfg : ViewConfig
+        The View model (band, incidence limit, camera, gimbal range, clearance, altitudes).
+    name : str
+        The instance's ``NAME``.
+    lattice : float, optional
+        Spacing of the candidate positions, metres; default: a quarter of the band, at least one
+        voxel.
+
+    Returns
+    -------
+    Plan
+        The sidecar has per vertex the photo's faces, area and GSD; ``counts`` the areas per face
+        class (inspectable, planned) and the photo counts.
+
+    Raises
+    ------
+    PlanError
+        A band too narrow for the map's resolution, nothing left that earlier flights did not
+        photograph, no photo that sees an exposed bridge face, or no start in free space.
+    """
     from gatsbi_cli.inspect._kernels import VP_OK
     from gatsbi_cli.inspect.candidates import altitude_reference, start_position, viewpoint_stage
     from gatsbi_cli.inspect.plan import Plan
