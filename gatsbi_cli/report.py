@@ -73,16 +73,12 @@ def flight_time_s(
 
     Parameters
     ----------
-    flown_m : float
-        Flown length, metres.
-    climb_m : float
-        Take-off climb (the final descent is the same), metres; negative counts as 0.
+    flown_m, climb_m : float
+        Flown length and take-off climb (the final descent is the same; < 0 counts as 0), metres.
     photos : int
         Photo points.
-    speed : float
-        Speed, m/s.
-    hold_s : float
-        Hold per photo, seconds.
+    speed, hold_s : float
+        Speed (m/s) and hold per photo (s).
 
     Returns
     -------
@@ -109,27 +105,21 @@ def build_report(
 
     Parameters
     ----------
-    sm : SiteMap, optional
-        The site map: the ``map`` section (voxel counts).
-    plan_meta : PlanMeta, optional
-        The plan sidecar body: the ``plan`` section, and the photographed clusters with ``route``.
-    route : RouteData, optional
-        The route: the ``route`` and ``flight`` sections.
+    sm, plan_meta, route : SiteMap, PlanMeta, RouteData, optional
+        The map (``map`` section), plan sidecar (``plan``) and route (``route``, ``flight``).
     tour, mission, coverage : mapping, optional
-        The solver's, export's and coverage read-back's summaries, copied as they are.
+        The solve, export and coverage read-back summaries, copied as they are.
     stages : dict of str to float, optional
-        Seconds per stage: ``stages_s`` and ``total_s``.
-    speed : float
-        Cruise speed for the flight-time estimate, m/s.
-    hold_s : float
-        Hold per photo, seconds.
+        Seconds per stage (``stages_s``, ``total_s``).
+    speed, hold_s : float
+        Cruise speed (m/s) and hold per photo (s) of the flight-time estimate.
     source : str
         The log or map the run started from.
 
     Returns
     -------
     dict
-        The body of ``report.json`` (see ``gatsbi report --json``).
+        The body of ``report.json``.
     """
     doc: dict[str, Any] = {"source": source}
     if sm is not None:
@@ -147,32 +137,7 @@ def build_report(
         doc["source"] = doc["source"] or sm.source
     photographed: set[int] = set()
     if plan_meta is not None:
-        c = plan_meta.get("counts", {})
-        view = plan_meta.get("view", {})
-        kinds = plan_meta.get("vertices", {}).get("kind", [])
-        doc["plan"] = {
-            "inspect_res_m": view.get("inspect_res") or plan_meta.get("res"),
-            "view_m": [
-                view.get("view_min"),
-                view.get("view_max_effective") or view.get("view_max"),
-            ],
-            "cone_deg": view.get("cone_deg"),
-            "clearance_m": view.get("clearance"),
-            "bridge_voxels": c.get("bridge_voxels"),
-            "model": plan_meta.get("model", "paper"),
-            "camera": (plan_meta.get("camera") or {}).get("name"),
-            "max_incidence_deg": view.get("max_incidence"),
-            "inspection_voxels": c.get("clusters_to_inspect"),
-            "inspectable": c.get("inspectable"),
-            "uninspectable": c.get("uninspectable"),
-            "uninspectable_by_reason": c.get("uninspectable_by_reason", {}),
-            "inspectable_bridge_voxels": c.get("inspectable_voxels"),
-            "viewpoints": sum(1 for k in kinds if k == "view"),
-            "photos": c.get("photos"),
-            "alternatives": c.get("alternatives", 0),
-            "gtsp_vertices": c.get("vertices"),
-            "gtsp_sets": c.get("clusters"),
-        }
+        doc["plan"] = _plan_section(plan_meta)
     if tour is not None:
         doc["tour"] = dict(tour)
     if route is not None:
@@ -234,6 +199,36 @@ def build_report(
         doc["stages_s"] = {k: round(float(v), 3) for k, v in stages.items()}
         doc["total_s"] = round(float(sum(stages.values())), 3)
     return doc
+
+
+def _plan_section(plan_meta: PlanMeta) -> dict[str, Any]:
+    """The ``plan`` section of the report from the sidecar body."""
+    c = plan_meta.get("counts", {})
+    view = plan_meta.get("view", {})
+    kinds = plan_meta.get("vertices", {}).get("kind", [])
+    return {
+        "inspect_res_m": view.get("inspect_res") or plan_meta.get("res"),
+        "view_m": [
+            view.get("view_min"),
+            view.get("view_max_effective") or view.get("view_max"),
+        ],
+        "cone_deg": view.get("cone_deg"),
+        "clearance_m": view.get("clearance"),
+        "bridge_voxels": c.get("bridge_voxels"),
+        "model": plan_meta.get("model", "paper"),
+        "camera": (plan_meta.get("camera") or {}).get("name"),
+        "max_incidence_deg": view.get("max_incidence"),
+        "inspection_voxels": c.get("clusters_to_inspect"),
+        "inspectable": c.get("inspectable"),
+        "uninspectable": c.get("uninspectable"),
+        "uninspectable_by_reason": c.get("uninspectable_by_reason", {}),
+        "inspectable_bridge_voxels": c.get("inspectable_voxels"),
+        "viewpoints": sum(1 for k in kinds if k == "view"),
+        "photos": c.get("photos"),
+        "alternatives": c.get("alternatives", 0),
+        "gtsp_vertices": c.get("vertices"),
+        "gtsp_sets": c.get("clusters"),
+    }
 
 
 def _fmt(v: object) -> str:
@@ -454,19 +449,15 @@ def render_pictures(
     route: RouteData | None,
     title: str = "",
 ) -> list[Path]:
-    """Top and side views (PNG) and the 3D ``view.html`` into a folder; matplotlib and plotly
-    are imported here.
+    """Top and side views (PNG) and the 3D ``view.html`` into a folder (matplotlib and plotly
+    are imported here).
 
     Parameters
     ----------
     outdir : str or os.PathLike
         The folder.
-    sm : SiteMap, optional
-        The map: voxels by class.
-    plan_meta : PlanMeta, optional
-        The plan: viewpoints, clusters, uninspectable ones.
-    route : RouteData, optional
-        The route and its photo points.
+    sm, plan_meta, route : SiteMap, PlanMeta, RouteData, optional
+        What to draw: voxels by class, viewpoints and clusters, the route and its photos.
     title : str
         The pictures' title.
 
@@ -495,29 +486,27 @@ def render_outdir(
 ) -> dict[str, Any]:
     """Re-read the artifacts of a ``gatsbi run`` folder, rewrite ``report.json`` and the pictures.
 
-    Stage times, tour and coverage figures, the run's id, its flights and sorties are kept from an
-    existing ``report.json``; the map coverage is counted again from the mission file.
+    Stage times, tour and true-mesh coverage, the run's id, its flights and sorties are kept from
+    an existing ``report.json``; the map coverage is counted again from the mission file.
 
     Parameters
     ----------
     outdir : str or os.PathLike
         The output folder of ``gatsbi run``.
     speed, hold_s : float, optional
-        Cruise speed (m/s) and hold per photo (s); default: the effective parameters in
-        ``params.json``, else the old report's.
+        Cruise speed (m/s) and hold per photo (s); default: ``params.json``'s, else the old report's.
     pictures : bool
         Render the pictures too.
 
     Returns
     -------
     dict
-        The new report body (also written to ``report.json``).
+        The new report body.
 
     Raises
     ------
     GatsbiError
-        ``outdir`` is not a folder, holds none of the map, plan and route, ``params.json`` is not
-        JSON, or the speed is not > 0.
+        Not a run folder, ``params.json`` not JSON, or a speed that is not > 0.
     """
     from gatsbi_cli.route_file import load_route
 

@@ -64,38 +64,12 @@ KEY_HALF = 32768  # signed keys span -32768..32767 per axis (OctoMap's 16-bit ke
 
 
 def keys_of(points: ArrayLike, res: float) -> NDArray[np.int64]:
-    """Voxel keys of map-frame points: ``floor(p * (1 / res))``.
-
-    Parameters
-    ----------
-    points : array_like, shape (N, 3)
-        Map-frame points, metres.
-    res : float
-        Voxel size, metres.
-
-    Returns
-    -------
-    ndarray, shape (N, 3), int64
-        The key of the voxel each point lies in.
-    """
+    """Voxel keys ``(N, 3) int64`` of points ``(N, 3)``: ``floor(p * (1 / res))``."""
     return np.floor(np.asarray(points, dtype=np.float64) * (1.0 / res)).astype(np.int64)
 
 
 def centers_of(keys: ArrayLike, res: float) -> NDArray[np.float64]:
-    """Voxel centres of keys: ``(key + 0.5) * res``.
-
-    Parameters
-    ----------
-    keys : array_like, shape (N, 3)
-        Voxel keys.
-    res : float
-        Voxel size, metres.
-
-    Returns
-    -------
-    ndarray, shape (N, 3), float64
-        Map-frame centres, metres.
-    """
+    """Voxel centres ``(N, 3) float64`` of keys ``(N, 3)``."""
     return (np.asarray(keys, dtype=np.float64) + 0.5) * res
 
 
@@ -127,49 +101,16 @@ class DenseVoxels:
         return (self.origin_key + np.asarray(self.shape)).astype(np.float64) * self.res
 
     def index_of(self, points: ArrayLike) -> NDArray[np.int64]:
-        """Local indices of map-frame points (possibly outside the box).
-
-        Parameters
-        ----------
-        points : array_like, shape (N, 3)
-            Map-frame points, metres.
-
-        Returns
-        -------
-        ndarray, shape (N, 3), int64
-            ``keys_of(points) - origin_key``.
-        """
+        """Local indices ``(N, 3)`` (possibly out of the box) of map-frame points."""
         return keys_of(points, self.res) - self.origin_key
 
     def inside(self, idx: ArrayLike) -> NDArray[np.bool_]:
-        """Which local indices lie in the box.
-
-        Parameters
-        ----------
-        idx : array_like, shape (..., 3)
-            Local indices.
-
-        Returns
-        -------
-        ndarray of bool, shape (...)
-            True where ``0 <= idx < shape`` on every axis.
-        """
+        """Mask ``(...)``: local indices ``(..., 3)`` inside the box."""
         idx = np.asarray(idx)
         return np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
 
     def state_at(self, points: ArrayLike) -> NDArray[np.int8]:
-        """The voxel state at map-frame points.
-
-        Parameters
-        ----------
-        points : array_like, shape (N, 3)
-            Map-frame points, metres.
-
-        Returns
-        -------
-        ndarray, shape (N,), int8
-            ``STATE_*`` per point; outside the box is ``STATE_UNKNOWN``.
-        """
+        """``STATE_*`` per point ``(N,)``; outside the box is ``STATE_UNKNOWN``."""
         idx = self.index_of(np.asarray(points).reshape(-1, 3))
         ok = self.inside(idx)
         out = np.full(len(idx), STATE_UNKNOWN, dtype=np.int8)
@@ -178,18 +119,7 @@ class DenseVoxels:
         return out
 
     def centers(self, idx: ArrayLike) -> NDArray[np.float64]:
-        """Map-frame centres of local indices.
-
-        Parameters
-        ----------
-        idx : array_like, shape (N, 3)
-            Local indices.
-
-        Returns
-        -------
-        ndarray, shape (N, 3), float64
-            Voxel centres, metres.
-        """
+        """Map-frame centres of local indices ``(N, 3)``."""
         return centers_of(np.asarray(idx) + self.origin_key, self.res)
 
 
@@ -197,9 +127,8 @@ class DenseVoxels:
 class SiteMap:
     """Sparse occupancy of a site (environment grid, bridge grid, classes) plus provenance.
 
-    Written by ``gatsbi map`` (:func:`gatsbi_cli.grid.mapping.build_map`), classified by
-    ``gatsbi segment``, read by every later stage; :meth:`save` and :meth:`load` are the
-    ``.gmap`` archive.
+    Written by :func:`gatsbi_cli.grid.mapping.build_map`, classified by ``gatsbi segment``, read
+    by every later stage; :meth:`save` and :meth:`load` are the ``.gmap`` archive.
 
     Attributes
     ----------
@@ -208,25 +137,14 @@ class SiteMap:
     keys, logodds : ndarray, shape (N, 3) int32 and (N,) float32
         The environment grid: every known voxel and its occupancy log-odds.
     bridge_keys, bridge_logodds : ndarray, shape (B, 3) int32 and (B,) float32
-        The bridge grid (from a bridge topic or label field), empty without one.
+        The bridge grid (from a bridge topic or label field); empty without one.
     classes : ndarray, shape (N,), int8
-        ``CLASS_*`` per voxel of ``keys``; all ``CLASS_UNSET`` before segmentation.
-    trajectory : ndarray, shape (T, 4)
-        Survey poses ``t, x, y, z``.
-    frame, home, takeoff : str, GeoHome or None, (3,) tuple or None
-        The map frame's name, its geo-reference, the take-off point.
-    params, source, segment, flights : dict, str, dict, list of dict
-        Effective mapping options, the log it came from, the segmentation's options, the flights
-        inserted into it.
-    threshold : float
-        Log-odds at and above which a voxel is occupied.
-    photos : ndarray, shape (P, 8)
-        Photos already taken over this map (see :data:`PHOTO_COLUMNS`).
-
-    Raises
-    ------
-    MapError
-        A resolution <= 0 or arrays of different lengths.
+        ``CLASS_*`` per voxel of ``keys`` (``CLASS_UNSET`` before segmentation).
+    trajectory, photos : ndarray, shape (T, 4) and (P, 8)
+        Survey poses ``t, x, y, z``; photos already taken (:data:`PHOTO_COLUMNS`).
+    frame, home, takeoff, params, source, segment, flights, threshold
+        Map frame name, geo-reference, take-off point, mapping options, source log, segmentation
+        options, inserted flights, occupancy threshold (log-odds).
     """
 
     res: float
@@ -274,29 +192,12 @@ class SiteMap:
         return self.bridge_logodds >= self.threshold
 
     def class_keys(self, cls: int) -> NDArray[np.int32]:
-        """Keys of the voxels of one class.
-
-        Parameters
-        ----------
-        cls : int
-            A ``CLASS_*`` code.
-
-        Returns
-        -------
-        ndarray, shape (K, 3), int32
-            Keys of the voxels whose class is ``cls``.
-        """
+        """Keys ``(K, 3)`` of the voxels of class ``cls`` (a ``CLASS_*`` code)."""
         assert self.classes is not None
         return self.keys[self.classes == cls]
 
     def counts(self) -> dict[str, int]:
-        """Voxel counts for summaries: ``known``, ``occupied``, ``free`` and, once segmented, one
-        count per class name.
-
-        Returns
-        -------
-        dict of str to int
-        """
+        """Voxel counts: known, occupied, free and, once segmented, one per class name."""
         assert self.classes is not None
         occ = self.occupied
         out = {"known": int(len(self.keys)), "occupied": int(occ.sum()), "free": int((~occ).sum())}
@@ -309,22 +210,7 @@ class SiteMap:
     def bounds_keys(
         self, occupied_only: bool = False
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Inclusive min and max key of the known (or occupied) voxels.
-
-        Parameters
-        ----------
-        occupied_only : bool
-            Only the occupied voxels.
-
-        Returns
-        -------
-        lo, hi : ndarray, shape (3,), int64
-
-        Raises
-        ------
-        MapError
-            The map holds no such voxel.
-        """
+        """Inclusive min and max key ``(3,)`` of known (or occupied) voxels; MapError when none."""
         k = self.keys[self.occupied] if occupied_only else self.keys
         if len(k) == 0:
             raise MapError(
@@ -379,14 +265,7 @@ class SiteMap:
 
     # -- persistence ---------------------------------------------------------------------
     def meta_json(self) -> dict[str, object]:
-        """The ``meta`` member of the ``.gmap`` archive: format, version, resolution, frame,
-        geo-reference, take-off, provenance, segmentation, threshold and flights.
-
-        Returns
-        -------
-        dict
-            JSON-ready.
-        """
+        """The ``meta`` member of the ``.gmap`` archive (JSON-ready)."""
         return {
             "format": MAP_FORMAT,
             "version": MAP_VERSION,
@@ -498,23 +377,7 @@ PHOTO_COLUMNS = 8
 
 
 def read_photos_member(p: Path) -> NDArray[np.float64]:
-    """The optional ``photos`` array of a ``.gmap``, checked.
-
-    Parameters
-    ----------
-    p : Path
-        The archive.
-
-    Returns
-    -------
-    ndarray, shape (P, 8), float64
-        Empty when the archive has no ``photos`` member.
-
-    Raises
-    ------
-    MapError
-        A member of the wrong shape, dtype or with values that are not finite.
-    """
+    """The optional ``photos`` array of a ``.gmap`` ``(P, 8)`` (empty when absent), checked."""
     path = str(p)
     with zipfile.ZipFile(p) as zf:
         if "photos.npy" not in zf.namelist():
@@ -595,23 +458,6 @@ def read_gmap_archive(p: Path) -> tuple[dict[str, object], dict[str, NDArray[np.
 
     Declared dtypes and shapes must be the format's and agree with each other and with the
     archive's member sizes, and the total must fit in memory; only then are arrays read.
-
-    Parameters
-    ----------
-    p : Path
-        The archive.
-
-    Returns
-    -------
-    meta : dict
-        The parsed ``meta`` member.
-    arrays : dict of str to ndarray
-        ``keys``, ``logodds``, ``bridge_keys``, ``bridge_logodds``, ``classes``, ``trajectory``.
-
-    Raises
-    ------
-    MapError
-        Not a zip, a member missing or malformed, or more than the available memory.
     """
     path = str(p)
     try:
@@ -663,20 +509,8 @@ def read_gmap_archive(p: Path) -> tuple[dict[str, object], dict[str, NDArray[np.
 
 
 def check_arrays(arrays: Mapping[str, NDArray[np.generic]], path: str) -> None:
-    """Check the values of the map arrays: finite, keys in the OctoMap key range, classes among
-    ``CLASS_*``.
-
-    Parameters
-    ----------
-    arrays : mapping of str to ndarray
-        The arrays of :func:`read_gmap_archive`.
-    path : str
-        The archive, for the messages.
-
-    Raises
-    ------
-    MapError
-        The first value out of range, named with its array.
+    """Values of the map arrays: finite, keys in the OctoMap key range, classes among
+    ``CLASS_*``. Raises :class:`MapError`.
     """
     for name in ("keys", "bridge_keys"):
         k = arrays[name]
@@ -702,26 +536,7 @@ def _finite(v: Any) -> bool:
 
 
 def check_meta(meta: Mapping[str, object], path: str) -> dict[str, Any]:
-    """The :class:`SiteMap` keyword arguments of a ``.gmap`` meta, every field type-checked.
-
-    Parameters
-    ----------
-    meta : mapping
-        The parsed ``meta`` member.
-    path : str
-        The archive, for the messages.
-
-    Returns
-    -------
-    dict
-        ``res``, ``frame``, ``home``, ``takeoff``, ``params``, ``source``, ``segmented``,
-        ``segment``, ``threshold`` and ``flights``.
-
-    Raises
-    ------
-    MapError
-        Another format or version, or a field of the wrong type.
-    """
+    """The :class:`SiteMap` keyword arguments of a ``.gmap`` meta, every field type-checked."""
     m: dict[str, Any] = dict(meta)
     if m.get("format") != MAP_FORMAT:
         raise MapError(f"{path!r} is not a gatsbi map (format {m.get('format')!r})")

@@ -17,7 +17,7 @@ import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +27,9 @@ from gatsbi_cli.fileio import available_memory, gib
 from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.grid.occupancy import BLOCK, BLOCK_VOXELS, TREE_MAX, OccupancyGrid, SensorModel
 from gatsbi_cli.sitemap import SiteMap
+
+if TYPE_CHECKING:
+    from gatsbi_cli.logs.source import LogSource
 
 T = TypeVar("T")
 
@@ -125,6 +128,48 @@ class MapStats:
     clipped: int = 0
     time_s: float = 0.0
     log: dict[str, Any] = field(default_factory=dict)
+
+
+def _insert_bridge_topic(
+    src: LogSource,
+    cfg: MapConfig,
+    wrap: ProgressFn,
+    grids: tuple[OccupancyGrid, OccupancyGrid],
+    dp: NDArray[np.float64],
+    budget: float,
+    st: MapStats,
+) -> None:
+    """Every scan of ``cfg.bridge_topic`` into the bridge grid (``grids``: env, bridge)."""
+    env, bridge = grids
+    for scan in wrap(
+        iter(
+            src.iter_scans(
+                cloud_topic=cfg.bridge_topic,
+                pose_topic=cfg.pose_topic,
+                extrinsic=cfg.extrinsic,
+                start=cfg.start,
+                end=cfg.end,
+            )
+        ),
+        "mapping bridge scans",
+        _scan_count(src, cfg.bridge_topic),
+    ):
+        pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
+        origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
+        check_origin(origin, cfg.res)
+        bridge.insert_scan(pts, origin)
+        _check_memory(env.reserved_bytes + bridge.reserved_bytes, budget, "the bridge scans", cfg)
+        st.bridge_points += len(pts)
+        st.bridge_scans += 1
+
+
+def _log_counts(st: MapStats, src: object, n_placed: int) -> None:
+    """Copy the log reader's ``last_stats`` counts into ``st``."""
+    last = dict(getattr(src, "last_stats", {}) or {})
+    st.log = last
+    st.scans = int(last.get("scans", n_placed))
+    st.placed = int(last.get("placed", n_placed))
+    st.skipped = int(last.get("skipped_no_pose", st.scans - st.placed))
 
 
 def _passthrough(items: Iterable[T], label: str, length: int | None, /) -> Iterable[T]:
@@ -346,28 +391,22 @@ def build_map(
     Parameters
     ----------
     log_path : str, os.PathLike or sequence of them
-        The log (a ROS1 bag, several split bags, a ROS2 bag directory, ``.db3`` or ``.mcap``).
+        A ROS1 bag (or several split bags), a ROS2 bag directory, ``.db3`` or ``.mcap``.
     cfg : MapConfig
         Resolution, sensor model, ranges, topics, time window, bridge source.
-    progress : ProgressFn, optional
-        Wraps the scan iterator, e.g. :func:`gatsbi_cli.cli.common.progress`.
-    stats : MapStats, optional
-        Receives the counts as the mapping goes.
+    progress, stats : ProgressFn, MapStats, optional
+        Wraps the scan iterator (e.g. ``cli.common.progress``); receives the counts.
     shift : (float, float, float), optional
-        Added to every point, sensor origin and pose (a later flight whose local frame lies
-        elsewhere in the map frame; see :mod:`gatsbi_cli.flights`).
+        Added to every point, origin and pose (a later flight: :mod:`gatsbi_cli.flights`).
 
     Returns
     -------
     SiteMap
-        Unsegmented unless the bridge came from labels or a topic with ``cfg`` asking for it.
 
     Raises
     ------
-    LogError
-        The log cannot be read, or no scan can be placed.
-    MapError
-        Bad options, or a map that would not fit in memory.
+    LogError, MapError
+        The log cannot be read or no scan placed; bad options or a map too large for memory.
     """
     from gatsbi_cli.logs import open_log
 
@@ -412,11 +451,7 @@ def build_map(
                     bridge.insert_scan(pts[m], origin)
                     st.bridge_points += int(m.sum())
                     st.bridge_scans += 1
-        last = dict(getattr(src, "last_stats", {}) or {})
-        st.log = last
-        st.scans = int(last.get("scans", len(traj)))
-        st.placed = int(last.get("placed", len(traj)))
-        st.skipped = int(last.get("skipped_no_pose", st.scans - st.placed))
+        _log_counts(st, src, len(traj))
         if not traj:
             raise LogError(
                 f"no scan of {source!r} could be placed in the map frame "
@@ -424,28 +459,7 @@ def build_map(
                 "--start/--end and that the poses cover the clouds' stamps"
             )
         if cfg.bridge_topic:
-            for scan in wrap(
-                iter(
-                    src.iter_scans(
-                        cloud_topic=cfg.bridge_topic,
-                        pose_topic=cfg.pose_topic,
-                        extrinsic=cfg.extrinsic,
-                        start=cfg.start,
-                        end=cfg.end,
-                    )
-                ),
-                "mapping bridge scans",
-                _scan_count(src, cfg.bridge_topic),
-            ):
-                pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
-                origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
-                check_origin(origin, cfg.res)
-                bridge.insert_scan(pts, origin)
-                _check_memory(
-                    env.reserved_bytes + bridge.reserved_bytes, budget, "the bridge scans", cfg
-                )
-                st.bridge_points += len(pts)
-                st.bridge_scans += 1
+            _insert_bridge_topic(src, cfg, wrap, (env, bridge), dp, budget, st)
         home, takeoff = _shifted(
             src.geo_home(cfg.pose_topic), src.first_position(cfg.pose_topic), dp
         )

@@ -442,12 +442,10 @@ def solve(
         RNG seed: the same seed gives the same tour unless the time limit or Ctrl-C cut the search.
     jobs : int
         Independent searches in processes (seeds ``seed .. seed + jobs - 1``), the best kept;
-        capped at the CPUs available (``stats["jobs_capped_from"]`` then says how many were asked
-        for). A search whose process dies (killed, out of memory) is reported in
-        ``stats["dead_jobs"]`` and the best tour of the others is returned.
+        capped at the CPUs available (``stats["jobs_capped_from"]``); a search whose process dies
+        is reported in ``stats["dead_jobs"]`` and the others' best tour returned.
     init_tour : sequence of int, optional
-        A previous tour (0-based vertices, one per set) to start warm from: the search polishes it
-        and runs the mode's warm runs only (no fresh cold restarts).
+        A previous tour to start warm from: polished, then the mode's warm runs only.
     budget_scale : float
         Multiplies the mode's trial budget.
     progress : callable, optional
@@ -456,15 +454,12 @@ def solve(
     Returns
     -------
     SolveResult
-        Cost (the instance's units), tour, wall time, seed, mode and statistics (trials, times,
-        compile and prepare seconds, forbidden edges used).
+        Cost, tour, wall time, seed, mode and statistics.
 
     Raises
     ------
     UsageError
         A bad mode, time limit, job count or seed.
-    InstanceError
-        ``init_tour`` is not a tour of ``inst``.
     SolverError
         Every search process died, or an internal cost check failed.
     """

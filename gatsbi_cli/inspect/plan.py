@@ -29,6 +29,7 @@ from gatsbi_cli.fileio import atomic_group, read_json_artifact, write_json_artif
 from gatsbi_cli.gtsp import GtspInstance
 from gatsbi_cli.inspect.candidates import (
     REASONS,
+    Candidates,
     altitude_reference,
     find_candidates,
     start_position,
@@ -167,7 +168,6 @@ def plan_paper(
         raise _none_inspectable(cand.reason)
     new_id = np.cumsum(inspectable)  # bridge cluster -> set index (set 0 is the start)
     n_view = len(cand.position)
-    n = n_view + 1
     pos = np.vstack([start[None, :], cand.position])
     cl = np.concatenate([[0], new_id[cand.cluster]]).astype(np.int64)
     m = int(inspectable.sum()) + 1
@@ -183,29 +183,7 @@ def plan_paper(
     inst = gtsp_instance(nm, sets, pos, comment)
     t2 = time.perf_counter()
 
-    assert sm.classes is not None
-    n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
-    counts: PlanCounts = {
-        "bridge_voxels": n_bridge,
-        "inspected_voxels_skipped": int(((sm.classes == CLASS_INSPECTED) & sm.occupied).sum()),
-        "clusters_to_inspect": int(len(cand.reason)),
-        "inspectable": int(inspectable.sum()),
-        "uninspectable": int((~inspectable).sum()),
-        "uninspectable_by_reason": _by_reason(cand.reason),
-        "inspectable_voxels": int(cand.cluster_voxels[inspectable].sum()),
-        "candidates_found": int(cand.candidates_found),
-        "sight_lines": int(cand.sight_lines),
-        "max_candidates": int(cand.max_candidates),
-        "vertices": n,
-        "clusters": m,
-        "weight_type": inst.weight_type,
-        "time_s": {
-            **{k: round(v, 4) for k, v in cand.timings.items()},
-            "start_s": round(t1 - t0 - sum(cand.timings.values()), 4),
-            "instance_s": round(t2 - t1, 4),
-            "total_s": round(t2 - t0, 4),
-        },
-    }
+    counts = _paper_counts(sm, cand, inspectable, inst, (t0, t1, t2))
     view = cfg.to_json()
     view["clearance"] = cand.clearance
     view["max_candidates_effective"] = int(cand.max_candidates)
@@ -258,6 +236,40 @@ def plan_paper(
         "counts": counts,
     }
     return Plan(inst, meta, counts)
+
+
+def _paper_counts(
+    sm: SiteMap,
+    cand: Candidates,
+    inspectable: NDArray[np.bool_],
+    inst: GtspInstance,
+    times: tuple[float, float, float],
+) -> PlanCounts:
+    """The ``counts`` of a paper-model plan (``times``: start, candidates done, instance done)."""
+    t0, t1, t2 = times
+    assert sm.classes is not None
+    n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
+    return {
+        "bridge_voxels": n_bridge,
+        "inspected_voxels_skipped": int(((sm.classes == CLASS_INSPECTED) & sm.occupied).sum()),
+        "clusters_to_inspect": int(len(cand.reason)),
+        "inspectable": int(inspectable.sum()),
+        "uninspectable": int((~inspectable).sum()),
+        "uninspectable_by_reason": _by_reason(cand.reason),
+        "inspectable_voxels": int(cand.cluster_voxels[inspectable].sum()),
+        "candidates_found": int(cand.candidates_found),
+        "sight_lines": int(cand.sight_lines),
+        "max_candidates": int(cand.max_candidates),
+        "vertices": inst.n,
+        "clusters": len(inst.sets),
+        "weight_type": inst.weight_type,
+        "time_s": {
+            **{k: round(v, 4) for k, v in cand.timings.items()},
+            "start_s": round(t1 - t0 - sum(cand.timings.values()), 4),
+            "instance_s": round(t2 - t1, 4),
+            "total_s": round(t2 - t0, 4),
+        },
+    }
 
 
 def _none_inspectable(reasons: list[str]) -> PlanError:

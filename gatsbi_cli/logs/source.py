@@ -123,23 +123,7 @@ class LogSource:
 
     # -- topic choice ---------------------------------------------------------------------
     def choose_cloud_topic(self, cloud_topic: str | None = None) -> str:
-        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate.
-
-        Parameters
-        ----------
-        cloud_topic : str, optional
-            The topic asked for (``--cloud-topic``).
-
-        Returns
-        -------
-        str
-
-        Raises
-        ------
-        LogError
-            The topic is missing or not a PointCloud2, or there are none or several candidates (the
-            message lists them as ``--cloud-topic X``).
-        """
+        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate (LogError lists the candidates)."""
         cands = self._of_type(POINTCLOUD2)
         if cloud_topic is not None:
             info = self.topics.get(cloud_topic)
@@ -169,23 +153,7 @@ class LogSource:
         return cands[0].name
 
     def choose_pose_topic(self, pose_topic: str | None = None) -> str:
-        """A pose topic, or ``'/tf'`` for TF: ``pose_topic`` checked, else the only pose topic,
-        else TF when the log has TF.
-
-        Parameters
-        ----------
-        pose_topic : str, optional
-            The topic asked for (``--pose-topic``).
-
-        Returns
-        -------
-        str
-
-        Raises
-        ------
-        LogError
-            The topic is missing or of another type, or the choice is ambiguous or empty.
-        """
+        """A pose topic, or ``'/tf'`` for TF: ``pose_topic`` checked, else the only pose topic, else TF."""
         cands = self._of_type(*POSE_TYPES)
         tf_topics = self._tf_topics()
         if pose_topic is not None:
@@ -218,23 +186,7 @@ class LogSource:
         )
 
     def choose_geo_topic(self, geo_topic: str | None = None) -> str | None:
-        """The NavSatFix topic: ``geo_topic`` checked, else the only one.
-
-        Parameters
-        ----------
-        geo_topic : str, optional
-            The topic asked for.
-
-        Returns
-        -------
-        str or None
-            None when the log has no NavSatFix topic.
-
-        Raises
-        ------
-        LogError
-            The topic is missing or not a NavSatFix, or there are several.
-        """
+        """The NavSatFix topic: ``geo_topic`` checked, else the only one (None when the log has none)."""
         cands = self._of_type(NAVSATFIX)
         if geo_topic is not None:
             if geo_topic not in {t.name for t in cands}:
@@ -515,23 +467,9 @@ class LogSource:
     def first_position(
         self, pose_topic: str | None = None, cloud_topic: str | None = None
     ) -> NDArray[np.float64]:
-        """Map-frame position of the first pose (the take-off point).
+        """(3,) float64 map-frame position of the first pose (the take-off point).
 
         With TF poses it is the moving body frame above the cloud frame at the start of TF coverage.
-
-        Parameters
-        ----------
-        pose_topic, cloud_topic : str, optional
-            See :meth:`choose_pose_topic` and :meth:`choose_cloud_topic`.
-
-        Returns
-        -------
-        ndarray, shape (3,), float64
-
-        Raises
-        ------
-        LogError
-            No usable pose.
         """
         poses = self._load_poses(pose_topic if pose_topic is not None else self._last[1])
         if poses.track is not None:
@@ -547,17 +485,7 @@ class LogSource:
         return T[:3, 3].copy()
 
     def fixes(self, geo_topic: str | None = None) -> Iterator[Fix]:
-        """Every message of the NavSatFix topic as a :class:`Fix`, valid or not, in log order.
-
-        Parameters
-        ----------
-        geo_topic : str, optional
-            See :meth:`choose_geo_topic`; nothing is yielded without a NavSatFix topic.
-
-        Yields
-        ------
-        Fix
-        """
+        """Every message of the NavSatFix topic (``geo_topic`` or the automatic choice) as a :class:`Fix`, valid or not, in log order."""
         topic = self.choose_geo_topic(geo_topic)
         if topic is None:
             return
@@ -572,16 +500,8 @@ class LogSource:
     ) -> GeoHome | None:
         """The first valid NavSatFix (status >= 0, finite) paired with the local pose at its stamp.
 
-        Parameters
-        ----------
-        pose_topic, geo_topic, cloud_topic : str, optional
-            See the ``choose_*_topic`` methods.
-
-        Returns
-        -------
-        GeoHome or None
-            None when the log has no NavSatFix topic or no valid fix inside the pose coverage (the
-            reason is kept in :attr:`geo_reason`).
+        None when the log has no NavSatFix topic or no valid fix inside the pose coverage
+        (the reason is kept in :attr:`geo_reason`).
         """
         topic = self.choose_geo_topic(geo_topic)
         if topic is None:
@@ -614,13 +534,7 @@ class LogSource:
 
     # -- description ----------------------------------------------------------------------
     def describe(self) -> DescriptionJson:
-        """Everything ``gatsbi info`` shows (see :mod:`gatsbi_cli.logs.describe`).
-
-        Returns
-        -------
-        DescriptionJson
-            The ``gatsbi info --json`` document.
-        """
+        """Everything ``gatsbi info`` shows, as its JSON document (see :mod:`.describe`)."""
         from gatsbi_cli.logs.describe import describe_log
 
         choosers = {
