@@ -11,8 +11,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,6 +31,7 @@ from gatsbi_cli.wording import (
 )
 
 if TYPE_CHECKING:
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.mission.flight_time import FlightModel
     from gatsbi_cli.route_file import RouteData
 
@@ -49,7 +51,18 @@ ARTIFACTS = {
 
 
 def polyline_length(points: ArrayLike) -> float:
-    """Length in metres of a polyline ``(N, 3)``."""
+    """Length of a polyline.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        The vertices in order, metres.
+
+    Returns
+    -------
+    float
+        Metres; 0 for fewer than two points.
+    """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
@@ -57,8 +70,23 @@ def polyline_length(points: ArrayLike) -> float:
 def flight_time_s(
     flown_m: float, climb_m: float, photos: int, speed: float, hold_s: float
 ) -> float:
-    """The constant-speed rule, (flown + 2 * climb) / speed + photos * hold: a lower bound of
-    the estimate (no braking or acceleration at the photo points), kept in the report beside it."""
+    """The constant-speed rule ``(flown + 2 * climb) / speed + photos * hold``: a lower bound of
+    the estimate (no braking or acceleration at the photo points), kept in the report beside it.
+
+    Parameters
+    ----------
+    flown_m, climb_m : float
+        Flown length and take-off climb (the final descent is the same; < 0 counts as 0), metres.
+    photos : int
+        Photo points.
+    speed, hold_s : float
+        Speed (m/s) and hold per photo (s).
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
     return (flown_m + 2.0 * max(climb_m, 0.0)) / speed + photos * hold_s
 
 
@@ -86,20 +114,40 @@ def _flight(
 def build_report(
     *,
     sm: SiteMap | None = None,
-    plan_meta: dict[str, Any] | None = None,
+    plan_meta: PlanMeta | None = None,
     route: RouteData | None = None,
-    tour: dict[str, Any] | None = None,
-    mission: dict[str, Any] | None = None,
+    tour: Mapping[str, object] | None = None,
+    mission: Mapping[str, object] | None = None,
     stages: dict[str, float] | None = None,
     speed: float = 3.0,
     hold_s: float = 1.0,
-    coverage: dict[str, Any] | None = None,
+    coverage: Mapping[str, object] | None = None,
     source: str = "",
     model: FlightModel | None = None,
 ) -> dict[str, Any]:
-    """The report body (JSON-ready). ``route`` is a :class:`gatsbi_cli.mission.RouteData`;
-    ``model`` the flight-time model (default: ``speed`` and ``hold_s`` with the default
-    acceleration, climb and descent at ``speed``)."""
+    """The report body (JSON-ready) from whichever stage results are given.
+
+    Parameters
+    ----------
+    sm, plan_meta, route : SiteMap, PlanMeta, RouteData, optional
+        The map (``map`` section), plan sidecar (``plan``) and route (``route``, ``flight``).
+    tour, mission, coverage : mapping, optional
+        The solve, export and coverage read-back summaries, copied as they are.
+    stages : dict of str to float, optional
+        Seconds per stage (``stages_s``, ``total_s``).
+    speed, hold_s : float
+        Cruise speed (m/s) and hold per photo (s) of the flight-time estimate.
+    model : FlightModel, optional
+        The flight-time model (default: ``speed`` and ``hold_s`` with the default acceleration,
+        climb and descent at ``speed``).
+    source : str
+        The log or map the run started from.
+
+    Returns
+    -------
+    dict
+        The body of ``report.json``.
+    """
     doc: dict[str, Any] = {"source": source}
     if sm is not None:
         assert sm.classes is not None
@@ -116,32 +164,7 @@ def build_report(
         doc["source"] = doc["source"] or sm.source
     photographed: set[int] = set()
     if plan_meta is not None:
-        c = plan_meta.get("counts", {})
-        view = plan_meta.get("view", {})
-        kinds = plan_meta.get("vertices", {}).get("kind", [])
-        doc["plan"] = {
-            "inspect_res_m": view.get("inspect_res") or plan_meta.get("res"),
-            "view_m": [
-                view.get("view_min"),
-                view.get("view_max_effective") or view.get("view_max"),
-            ],
-            "cone_deg": view.get("cone_deg"),
-            "clearance_m": view.get("clearance"),
-            "bridge_voxels": c.get("bridge_voxels"),
-            "model": plan_meta.get("model", "paper"),
-            "camera": (plan_meta.get("camera") or {}).get("name"),
-            "max_incidence_deg": view.get("max_incidence"),
-            "inspection_voxels": c.get("clusters_to_inspect"),
-            "inspectable": c.get("inspectable"),
-            "uninspectable": c.get("uninspectable"),
-            "uninspectable_by_reason": c.get("uninspectable_by_reason", {}),
-            "inspectable_bridge_voxels": c.get("inspectable_voxels"),
-            "viewpoints": sum(1 for k in kinds if k == "view"),
-            "photos": c.get("photos"),
-            "alternatives": c.get("alternatives", 0),
-            "gtsp_vertices": c.get("vertices"),
-            "gtsp_sets": c.get("clusters"),
-        }
+        doc["plan"] = _plan_section(plan_meta)
     if tour is not None:
         doc["tour"] = dict(tour)
     if route is not None:
@@ -201,6 +224,36 @@ def build_report(
     return doc
 
 
+def _plan_section(plan_meta: PlanMeta) -> dict[str, Any]:
+    """The ``plan`` section of the report from the sidecar body."""
+    c = plan_meta.get("counts", {})
+    view = plan_meta.get("view", {})
+    kinds = plan_meta.get("vertices", {}).get("kind", [])
+    return {
+        "inspect_res_m": view.get("inspect_res") or plan_meta.get("res"),
+        "view_m": [
+            view.get("view_min"),
+            view.get("view_max_effective") or view.get("view_max"),
+        ],
+        "cone_deg": view.get("cone_deg"),
+        "clearance_m": view.get("clearance"),
+        "bridge_voxels": c.get("bridge_voxels"),
+        "model": plan_meta.get("model", "paper"),
+        "camera": (plan_meta.get("camera") or {}).get("name"),
+        "max_incidence_deg": view.get("max_incidence"),
+        "inspection_voxels": c.get("clusters_to_inspect"),
+        "inspectable": c.get("inspectable"),
+        "uninspectable": c.get("uninspectable"),
+        "uninspectable_by_reason": c.get("uninspectable_by_reason", {}),
+        "inspectable_bridge_voxels": c.get("inspectable_voxels"),
+        "viewpoints": sum(1 for k in kinds if k == "view"),
+        "photos": c.get("photos"),
+        "alternatives": c.get("alternatives", 0),
+        "gtsp_vertices": c.get("vertices"),
+        "gtsp_sets": c.get("clusters"),
+    }
+
+
 def _fmt(v: object) -> str:
     if v is None:
         return "-"
@@ -214,7 +267,18 @@ def _fmt(v: object) -> str:
 
 
 def report_table(doc: dict[str, Any]) -> str:
-    """The report as an aligned two-column text table."""
+    """The report as an aligned two-column text table (what ``gatsbi report`` prints).
+
+    Parameters
+    ----------
+    doc : dict
+        A :func:`build_report` body.
+
+    Returns
+    -------
+    str
+        One row per figure, then the glossary of lengths when a tour or route is in ``doc``.
+    """
     rows: list[tuple[str, object]] = []
     m, p, r, f, t = (doc.get(k, {}) for k in ("map", "plan", "route", "flight", "tour"))
     if m:
@@ -323,7 +387,18 @@ def _pct(v: float | None) -> str:
 
 
 def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
-    """Table rows of the surface coverage read back from the mission file (map, true mesh)."""
+    """Table rows of the surface coverage read back from the mission file (map, true mesh).
+
+    Parameters
+    ----------
+    cov : dict, optional
+        The ``coverage`` section of a report.
+
+    Returns
+    -------
+    list of (str, object)
+        Label and value per row; none without ``cov``.
+    """
     rows: list[tuple[str, object]] = []
     if not cov:
         return rows
@@ -365,8 +440,26 @@ def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
     return rows
 
 
-def write_report(doc: dict[str, Any], outdir: str | os.PathLike[str]) -> Path:
-    """Write ``report.json`` (versioned artifact) into ``outdir``; returns its path."""
+def write_report(doc: Mapping[str, object], outdir: str | os.PathLike[str]) -> Path:
+    """Write ``report.json`` (artifact ``gatsbi-report`` version 1) into a folder, atomically.
+
+    Parameters
+    ----------
+    doc : mapping
+        The report body.
+    outdir : str or os.PathLike
+        The folder.
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    GatsbiError
+        The file cannot be written.
+    """
     path = Path(outdir) / ARTIFACTS["report"]
     write_json_artifact(path, REPORT_KIND, REPORT_VERSION, doc)
     return path
@@ -375,11 +468,27 @@ def write_report(doc: dict[str, Any], outdir: str | os.PathLike[str]) -> Path:
 def render_pictures(
     outdir: str | os.PathLike[str],
     sm: SiteMap | None,
-    plan_meta: dict[str, Any] | None,
+    plan_meta: PlanMeta | None,
     route: RouteData | None,
     title: str = "",
 ) -> list[Path]:
-    """Top and side views and the 3D ``view.html`` into ``outdir`` (matplotlib/plotly imported here)."""
+    """Top and side views (PNG) and the 3D ``view.html`` into a folder (matplotlib and plotly
+    are imported here).
+
+    Parameters
+    ----------
+    outdir : str or os.PathLike
+        The folder.
+    sm, plan_meta, route : SiteMap, PlanMeta, RouteData, optional
+        What to draw: voxels by class, viewpoints and clusters, the route and its photos.
+    title : str
+        The pictures' title.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     from gatsbi_cli.viz.pictures import render, scene_from
     from gatsbi_cli.viz.view3d import write_view
 
@@ -400,9 +509,27 @@ def render_outdir(
 ) -> dict[str, Any]:
     """Re-read the artifacts of a ``gatsbi run`` folder, rewrite ``report.json`` and the pictures.
 
-    Stage times, tour and coverage figures, the run's id, its flights and sorties are kept from an
-    existing ``report.json``; speed and hold default to the effective parameters in
-    ``params.json``.
+    Stage times, tour and true-mesh coverage, the run's id, its flights and sorties are kept from
+    an existing ``report.json``; the map coverage is counted again from the mission file.
+
+    Parameters
+    ----------
+    outdir : str or os.PathLike
+        The output folder of ``gatsbi run``.
+    speed, hold_s : float, optional
+        Cruise speed (m/s) and hold per photo (s); default: ``params.json``'s, else the old report's.
+    pictures : bool
+        Render the pictures too.
+
+    Returns
+    -------
+    dict
+        The new report body.
+
+    Raises
+    ------
+    GatsbiError
+        Not a run folder, ``params.json`` not JSON, or a speed that is not > 0.
     """
     from gatsbi_cli.route_file import load_route
 
@@ -447,9 +574,11 @@ def render_outdir(
 
     model = FlightModel(speed, kept("climb_speed_m_s"), kept("descent_speed_m_s"), hold_s)
     sm = SiteMap.load(found["map"]) if "map" in found else None
-    plan_meta = None
+    plan_meta: PlanMeta | None = None
     if "plan" in found or (d / (ARTIFACTS["plan"] + ".json")).is_file():
-        plan_meta = read_json_artifact(d / (ARTIFACTS["plan"] + ".json"), "gatsbi-plan", 1)
+        plan_meta = cast(
+            "PlanMeta", read_json_artifact(d / (ARTIFACTS["plan"] + ".json"), "gatsbi-plan", 1)
+        )
     route = load_route(found["route"]) if "route" in found else None
     tg = (plan_meta or {}).get("takeoff_ground")
     if route is not None and route.takeoff_ground is None and tg:

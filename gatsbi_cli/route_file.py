@@ -31,6 +31,7 @@ from typing import Any, TypedDict, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.documents import HomeJson
 from gatsbi_cli.errors import MissionError, RouteError
 from gatsbi_cli.fileio import read_json_artifact, write_json_artifact
 from gatsbi_cli.geo import GeoHome
@@ -142,6 +143,10 @@ def make_waypoint(
         Camera yaw (radians, ENU) and gimbal pitch (degrees); photos only.
     target : array, shape (3,), optional
         Map-frame point the camera looks at.
+
+    Returns
+    -------
+    Waypoint
     """
     return {
         "position": [float(x) for x in position],
@@ -161,7 +166,7 @@ class Route:
     ----------
     frame : str
         Name of the map frame the positions are in.
-    home : dict or None
+    home : HomeJson or None
         Geo-reference (``GeoHome.to_json()`` body) or None when the log had none.
     params : dict
         Effective options of the route stage that made it.
@@ -172,21 +177,38 @@ class Route:
     """
 
     frame: str
-    home: JsonDict | None
+    home: HomeJson | None
     params: JsonDict
     waypoints: list[Waypoint]
     summary: RouteSummary = field(default_factory=lambda: RouteSummary())
 
     def positions(self) -> NDArray[np.float64]:
-        """Waypoint positions, shape ``(W, 3)``, map frame."""
+        """Waypoint positions in flight order.
+
+        Returns
+        -------
+        ndarray, shape (W, 3), float64
+            Map frame, metres.
+        """
         return np.array([w["position"] for w in self.waypoints], dtype=np.float64).reshape(-1, 3)
 
     def photos(self) -> list[Waypoint]:
-        """The photo waypoints, in flight order."""
+        """The photo waypoints, in flight order.
+
+        Returns
+        -------
+        list of Waypoint
+        """
         return [w for w in self.waypoints if w["kind"] == "photo"]
 
     def to_json(self) -> JsonDict:
-        """The file body (without ``format``/``version``)."""
+        """The file body.
+
+        Returns
+        -------
+        dict
+            ``frame``, ``home``, ``params``, ``waypoints``, ``summary`` (no ``format``/``version``).
+        """
         return {
             "frame": self.frame,
             "home": self.home,
@@ -196,12 +218,32 @@ class Route:
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the route as a JSON artifact (kind ``gatsbi-route`` version 1), atomically."""
+        """Write the route as a JSON artifact (kind ``gatsbi-route`` version 1), atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; ``-`` writes standard output.
+
+        Raises
+        ------
+        GatsbiError
+            The file cannot be written.
+        """
         write_json_artifact(path, ROUTE_KIND, ROUTE_VERSION, self.to_json())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Route:
         """Read a route file, checking kind, version and every waypoint.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file; ``-`` reads standard input.
+
+        Returns
+        -------
+        Route
 
         Raises
         ------
@@ -216,7 +258,7 @@ class Route:
         home = doc.get("home")
         return cls(
             frame=str(doc.get("frame", "map")),
-            home=home if isinstance(home, dict) else None,
+            home=cast(HomeJson, home) if isinstance(home, dict) else None,
             params=dict(doc.get("params") or {}),
             waypoints=out,
             summary=cast(RouteSummary, dict(doc.get("summary") or {})),
@@ -283,7 +325,13 @@ class RouteData:
         return [i for i, k in enumerate(self.kinds) if k == "photo"]
 
     def to_json(self) -> JsonDict:
-        """The ``gatsbi-route`` body (without format/version)."""
+        """The ``gatsbi-route`` body, waypoints rebuilt from the arrays.
+
+        Returns
+        -------
+        dict
+            As :meth:`Route.to_json` (no ``format``/``version``).
+        """
         wps = [
             make_waypoint(
                 self.positions[i],
@@ -338,6 +386,10 @@ def route_from_json(doc: JsonDict, source: str = "route") -> RouteData:
         The file body (as :meth:`Route.to_json` gives it).
     source : str
         Name used in error messages.
+
+    Returns
+    -------
+    RouteData
 
     Raises
     ------
@@ -400,7 +452,16 @@ def route_from_json(doc: JsonDict, source: str = "route") -> RouteData:
 
 
 def load_route(path: str | os.PathLike[str]) -> RouteData:
-    """Read a ``.route`` file (``-`` = stdin) as :class:`RouteData`.
+    """Read a ``.route`` file as :class:`RouteData`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; ``-`` reads standard input.
+
+    Returns
+    -------
+    RouteData
 
     Raises
     ------
@@ -413,6 +474,15 @@ def load_route(path: str | os.PathLike[str]) -> RouteData:
 
 def as_route_data(route: RouteData | Route | JsonDict | str | os.PathLike[str]) -> RouteData:
     """A :class:`RouteData` from a path, a file body, a :class:`Route` or a RouteData.
+
+    Parameters
+    ----------
+    route : RouteData, Route, dict, str or os.PathLike
+        What to turn into parallel arrays; a RouteData is returned as it is.
+
+    Returns
+    -------
+    RouteData
 
     Raises
     ------

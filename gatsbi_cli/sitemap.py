@@ -105,6 +105,7 @@ class DenseVoxels:
         return keys_of(points, self.res) - self.origin_key
 
     def inside(self, idx: ArrayLike) -> NDArray[np.bool_]:
+        """Mask ``(...)``: local indices ``(..., 3)`` inside the box."""
         idx = np.asarray(idx)
         return np.all((idx >= 0) & (idx < np.asarray(self.shape)), axis=-1)
 
@@ -124,7 +125,27 @@ class DenseVoxels:
 
 @dataclass
 class SiteMap:
-    """Sparse occupancy of a site (environment grid, bridge grid, classes) plus provenance."""
+    """Sparse occupancy of a site (environment grid, bridge grid, classes) plus provenance.
+
+    Written by :func:`gatsbi_cli.grid.mapping.build_map`, classified by ``gatsbi segment``, read
+    by every later stage; :meth:`save` and :meth:`load` are the ``.gmap`` archive.
+
+    Attributes
+    ----------
+    res : float
+        Voxel size, metres (> 0).
+    keys, logodds : ndarray, shape (N, 3) int32 and (N,) float32
+        The environment grid: every known voxel and its occupancy log-odds.
+    bridge_keys, bridge_logodds : ndarray, shape (B, 3) int32 and (B,) float32
+        The bridge grid (from a bridge topic or label field); empty without one.
+    classes : ndarray, shape (N,), int8
+        ``CLASS_*`` per voxel of ``keys`` (``CLASS_UNSET`` before segmentation).
+    trajectory, photos : ndarray, shape (T, 4) and (P, 8)
+        Survey poses ``t, x, y, z``; photos already taken (:data:`PHOTO_COLUMNS`).
+    frame, home, takeoff, params, source, segment, flights, threshold
+        Map frame name, geo-reference, take-off point, mapping options, source log, segmentation
+        options, inserted flights, occupancy threshold (log-odds).
+    """
 
     res: float
     keys: NDArray[np.int32]
@@ -171,10 +192,12 @@ class SiteMap:
         return self.bridge_logodds >= self.threshold
 
     def class_keys(self, cls: int) -> NDArray[np.int32]:
+        """Keys ``(K, 3)`` of the voxels of class ``cls`` (a ``CLASS_*`` code)."""
         assert self.classes is not None
         return self.keys[self.classes == cls]
 
     def counts(self) -> dict[str, int]:
+        """Voxel counts: known, occupied, free and, once segmented, one per class name."""
         assert self.classes is not None
         occ = self.occupied
         out = {"known": int(len(self.keys)), "occupied": int(occ.sum()), "free": int((~occ).sum())}
@@ -187,7 +210,7 @@ class SiteMap:
     def bounds_keys(
         self, occupied_only: bool = False
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Inclusive min and max key ``(3,)`` of known (or occupied) voxels."""
+        """Inclusive min and max key ``(3,)`` of known (or occupied) voxels; MapError when none."""
         k = self.keys[self.occupied] if occupied_only else self.keys
         if len(k) == 0:
             raise MapError(
@@ -201,7 +224,25 @@ class SiteMap:
         lo_key: NDArray[np.int64] | None = None,
         hi_key: NDArray[np.int64] | None = None,
     ) -> DenseVoxels:
-        """Dense view over the known voxels' bounding box (grown by ``pad`` voxels), or the given keys."""
+        """A dense view over the known voxels' bounding box, or over the given keys.
+
+        Parameters
+        ----------
+        pad : int
+            Voxels added on every side of the bounding box (when a bound is not given).
+        lo_key, hi_key : ndarray, shape (3,), int64, optional
+            Inclusive corners of the box; default: the bounding box grown by ``pad``.
+
+        Returns
+        -------
+        DenseVoxels
+            States and classes of the box; voxels not in the map are unknown.
+
+        Raises
+        ------
+        MapError
+            An empty box, or a map without known voxels.
+        """
         assert self.classes is not None
         if lo_key is None or hi_key is None:
             lo, hi = self.bounds_keys()
@@ -224,6 +265,7 @@ class SiteMap:
 
     # -- persistence ---------------------------------------------------------------------
     def meta_json(self) -> dict[str, object]:
+        """The ``meta`` member of the ``.gmap`` archive (JSON-ready)."""
         return {
             "format": MAP_FORMAT,
             "version": MAP_VERSION,
@@ -240,7 +282,19 @@ class SiteMap:
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the ``.gmap`` archive atomically."""
+        """Write the map as a ``.gmap`` archive (a zip of ``.npy`` members), atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write; nothing is left behind when writing fails.
+
+        Raises
+        ------
+        GatsbiError
+            The file cannot be written (:class:`UsageError` when its folder is missing or not
+            writable; a full disk or read-only file system otherwise).
+        """
         assert self.classes is not None
         arrays = {
             "meta": np.array(json.dumps(self.meta_json(), allow_nan=False)),
@@ -262,7 +316,23 @@ class SiteMap:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SiteMap:
-        """Read a ``.gmap`` archive, or an OctoMap ``.bt``/``.ot`` file (by suffix)."""
+        """Read a ``.gmap`` archive, or an OctoMap ``.bt``/``.ot`` file (chosen by suffix).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The map file.
+
+        Returns
+        -------
+        SiteMap
+            An OctoMap file gives an unsegmented map with its pruned leaves expanded to voxels.
+
+        Raises
+        ------
+        MapError
+            The file is missing, not a map, of an unknown version, or its arrays are inconsistent.
+        """
         p = Path(path)
         if p.suffix in (".bt", ".ot"):
             return cls._from_octomap(p)
@@ -440,7 +510,8 @@ def read_gmap_archive(p: Path) -> tuple[dict[str, object], dict[str, NDArray[np.
 
 def check_arrays(arrays: Mapping[str, NDArray[np.generic]], path: str) -> None:
     """Values of the map arrays: finite, keys in the OctoMap key range, classes among
-    ``CLASS_*``. Raises :class:`MapError`."""
+    ``CLASS_*``. Raises :class:`MapError`.
+    """
     for name in ("keys", "bridge_keys"):
         k = arrays[name]
         if k.size and (int(k.min()) < -KEY_HALF or int(k.max()) >= KEY_HALF):

@@ -14,10 +14,10 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,7 +28,17 @@ from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.grid.occupancy import BLOCK, BLOCK_VOXELS, TREE_MAX, OccupancyGrid, SensorModel
 from gatsbi_cli.sitemap import SiteMap
 
-ProgressFn = Callable[[Iterable[Any], str, "int | None"], Iterable[Any]]
+if TYPE_CHECKING:
+    from gatsbi_cli.logs.source import LogSource
+
+T = TypeVar("T")
+
+
+class ProgressFn(Protocol):
+    """A progress display around a loop: ``progress(items, label, length)`` yields ``items``
+    unchanged while it shows ``label`` and how far through ``length`` (None: unknown) it is."""
+
+    def __call__(self, items: Iterable[T], label: str, length: int | None, /) -> Iterable[T]: ...
 
 
 @dataclass(frozen=True)
@@ -80,11 +90,25 @@ class MapConfig:
         self.sensor()  # validate the sensor model now
 
     def sensor(self) -> SensorModel:
+        """The OctoMap sensor model of these options.
+
+        Returns
+        -------
+        SensorModel
+            Hit and miss probabilities and the clamping bounds as log-odds.
+        """
         return SensorModel(
             self.prob_hit, self.prob_miss, self.clamp_min, self.clamp_max, self.threshold
         )
 
     def to_json(self) -> dict[str, Any]:
+        """The options as written into the map's ``params`` and ``params.json``.
+
+        Returns
+        -------
+        dict
+            One key per field, JSON-ready.
+        """
         d = asdict(self)
         d["bridge_labels"] = list(self.bridge_labels)
         d["extrinsic"] = list(self.extrinsic) if self.extrinsic is not None else None
@@ -106,7 +130,49 @@ class MapStats:
     log: dict[str, Any] = field(default_factory=dict)
 
 
-def _passthrough(items: Iterable[Any], label: str, length: int | None) -> Iterable[Any]:
+def _insert_bridge_topic(
+    src: LogSource,
+    cfg: MapConfig,
+    wrap: ProgressFn,
+    grids: tuple[OccupancyGrid, OccupancyGrid],
+    dp: NDArray[np.float64],
+    budget: float,
+    st: MapStats,
+) -> None:
+    """Every scan of ``cfg.bridge_topic`` into the bridge grid (``grids``: env, bridge)."""
+    env, bridge = grids
+    for scan in wrap(
+        iter(
+            src.iter_scans(
+                cloud_topic=cfg.bridge_topic,
+                pose_topic=cfg.pose_topic,
+                extrinsic=cfg.extrinsic,
+                start=cfg.start,
+                end=cfg.end,
+            )
+        ),
+        "mapping bridge scans",
+        _scan_count(src, cfg.bridge_topic),
+    ):
+        pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
+        origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
+        check_origin(origin, cfg.res)
+        bridge.insert_scan(pts, origin)
+        _check_memory(env.reserved_bytes + bridge.reserved_bytes, budget, "the bridge scans", cfg)
+        st.bridge_points += len(pts)
+        st.bridge_scans += 1
+
+
+def _log_counts(st: MapStats, src: object, n_placed: int) -> None:
+    """Copy the log reader's ``last_stats`` counts into ``st``."""
+    last = dict(getattr(src, "last_stats", {}) or {})
+    st.log = last
+    st.scans = int(last.get("scans", n_placed))
+    st.placed = int(last.get("placed", n_placed))
+    st.skipped = int(last.get("skipped_no_pose", st.scans - st.placed))
+
+
+def _passthrough(items: Iterable[T], label: str, length: int | None, /) -> Iterable[T]:
     return items
 
 
@@ -155,7 +221,20 @@ MEMORY_SHARE = 0.7
 
 
 def check_origin(origin: NDArray[np.float64], res: float) -> None:
-    """Refuse a sensor origin outside the key range (65,536 voxels per axis around 0)."""
+    """Refuse a sensor origin outside the key range (65,536 voxels per axis around 0).
+
+    Parameters
+    ----------
+    origin : ndarray, shape (3,)
+        Sensor position, map frame, metres.
+    res : float
+        Voxel size, metres.
+
+    Raises
+    ------
+    MapError
+        The origin lies outside the range the 16-bit keys can hold at ``res``.
+    """
     reach = float(np.max(np.abs(origin)))
     half = TREE_MAX * res
     if reach >= half:
@@ -186,6 +265,22 @@ def estimate_scan_bytes(
     apart around the origin add up (a lower bound); up to ``max_shells`` spheres are sampled and
     the sum scaled to all of them, with at most ``max_rays`` rays (fewer rays, fewer blocks).
     The end points' distinct blocks bound it from below too.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 3)
+        The scan's end points, map frame.
+    origin : ndarray, shape (3,)
+        The sensor position.
+    cfg : MapConfig
+        Resolution and ranges.
+    max_rays, max_shells : int
+        Sampling limits of the estimate.
+
+    Returns
+    -------
+    int
+        Bytes, a lower bound.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     o = np.asarray(origin, dtype=np.float64).reshape(3)
@@ -290,12 +385,25 @@ def build_map(
 ) -> SiteMap:
     """Map a log: every scan into the environment grid, bridge points into the bridge grid.
 
-    ``shift``: added to every point, sensor origin and pose (a later flight whose local frame
-    lies elsewhere in the map frame; see :mod:`gatsbi_cli.flights`).
+    Parameters
+    ----------
+    log_path : str, os.PathLike or sequence of them
+        A ROS1 bag (or several split bags), a ROS2 bag directory, ``.db3`` or ``.mcap``.
+    cfg : MapConfig
+        Resolution, sensor model, ranges, topics, time window, bridge source.
+    progress, stats : ProgressFn, MapStats, optional
+        Wraps the scan iterator (e.g. ``cli.common.progress``); receives the counts.
+    shift : (float, float, float), optional
+        Added to every point, origin and pose (a later flight: :mod:`gatsbi_cli.flights`).
 
-    ``progress(iterable, label, length)`` wraps the scan iterator (e.g. ``cli.common.progress``);
-    ``stats`` (optional) receives counts. Raises :class:`LogError` (from the log reader) when no
-    scan can be placed, :class:`MapError` on bad options.
+    Returns
+    -------
+    SiteMap
+
+    Raises
+    ------
+    LogError, MapError
+        The log cannot be read or no scan placed; bad options or a map too large for memory.
     """
     from gatsbi_cli.logs import open_log
 
@@ -340,11 +448,7 @@ def build_map(
                     bridge.insert_scan(pts[m], origin)
                     st.bridge_points += int(m.sum())
                     st.bridge_scans += 1
-        last = dict(getattr(src, "last_stats", {}) or {})
-        st.log = last
-        st.scans = int(last.get("scans", len(traj)))
-        st.placed = int(last.get("placed", len(traj)))
-        st.skipped = int(last.get("skipped_no_pose", st.scans - st.placed))
+        _log_counts(st, src, len(traj))
         if not traj:
             raise LogError(
                 f"no scan of {source!r} could be placed in the map frame "
@@ -352,28 +456,7 @@ def build_map(
                 "--start/--end and that the poses cover the clouds' stamps"
             )
         if cfg.bridge_topic:
-            for scan in wrap(
-                iter(
-                    src.iter_scans(
-                        cloud_topic=cfg.bridge_topic,
-                        pose_topic=cfg.pose_topic,
-                        extrinsic=cfg.extrinsic,
-                        start=cfg.start,
-                        end=cfg.end,
-                    )
-                ),
-                "mapping bridge scans",
-                _scan_count(src, cfg.bridge_topic),
-            ):
-                pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
-                origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
-                check_origin(origin, cfg.res)
-                bridge.insert_scan(pts, origin)
-                _check_memory(
-                    env.reserved_bytes + bridge.reserved_bytes, budget, "the bridge scans", cfg
-                )
-                st.bridge_points += len(pts)
-                st.bridge_scans += 1
+            _insert_bridge_topic(src, cfg, wrap, (env, bridge), dp, budget, st)
         home, takeoff = _shifted(
             src.geo_home(cfg.pose_topic), src.first_position(cfg.pose_topic), dp
         )
@@ -410,7 +493,25 @@ def grid_from_scans(
     max_range: float | None = None,
     min_range: float = 0.0,
 ) -> OccupancyGrid:
-    """Integrate ``(points (N, 3), origin (3,))`` world-frame scans into a fresh grid."""
+    """Integrate scans given as arrays into a fresh grid.
+
+    Parameters
+    ----------
+    scans : iterable of (points, origin)
+        ``points (N, 3)`` and the sensor ``origin (3,)``, map frame, metres.
+    res : float
+        Voxel size, metres.
+    sensor : SensorModel, optional
+        Default: OctoMap's.
+    max_range : float, optional
+        Rays longer than this clear space only up to it (None: no limit).
+    min_range : float
+        Returns closer than this are dropped.
+
+    Returns
+    -------
+    OccupancyGrid
+    """
     g = OccupancyGrid(res, sensor, max_range, min_range)
     for pts, origin in scans:
         g.insert_scan(pts, origin)

@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.documents import PlanCounts, PlanMeta
 from gatsbi_cli.errors import PlanError
 from gatsbi_cli.inspect.surface import (
     ORIENT_NAMES,
@@ -158,8 +159,7 @@ class _Lists:
         assert surf.cell_ptr is not None and surf.cell_faces is not None
         assert surf.cell_shape is not None
         ptr, face, dirs = K.visibility_lists(
-            surf.passable, surf.center_v, surf.fdir, surf.normal, surf.cell_ptr, surf.cell_faces,
-            surf.cell_shape, surf.cell_size, np.ascontiguousarray(pos_v, dtype=np.float64),
+            surf.sight_faces(), np.ascontiguousarray(pos_v, dtype=np.float64),
             lim.near_v, lim.far_v, lim.cos_inc,
         )  # fmt: skip
         self.pos = np.vstack([self.pos, pos_v])
@@ -332,7 +332,33 @@ def _vertices(
 
 
 def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = None) -> Plan:
-    """The covering plan of ``sm`` (see the module docstring)."""
+    """The covering plan of a map: photos chosen to cover the inspectable bridge surface, one
+    GTSP set per photo with its alternatives (the steps are in the module docstring).
+
+    Parameters
+    ----------
+    sm : SiteMap
+        A segmented map; faces already photographed (``sm.photos``) are left out.
+    cfg : ViewConfig
+        The View model (band, incidence limit, camera, gimbal range, clearance, altitudes).
+    name : str
+        The instance's ``NAME``.
+    lattice : float, optional
+        Spacing of the candidate positions, metres; default: a quarter of the band, at least one
+        voxel.
+
+    Returns
+    -------
+    Plan
+        The sidecar has per vertex the photo's faces, area and GSD; ``counts`` the areas per face
+        class (inspectable, planned) and the photo counts.
+
+    Raises
+    ------
+    PlanError
+        A band too narrow for the map's resolution, nothing left that earlier flights did not
+        photograph, no photo that sees an exposed bridge face, or no start in free space.
+    """
     from gatsbi_cli.inspect._kernels import VP_OK
     from gatsbi_cli.inspect.candidates import altitude_reference, start_position, viewpoint_stage
     from gatsbi_cli.inspect.plan import Plan
@@ -389,11 +415,11 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
     for j in ch.photo:
         planned[ch.faces(int(j))] = True
     counts = _counts(sm, surf, insp, planned, ch, inst.weight_type, len(vx.pos))
-    counts.update(
-        lattice_m=round(stride * res, 4), lattice_positions=n_lat, fill_positions=n_fill,
-        orientations=len(o_yaw), candidates_found=len(lists.pos), sight_lines=len(lists.face),
-        photos_at_judged_incidence=n_steep,
-    )  # fmt: skip
+    counts.update({
+        "lattice_m": round(stride * res, 4), "lattice_positions": n_lat, "fill_positions": n_fill,
+        "orientations": len(o_yaw), "candidates_found": len(lists.pos),
+        "sight_lines": len(lists.face), "photos_at_judged_incidence": n_steep,
+    })  # fmt: skip
     counts["photographed_before_area_m2"] = _round_dict(surf.class_area(insp & done))
     counts["time_s"] = {
         **{k: round(v, 4) for k, v in timings.items()},
@@ -437,7 +463,7 @@ def _instance(
 def _counts(
     sm: SiteMap, surf: Surface, insp: NDArray[np.bool_], planned: NDArray[np.bool_],
     ch: _Choice, weight_type: str, n_vertices: int,
-) -> dict[str, Any]:  # fmt: skip
+) -> PlanCounts:  # fmt: skip
     area_insp = surf.class_area(insp)
     area_plan = surf.class_area(insp & planned)
     assert sm.classes is not None
@@ -469,8 +495,8 @@ def _counts(
 
 def _meta(
     name: str, sm: SiteMap, cfg: ViewConfig, weight_type: str, takeoff: NDArray[np.float64],
-    view: dict[str, Any], vx: _Vertices, surf: Surface, counts: dict[str, Any],
-) -> dict[str, Any]:  # fmt: skip
+    view: dict[str, Any], vx: _Vertices, surf: Surface, counts: PlanCounts,
+) -> PlanMeta:  # fmt: skip
     from gatsbi_cli.inspect.plan import COST_RULE, _rows
 
     fc, res = surf.center, surf.res
@@ -492,6 +518,9 @@ def _meta(
     voxel = (surf.fvox[near_face] + 0.5 + surf.grid.origin_key) * res
     n_view = len(pos)
     gsd = cfg.camera.gsd_mm(dist)
+    gsd_col: list[float | None] = [None] * (n_view + 1)
+    if gsd is not None:
+        gsd_col[1:] = [round(float(v), 3) for v in gsd]
     first = np.searchsorted(vx.set_of, np.arange(int(vx.set_of[-1]) + 1))
     return {
         "name": name, "model": "cover", "frame": sm.frame, "res": res, "map_source": sm.source,
@@ -513,7 +542,7 @@ def _meta(
             "angle": [0.0] + [round(float(v), 4) for v in inc],
             "faces": [0] + [int(len(fs)) for fs in fs_all],
             "area_m2": [0.0] + [round(float(surf.area[fs].sum()), 4) for fs in fs_all],
-            "gsd_mm": [None] + ([round(float(v), 3) for v in gsd] if gsd is not None else [None] * n_view),
+            "gsd_mm": gsd_col,
         },
         "clusters": {
             "center": _rows(np.vstack([vx.pos[:1], target[first[1:] - 1]])),

@@ -21,9 +21,25 @@ def plan_viewpoints(
     progress: Callable[[str], None] | None = None,
 ) -> Plan:
     """The plan of ``cfg.model``: the covering model (:func:`gatsbi_cli.inspect.cover.plan_cover`)
-    or the paper's one set per bridge cluster (:func:`plan_paper`).
+    or the paper's one set per bridge cluster (:func:`gatsbi_cli.inspect.plan.plan_paper`).
 
-    ``progress(message)`` is told the step being worked on.
+    Parameters
+    ----------
+    sm, name, progress
+        As for :func:`~gatsbi_cli.inspect.plan.plan_paper`.
+    cfg : ViewConfig
+        The View model; ``cfg.model`` picks the planner, a ``cfg.gsd`` sets the far end of
+        the distance band.
+
+    Returns
+    -------
+    Plan
+        Either model's plan; the sidecar's ``model`` says which.
+
+    Raises
+    ------
+    PlanError
+        The map is not segmented or nothing can be inspected.
     """
     if cfg.gsd is not None:
         cfg = dataclasses.replace(cfg, view_max=cfg.far)

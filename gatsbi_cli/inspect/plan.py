@@ -18,16 +18,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.documents import PlanCounts, PlanMeta
 from gatsbi_cli.errors import PlanError
 from gatsbi_cli.fileio import atomic_group, read_json_artifact, write_json_artifact
 from gatsbi_cli.gtsp import GtspInstance
 from gatsbi_cli.inspect.candidates import (
     REASONS,
+    Candidates,
     altitude_reference,
     find_candidates,
     start_position,
@@ -43,11 +45,22 @@ COST_RULE = "nint(100 * Euclidean distance in metres)"
 
 @dataclass
 class Plan:
-    """A GTSP instance with its sidecar body ``meta`` and the summary ``counts``."""
+    """A GTSP instance with its sidecar body and the summary counts.
+
+    Attributes
+    ----------
+    instance : GtspInstance
+        Set 1 (index 0) is the start vertex; then one set per inspectable cluster (paper model) or
+        per chosen photo with its alternatives (cover model).
+    meta : PlanMeta
+        The sidecar body written to ``site.gtsp.json`` (see :mod:`gatsbi_cli.documents`).
+    counts : PlanCounts
+        The ``gatsbi plan --json`` summary (also ``meta["counts"]``).
+    """
 
     instance: GtspInstance
-    meta: dict[str, Any]
-    counts: dict[str, Any]
+    meta: PlanMeta
+    counts: PlanCounts
 
     @property
     def positions(self) -> NDArray[np.float64]:
@@ -62,8 +75,24 @@ class Plan:
 def gtsp_instance(
     name: str, sets: list[NDArray[np.int64]], pos: NDArray[np.float64], comment: str
 ) -> GtspInstance:
-    """The GTSP over vertex positions ``pos (n, 3)``: a FULL_MATRIX of :func:`cost_matrix` up to
-    :data:`FULL_MATRIX_MAX` vertices, EUC_3D coordinates in centimetres above."""
+    """The GTSP over vertex positions: a FULL_MATRIX of :func:`cost_matrix` up to
+    :data:`FULL_MATRIX_MAX` vertices, EUC_3D coordinates in centimetres above (same costs).
+
+    Parameters
+    ----------
+    name : str
+        The instance's ``NAME``.
+    sets : list of ndarray of int64
+        The vertices (0-based) of each set; set 0 is the start.
+    pos : ndarray, shape (n, 3)
+        Vertex positions, map frame, metres.
+    comment : str
+        The ``COMMENT`` line.
+
+    Returns
+    -------
+    GtspInstance
+    """
     n = len(pos)
     if n <= FULL_MATRIX_MAX:
         return GtspInstance(name, n, sets, "EXPLICIT", matrix=cost_matrix(pos), comment=comment)
@@ -73,7 +102,17 @@ def gtsp_instance(
 
 
 def cost_matrix(pos: NDArray[np.float64]) -> NDArray[np.int64]:
-    """Rounded Euclidean distances in centimetres ``(n, n) int64`` of positions ``(n, 3)`` metres."""
+    """Rounded Euclidean distances in centimetres, ``nint(100 * metres)``.
+
+    Parameters
+    ----------
+    pos : ndarray, shape (n, 3)
+        Positions, metres.
+
+    Returns
+    -------
+    ndarray, shape (n, n), int64
+    """
     from scipy.spatial.distance import cdist
 
     return np.floor(cdist(pos * 100.0, pos * 100.0) + 0.5).astype(np.int64)
@@ -91,9 +130,29 @@ def plan_paper(
     name: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Plan:
-    """Viewpoints of every bridge cluster and the GTSP instance over them (see module doc).
+    """The paper's plan: candidate viewpoints of every bridge cluster, one GTSP set per
+    inspectable cluster (see the module docstring for the files).
 
-    ``progress(message)`` is told the step being worked on.
+    Parameters
+    ----------
+    sm : SiteMap
+        A segmented map.
+    cfg : ViewConfig
+        The View model (distance band, cone, clearance, altitude limits, start).
+    name : str, optional
+        The instance's ``NAME``; default: from the map's source.
+    progress : callable, optional
+        ``progress(message)`` is told the step being worked on.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    PlanError
+        The map is not segmented, no cluster can be inspected (the message counts the reasons),
+        or no start position is in free space.
     """
     say = progress or (lambda _m: None)
     t0 = time.perf_counter()
@@ -109,7 +168,6 @@ def plan_paper(
         raise _none_inspectable(cand.reason)
     new_id = np.cumsum(inspectable)  # bridge cluster -> set index (set 0 is the start)
     n_view = len(cand.position)
-    n = n_view + 1
     pos = np.vstack([start[None, :], cand.position])
     cl = np.concatenate([[0], new_id[cand.cluster]]).astype(np.int64)
     m = int(inspectable.sum()) + 1
@@ -125,29 +183,7 @@ def plan_paper(
     inst = gtsp_instance(nm, sets, pos, comment)
     t2 = time.perf_counter()
 
-    assert sm.classes is not None
-    n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
-    counts: dict[str, Any] = {
-        "bridge_voxels": n_bridge,
-        "inspected_voxels_skipped": int(((sm.classes == CLASS_INSPECTED) & sm.occupied).sum()),
-        "clusters_to_inspect": int(len(cand.reason)),
-        "inspectable": int(inspectable.sum()),
-        "uninspectable": int((~inspectable).sum()),
-        "uninspectable_by_reason": _by_reason(cand.reason),
-        "inspectable_voxels": int(cand.cluster_voxels[inspectable].sum()),
-        "candidates_found": int(cand.candidates_found),
-        "sight_lines": int(cand.sight_lines),
-        "max_candidates": int(cand.max_candidates),
-        "vertices": n,
-        "clusters": m,
-        "weight_type": inst.weight_type,
-        "time_s": {
-            **{k: round(v, 4) for k, v in cand.timings.items()},
-            "start_s": round(t1 - t0 - sum(cand.timings.values()), 4),
-            "instance_s": round(t2 - t1, 4),
-            "total_s": round(t2 - t0, 4),
-        },
-    }
+    counts = _paper_counts(sm, cand, inspectable, inst, (t0, t1, t2))
     view = cfg.to_json()
     view["clearance"] = cand.clearance
     view["max_candidates_effective"] = int(cand.max_candidates)
@@ -157,7 +193,7 @@ def plan_paper(
     view["alt_reference_z"] = alt_ref
     view["alt_reference"] = alt_src
     ccent = cand.cluster_center[inspectable]
-    meta: dict[str, Any] = {
+    meta: PlanMeta = {
         "name": nm,
         "model": "paper",
         "frame": sm.frame,
@@ -202,6 +238,40 @@ def plan_paper(
     return Plan(inst, meta, counts)
 
 
+def _paper_counts(
+    sm: SiteMap,
+    cand: Candidates,
+    inspectable: NDArray[np.bool_],
+    inst: GtspInstance,
+    times: tuple[float, float, float],
+) -> PlanCounts:
+    """The ``counts`` of a paper-model plan (``times``: start, candidates done, instance done)."""
+    t0, t1, t2 = times
+    assert sm.classes is not None
+    n_bridge = int(len(cand.cluster_voxels) and cand.cluster_voxels.sum())
+    return {
+        "bridge_voxels": n_bridge,
+        "inspected_voxels_skipped": int(((sm.classes == CLASS_INSPECTED) & sm.occupied).sum()),
+        "clusters_to_inspect": int(len(cand.reason)),
+        "inspectable": int(inspectable.sum()),
+        "uninspectable": int((~inspectable).sum()),
+        "uninspectable_by_reason": _by_reason(cand.reason),
+        "inspectable_voxels": int(cand.cluster_voxels[inspectable].sum()),
+        "candidates_found": int(cand.candidates_found),
+        "sight_lines": int(cand.sight_lines),
+        "max_candidates": int(cand.max_candidates),
+        "vertices": inst.n,
+        "clusters": len(inst.sets),
+        "weight_type": inst.weight_type,
+        "time_s": {
+            **{k: round(v, 4) for k, v in cand.timings.items()},
+            "start_s": round(t1 - t0 - sum(cand.timings.values()), 4),
+            "instance_s": round(t2 - t1, 4),
+            "total_s": round(t2 - t0, 4),
+        },
+    }
+
+
 def _none_inspectable(reasons: list[str]) -> PlanError:
     why: dict[str, int] = {}
     for r in reasons:
@@ -228,12 +298,38 @@ def _rows(a: NDArray[np.float64]) -> list[list[float]]:
 
 
 def sidecar_path(path: str | os.PathLike[str]) -> Path:
-    """The sidecar beside instance ``path``: ``path + '.json'``."""
+    """The sidecar beside an instance: ``path + '.json'``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The instance file.
+
+    Returns
+    -------
+    Path
+    """
     return Path(str(path) + ".json")
 
 
 def write_plan(plan: Plan, path: str | os.PathLike[str]) -> None:
-    """Write the GTSPLIB instance to ``path`` and the sidecar to ``path + '.json'`` (atomically)."""
+    """Write the GTSPLIB instance to ``path`` and the sidecar to ``path + '.json'``, both or
+    neither (atomically).
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan to write.
+    path : str or os.PathLike
+        The instance file (``-`` is refused: a plan is two files).
+
+    Raises
+    ------
+    PlanError
+        ``path`` is ``-``.
+    GatsbiError
+        A file cannot be written.
+    """
     from gatsbi_cli.gtsp import write_gtsplib
 
     if str(path) == "-":
@@ -246,7 +342,24 @@ def write_plan(plan: Plan, path: str | os.PathLike[str]) -> None:
 
 
 def read_plan(path: str | os.PathLike[str]) -> Plan:
-    """Read an instance and its sidecar (``path`` may name either) and check they match."""
+    """Read an instance and its sidecar and check they describe the same vertices and sets.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The instance (``site.gtsp``) or its sidecar (``site.gtsp.json``).
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    PlanError
+        A file is missing, of another kind or version, or the two come from different runs.
+    InstanceError
+        The instance is not valid GTSPLIB.
+    """
     from gatsbi_cli.gtsp import read_gtsplib
 
     p = str(path)
@@ -276,4 +389,5 @@ def read_plan(path: str | os.PathLike[str]) -> Plan:
             )
     meta.pop("format", None)
     meta.pop("version", None)
-    return Plan(inst, meta, dict(meta.get("counts", {})))
+    doc = cast(PlanMeta, meta)  # vertices checked above; the rest is read where it is used
+    return Plan(inst, doc, PlanCounts(**doc.get("counts", {})))

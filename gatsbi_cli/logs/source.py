@@ -16,7 +16,7 @@ import math
 import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +31,12 @@ from gatsbi_cli.logs.messages import (
     STAMP_DISAGREE_S,
     TFMESSAGE,
     Fix,
+    NavSatFixMsg,
+    PointCloud2Msg,
     PoseSample,
+    PoseTypeMsg,
+    StampedMsg,
+    TFMessageMsg,
     cloud_from_msg,
     fix_from_msg,
     iso,
@@ -49,6 +54,9 @@ from gatsbi_cli.logs.poses import (
     TfBuffer,
     Track,
 )
+
+if TYPE_CHECKING:
+    from gatsbi_cli.logs.describe import DescriptionJson
 
 
 @dataclass
@@ -79,9 +87,9 @@ class _PoseTopic:
     from_header: bool = True
     bad: int = 0
 
-    def take(self, log_ns: int, msg: Any) -> None:
+    def take(self, log_ns: int, msg: object) -> None:
         """Add one message (NaN or zero-quaternion poses are counted, not kept)."""
-        s, fh = pose_from_msg(msg, self.msgtype, log_ns)
+        s, fh = pose_from_msg(cast(PoseTypeMsg, msg), self.msgtype, log_ns)
         self.from_header = self.from_header and fh
         if fh:
             self.offsets.append(s.stamp - log_ns * 1e-9)
@@ -148,14 +156,14 @@ class LogSource:
         found = [t for t in self.topics.values() if t.msgtype in types and t.count > 0]
         return sorted(found, key=lambda t: t.name)
 
-    def _first(self, topic: str) -> tuple[int, Any] | None:
+    def _first(self, topic: str) -> tuple[int, object] | None:
         for _t, log_ns, msg in self.backend.messages([topic]):
             return log_ns, msg
         return None
 
     # -- topic choice ---------------------------------------------------------------------
     def choose_cloud_topic(self, cloud_topic: str | None = None) -> str:
-        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate."""
+        """The PointCloud2 topic to read: ``cloud_topic`` checked, else the only candidate (LogError lists the candidates)."""
         cands = self._of_type(POINTCLOUD2)
         if cloud_topic is not None:
             info = self.topics.get(cloud_topic)
@@ -185,7 +193,7 @@ class LogSource:
         return cands[0].name
 
     def choose_pose_topic(self, pose_topic: str | None = None) -> str:
-        """A pose topic, or ``'/tf'`` for TF; the only pose topic, else TF when the log has TF."""
+        """A pose topic, or ``'/tf'`` for TF: ``pose_topic`` checked, else the only pose topic, else TF."""
         cands = self._of_type(*POSE_TYPES)
         tf_topics = self._tf_topics()
         if pose_topic is not None:
@@ -218,7 +226,7 @@ class LogSource:
         )
 
     def choose_geo_topic(self, geo_topic: str | None = None) -> str | None:
-        """The NavSatFix topic (None when the log has none)."""
+        """The NavSatFix topic: ``geo_topic`` checked, else the only one (None when the log has none)."""
         cands = self._of_type(NAVSATFIX)
         if geo_topic is not None:
             if geo_topic not in {t.name for t in cands}:
@@ -242,7 +250,7 @@ class LogSource:
 
     # -- poses ----------------------------------------------------------------------------
     def _tf_buffer(
-        self, also: str | None = None, sink: Callable[[int, Any], None] | None = None
+        self, also: str | None = None, sink: Callable[[int, object], None] | None = None
     ) -> TfBuffer:
         """The TF tree of the log, read once; ``also`` (a pose topic) is read in the same pass,
         each of its messages handed to ``sink(log_ns, msg)`` (one decompression of the log,
@@ -255,7 +263,7 @@ class LogSource:
                 if topic == also and sink is not None:
                     sink(log_ns, msg)
                     continue
-                for s, _ in transforms_from_tf(msg, log_ns):
+                for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
                     tf.add(s, topic in static)
             tf.finalize()
             self._tf = tf
@@ -289,10 +297,28 @@ class LogSource:
     def iter_clouds(
         self, cloud_topic: str | None = None, start: float | None = None, end: float | None = None
     ) -> Iterator[Cloud]:
-        """Decoded clouds in their sensor frame (no poses needed), invalid returns removed."""
+        """Decoded clouds in their sensor frame (no poses needed), invalid returns removed.
+
+        Parameters
+        ----------
+        cloud_topic : str, optional
+            See :meth:`choose_cloud_topic`.
+        start, end : float, optional
+            Seconds from the first message of the log (log time).
+
+        Yields
+        ------
+        Cloud
+
+        Raises
+        ------
+        LogError
+            No such topic, an empty window, or a message that cannot be decoded.
+        """
         topic = self.choose_cloud_topic(cloud_topic)
         lo, hi = self._window(start, end)
-        for _t, log_ns, msg in self.backend.messages([topic], lo, hi):
+        for _t, log_ns, raw in self.backend.messages([topic], lo, hi):
+            msg = cast(PointCloud2Msg, raw)
             stamp, _ = msg_time(msg.header, log_ns)
             yield cloud_from_msg(msg, stamp)
 
@@ -317,12 +343,30 @@ class LogSource:
     ) -> Iterator[Scan]:
         """Scans in the map frame, streamed one message at a time.
 
-        ``start``/``end``: seconds from the first message of the log (log time). Poses and TF
-        are read first (one pass over those topics only). With ``per_point_time`` and a
-        per-point time field (see :func:`point_times`) each point is placed with the pose at
-        its own time (1 ms bins); ``origin`` is the sensor at the scan stamp. After the loop
-        :attr:`last_stats` holds ``scans, placed, skipped_no_pose, points, ...``. No placeable
-        scan -> LogError.
+        Poses and TF are read first (one pass over those topics only). With ``per_point_time`` and
+        a per-point time field (see :func:`point_times`) each point is placed with the pose at its
+        own time (1 ms bins); ``origin`` is the sensor at the scan stamp. After the loop
+        :attr:`last_stats` holds ``scans, placed, skipped_no_pose, points, ...``.
+
+        Parameters
+        ----------
+        cloud_topic, pose_topic : str, optional
+            See :meth:`choose_cloud_topic` and :meth:`choose_pose_topic`.
+        extrinsic : sequence of float, optional
+            Body -> sensor ``x, y, z, roll, pitch, yaw`` (metres, radians) when TF lacks it.
+        start, end : float, optional
+            Seconds from the first message of the log (log time).
+        per_point_time : bool
+            Place each point with the pose at its own time when the cloud has a time field.
+
+        Yields
+        ------
+        Scan
+
+        Raises
+        ------
+        LogError
+            A topic cannot be chosen, the poses are unusable, or no scan can be placed.
         """
         topic = self.choose_cloud_topic(cloud_topic)
         poses = self._load_poses(pose_topic)
@@ -334,7 +378,8 @@ class LogSource:
         stamps: list[float] = []
         offsets: list[float] = []
         header_count = 0
-        for _t, log_ns, msg in self.backend.messages([topic], lo, hi):
+        for _t, log_ns, raw in self.backend.messages([topic], lo, hi):
+            msg = cast(PointCloud2Msg, raw)
             stamp, from_header = msg_time(msg.header, log_ns)
             if from_header:
                 header_count += 1
@@ -430,7 +475,7 @@ class LogSource:
             first = self._first(topic)
             if first is None:
                 raise LogError(f"cloud topic {topic!r} has no message")
-            self._frames[topic] = norm_frame(first[1].header.frame_id)
+            self._frames[topic] = norm_frame(cast(StampedMsg, first[1]).header.frame_id)
         return self._frames[topic]
 
     def _body_position(
@@ -470,7 +515,7 @@ class LogSource:
         if topic is None:
             return
         for _t, log_ns, msg in self.backend.messages([topic]):
-            yield fix_from_msg(msg, log_ns)
+            yield fix_from_msg(cast(NavSatFixMsg, msg), log_ns)
 
     def geo_home(
         self,
@@ -513,7 +558,7 @@ class LogSource:
         return None
 
     # -- description ----------------------------------------------------------------------
-    def describe(self) -> dict[str, Any]:
+    def describe(self) -> DescriptionJson:
         """Everything ``gatsbi info`` shows, as its JSON document (see :mod:`.describe`)."""
         from gatsbi_cli.logs.describe import describe_log
 
@@ -522,7 +567,7 @@ class LogSource:
             "pose": self.choose_pose_topic,
             "geo": self.choose_geo_topic,
         }
-        return dict(describe_log(self.backend, self.tol, self._tf, choosers).to_json())
+        return describe_log(self.backend, self.tol, self._tf, choosers).to_json()
 
 
 def _span(lo: float, hi: float) -> str:
@@ -539,6 +584,22 @@ def _disagree(offset: float) -> str:
 
 
 def open_log(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> LogSource:
-    """Open a log: ROS1 ``.bag`` (or a list / directory of split bags), ROS2 bag directory,
-    ``.db3``, ``.mcap`` (ros1 or ros2 profile). Unreadable input -> LogError."""
+    """Open a log; the reader is chosen by what the path is (see :mod:`gatsbi_cli.logs.formats`).
+
+    Parameters
+    ----------
+    path : str, os.PathLike or sequence of them
+        A ROS1 ``.bag`` (or a list / directory of split bags), a ROS2 bag directory, a ``.db3``,
+        or an ``.mcap`` (ros1 or ros2 profile).
+
+    Returns
+    -------
+    LogSource
+        Use it as a context manager so its files are released.
+
+    Raises
+    ------
+    LogError
+        Missing, empty, unreadable or of no known format.
+    """
     return LogSource(open_backend(path))

@@ -42,6 +42,7 @@ from gatsbi_cli.geo import GeoHome
 if TYPE_CHECKING:
     from open3d.t.geometry import RaycastingScene
 
+    from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.inspect.camera import Camera
     from gatsbi_cli.inspect.surface import Surface
     from gatsbi_cli.sim.world import World
@@ -222,11 +223,12 @@ def _photo_gsd(
             out.append(None)
             continue
         d = float(np.median(np.linalg.norm(fc[fs] - p, axis=1)))
-        out.append(round(float(camera.gsd_mm(d)), 3))
+        g = camera.gsd_mm(d)  # not None: the pixel width is known
+        out.append(None if g is None else round(g, 3))
     return out
 
 
-def judge_of(plan_meta: dict[str, Any]) -> tuple[Judge, Camera]:
+def judge_of(plan_meta: PlanMeta) -> tuple[Judge, Camera]:
     """The judge of a plan: its camera's field of view, its band and incidence limit; and the
     :class:`Camera`."""
     from gatsbi_cli.inspect.camera import Camera
@@ -261,7 +263,7 @@ def readback_geo(path: str | os.PathLike[str], launch: Sequence[float]) -> GeoHo
 def score_written_mission(
     path: str | os.PathLike[str],
     sm: SiteMap,
-    plan_meta: dict[str, Any],
+    plan_meta: PlanMeta,
     launch: Sequence[float],
     world: World | None = None,
 ) -> tuple[dict[str, Any], list[float | None]]:

@@ -58,7 +58,24 @@ _FIELDS = [
 
 
 def format_for(path: str | os.PathLike[str], fmt: str | None = None) -> str:
-    """``fmt`` if given, else by suffix: ``.bag`` ros1, ``.mcap`` bare mcap, no suffix ros2 bag dir."""
+    """The log format of an output path.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output: ``.bag`` is ros1, ``.mcap`` bare mcap, no suffix a ros2 bag directory.
+    fmt : str, optional
+        ``ros1``, ``ros2`` or ``mcap`` (or ``auto``/None: by the suffix).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SimError
+        An unknown format, or a suffix that says none.
+    """
     if fmt not in (None, "auto"):
         if fmt not in FORMATS:
             raise SimError(f"log format {fmt!r} unknown; choose auto, {', '.join(FORMATS)}")
@@ -358,13 +375,33 @@ def write_log(
     bridge_topic: bool = False,
     compression: str = "auto",
 ) -> dict[str, Any]:
-    """Write ``flight`` to ``path`` as ``fmt`` (ros1 | ros2 | mcap; default by suffix); return a summary.
+    """Write a simulated flight as a log; files are written beside the target and renamed into
+    place (an existing file is replaced; a ROS2 bag directory must not exist yet).
 
-    ``bridge_topic``: also write ``/lidar/bridge_points`` (the label-1 points of each sweep).
+    Parameters
+    ----------
+    flight : Flight
+        What :func:`gatsbi_cli.sim.flight.simulate_flight` flew.
+    path : str or os.PathLike
+        ``NAME.bag`` (ROS1), ``NAME.mcap`` (bare MCAP) or a new directory ``NAME`` (ROS2 bag).
+    fmt : {"ros1", "ros2", "mcap"}, optional
+        Default: by the suffix of ``path``.
+    bridge_topic : bool
+        Also write ``/lidar/bridge_points`` (the label-1 points of each sweep).
+    compression : str
+        auto (lz4 chunks for ros1, zstd chunks for ros2/mcap), none, lz4 or bz2 (ros1 only),
+        zstd (ros2/mcap only).
 
-    Files are written beside the target and renamed into place (an existing file is replaced);
-    a ROS2 bag directory must not exist yet. ``compression``: auto (lz4 chunks for ros1, zstd
-    chunks for ros2/mcap), none, lz4 or bz2 (ros1 only), zstd (ros2/mcap only).
+    Returns
+    -------
+    dict
+        The flight's summary plus ``path``, ``format``, ``topics``, ``compression``, ``bytes``.
+
+    Raises
+    ------
+    SimError
+        The folder is missing, the format and compression do not go together, or a ROS2 bag
+        directory exists already.
     """
     kind, compression = resolve_output(path, fmt, compression)
     target = Path(path)
@@ -413,7 +450,27 @@ COMPRESSIONS = ("auto", "none", "lz4", "bz2", "zstd")
 def resolve_output(
     path: str | os.PathLike[str], fmt: str | None, compression: str
 ) -> tuple[str, str]:
-    """``(format, compression)`` for an output path, checked before any simulation runs."""
+    """The format and compression of an output path, checked before any simulation runs.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output (see :func:`format_for`).
+    fmt : str, optional
+        The format asked for.
+    compression : str
+        ``auto``, ``none``, ``lz4``, ``bz2`` or ``zstd``.
+
+    Returns
+    -------
+    format, compression : str
+        ``auto`` resolved (lz4 for ros1, zstd for ros2 and mcap).
+
+    Raises
+    ------
+    SimError
+        An unknown format or compression, or one the format cannot use.
+    """
     kind = format_for(path, fmt)
     return kind, _compression_for(kind, compression)
 

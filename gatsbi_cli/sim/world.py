@@ -13,7 +13,7 @@ import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,9 @@ from gatsbi_cli.errors import SimError
 from gatsbi_cli.fileio import atomic_write
 from gatsbi_cli.sim import bridges
 from gatsbi_cli.sim.mesh import LABEL_GROUND, LABEL_NAMES, LABEL_OTHER, MeshBuilder, rot_z
+
+if TYPE_CHECKING:
+    from open3d.t.geometry import RaycastingScene
 
 TRUTH_FORMAT = "gatsbi-sim-world"
 TRUTH_VERSION = 1
@@ -59,7 +62,18 @@ class World:
 
     # -- persistence -------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the truth file (.npz: vertices, triangles, labels, meta JSON) atomically."""
+        """Write the truth file (.npz: vertices, triangles, labels, meta JSON) atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Raises
+        ------
+        GatsbiError
+            The file cannot be written.
+        """
         meta = {"format": TRUTH_FORMAT, "version": TRUTH_VERSION, **self.meta}
         with atomic_write(path, "wb") as fh:
             np.savez_compressed(
@@ -72,7 +86,22 @@ class World:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> World:
-        """Read a truth file written by :meth:`save`; SimError when missing or of another kind."""
+        """Read a truth file written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Returns
+        -------
+        World
+
+        Raises
+        ------
+        SimError
+            The file is missing or of another kind.
+        """
         p = Path(path)
         if not p.is_file():
             raise SimError(f"world file {str(path)!r} does not exist or is not a file")
@@ -100,8 +129,13 @@ class World:
         return world
 
     # -- queries -----------------------------------------------------------------------------
-    def scene(self) -> Any:
-        """open3d ``RaycastingScene`` of the mesh (built once; geometry id 0)."""
+    def scene(self) -> RaycastingScene:
+        """The open3d ray-casting scene of the mesh (built once; geometry id 0).
+
+        Returns
+        -------
+        open3d.t.geometry.RaycastingScene
+        """
         if self._scene is None:
             import open3d as o3d
 
@@ -114,19 +148,45 @@ class World:
         return self._scene
 
     def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Unsigned distance ``(N,)`` from points ``(N, 3)`` to the mesh."""
+        """Unsigned distance from points to the mesh.
+
+        Parameters
+        ----------
+        points : ndarray, shape (N, 3)
+            Map-frame points, metres.
+
+        Returns
+        -------
+        ndarray, shape (N,), float64
+            Metres.
+        """
         q = _tensor(np.asarray(points, dtype=np.float32).reshape(-1, 3))
         return np.asarray(self.scene().compute_distance(q).numpy(), dtype=np.float64)
 
     def bridge_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Axis-aligned ``(lo (3,), hi (3,))`` of the bridge triangles' vertices."""
+        """Axis-aligned bounds of the bridge triangles' vertices.
+
+        Returns
+        -------
+        lo, hi : ndarray, shape (3,), float64
+
+        Raises
+        ------
+        SimError
+            The world has no bridge triangles (label 1).
+        """
         v = self.vertices[np.unique(self.triangles[self.labels == 1])]
         if len(v) == 0:
             raise SimError("world has no bridge triangles (label 1)")
         return v.min(axis=0), v.max(axis=0)
 
     def counts(self) -> dict[str, int]:
-        """Triangles per label name."""
+        """Triangles per label name.
+
+        Returns
+        -------
+        dict of str to int
+        """
         return {
             LABEL_NAMES.get(int(k), str(int(k))): int(n)
             for k, n in zip(*np.unique(self.labels, return_counts=True), strict=True)
@@ -141,11 +201,31 @@ class Placement:
     heading: float  # radians, ENU (counter-clockwise from east) direction of the span
 
     def apply(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Bridge-local points (N, 3) to the world frame."""
+        """Bridge-local points to the map frame.
+
+        Parameters
+        ----------
+        p : ndarray, shape (N, 3)
+            Bridge-local points, metres.
+
+        Returns
+        -------
+        ndarray, shape (N, 3), float64
+        """
         return np.asarray(p, dtype=np.float64) @ rot_z(self.heading).T + np.asarray(self.offset)
 
     def to_local(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """World points (N, 3) to the bridge-local frame."""
+        """Map-frame points to the bridge-local frame.
+
+        Parameters
+        ----------
+        p : ndarray, shape (N, 3)
+            Map-frame points, metres.
+
+        Returns
+        -------
+        ndarray, shape (N, 3), float64
+        """
         return (np.asarray(p, dtype=np.float64) - np.asarray(self.offset)) @ rot_z(self.heading)
 
 
@@ -168,13 +248,37 @@ def make_world(
     terrain: float = 0.4,
     ground_margin: float = 60.0,
 ) -> World:
-    """Build bridge ``kind`` (one of :data:`KINDS`) with ground and obstacles around it.
+    """Build a sim bridge with ground and obstacles around it.
 
-    ``span``/``width``/``height`` (deck top above ground) default per kind; ``offset`` (x, y, z)
-    is the bridge centre in the map frame (default: the take-off point, the origin, is 25 m off
-    the deck edge, a quarter span from mid-span, clear of the creek under mid-span); ``heading_deg`` the span direction, degrees
-    counter-clockwise from east. ``terrain`` is the relief amplitude of the ground (metres, 0 = flat);
-    ``obstacles`` adds approach embankments, trees and utility poles (label 0).
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS` (arch, box_girder, covered, iron_truss, steel).
+    span, width, height : float, optional
+        Span, deck width and deck top above the ground, metres; default per kind.
+    seed : int
+        Seed of the tree placement and the terrain.
+    offset : (float, float, float), optional
+        The bridge centre in the map frame; default: the take-off point, the origin, is 25 m off
+        the deck edge, a quarter span from mid-span, clear of the creek under mid-span.
+    heading_deg : float
+        Span direction, degrees counter-clockwise from east.
+    obstacles : bool
+        Add approach embankments, trees and utility poles (label 0).
+    terrain : float
+        Relief amplitude of the ground, metres (0 = flat).
+    ground_margin : float
+        How far the ground reaches beyond the bridge, metres.
+
+    Returns
+    -------
+    World
+        Triangles labelled 1 (bridge) and 0 (everything else).
+
+    Raises
+    ------
+    SimError
+        An unknown kind, a size or relief out of range, or a heading that is not finite.
     """
     if kind not in bridges.KINDS:
         raise SimError(f"unknown bridge kind {kind!r}; choose one of {', '.join(bridges.KINDS)}")
