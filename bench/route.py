@@ -34,6 +34,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# bench/ holds a coverage.py: off the path, so numba's optional ``import coverage`` finds the
+# real package (or none), not the benchmark script
+sys.path[0] = str(ROOT)
 SAMPLES = {
     "arch": (
         "arch.bag",
@@ -204,7 +207,7 @@ def bench_real(work: Path, trees: list[tuple[str, Path]]) -> list[dict[str, obje
 
 def _min_leg_clearance(mission: Path, truth: Path) -> float:
     """Smallest distance from the written mission's legs to the true bridge and obstacles."""
-    sys.path.insert(0, str(ROOT / "bench"))
+    sys.path.append(str(ROOT / "bench"))
     import safety  # bench/safety.py
 
     from gatsbi_cli.sim import World
