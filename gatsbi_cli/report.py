@@ -20,15 +20,9 @@ from numpy.typing import ArrayLike
 
 from gatsbi_cli.errors import GatsbiError
 from gatsbi_cli.fileio import read_json_artifact, write_json_artifact
+from gatsbi_cli.report_table import report_table as report_table  # re-export
 from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, SiteMap
-from gatsbi_cli.wording import (
-    LENGTHS_GLOSSARY,
-    clusters_removed,
-    dropped_by_reason,
-    dropped_text,
-    plural,
-    resolves_text,
-)
+from gatsbi_cli.wording import clusters_removed, dropped_by_reason
 
 if TYPE_CHECKING:
     from gatsbi_cli.documents import PlanMeta
@@ -254,192 +248,6 @@ def _plan_section(plan_meta: PlanMeta) -> dict[str, Any]:
     }
 
 
-def _fmt(v: object) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return f"{v:.2f}" if abs(v) < 1e5 else f"{v:.4g}"
-    if isinstance(v, dict):
-        return ", ".join(f"{k} {_fmt(x)}" for k, x in v.items()) or "none"
-    if isinstance(v, list):
-        return ":".join(_fmt(x) for x in v)
-    return str(v)
-
-
-def report_table(doc: dict[str, Any]) -> str:
-    """The report as an aligned two-column text table (what ``gatsbi report`` prints).
-
-    Parameters
-    ----------
-    doc : dict
-        A :func:`build_report` body.
-
-    Returns
-    -------
-    str
-        One row per figure, then the glossary of lengths when a tour or route is in ``doc``.
-    """
-    rows: list[tuple[str, object]] = []
-    m, p, r, f, t = (doc.get(k, {}) for k in ("map", "plan", "route", "flight", "tour"))
-    if m:
-        rows += [
-            (
-                "map voxels (known / occupied)",
-                f"{m['known_voxels']} / {m['occupied_voxels']} at {m['res_m']:g} m",
-            ),
-            ("bridge voxels (map)", m["bridge_voxels"]),
-        ]
-        if m.get("inspected_voxels"):
-            rows.append(("already inspected voxels", m["inspected_voxels"]))
-    if p:
-        cover = p.get("model") == "cover"
-        rows += [
-            (
-                "exposed bridge faces" if cover else "inspection cells",
-                f"{_fmt(p['inspection_voxels'])}"
-                + (
-                    f" ({_fmt(p.get('camera'))} camera)"
-                    if cover
-                    else f" at {_fmt(p['inspect_res_m'])} m"
-                ),
-            ),
-            ("  inspectable", p["inspectable"]),
-            (
-                "  uninspectable",
-                f"{_fmt(p['uninspectable'])} ({_fmt(p['uninspectable_by_reason'])})",
-            ),
-            (
-                ("photos planned (+ alternatives)", f"{p['photos']} (+ {p['alternatives']})")
-                if cover and p.get("photos") is not None
-                else ("photos planned" if cover else "viewpoints (candidates)", p["viewpoints"])
-            ),
-            (
-                (
-                    "view distance / max incidence",
-                    f"{_fmt(p['view_m'])} m / {_fmt(p.get('max_incidence_deg'))} deg",
-                )
-                if cover
-                else ("view distance / cone", f"{_fmt(p['view_m'])} m / {_fmt(p['cone_deg'])} deg")
-            ),
-        ]
-    if t:
-        rows.append(
-            (
-                "GTSP tour cost",
-                f"{_fmt(t.get('length_m'))} m ({_fmt(t.get('mode'))}, {_fmt(t.get('time_s'))} s)",
-            )
-        )
-    if r:
-        rows += [
-            ("photos", r["photos"]),
-            *(
-                [
-                    (
-                        "cells photographed (plan bookkeeping)",
-                        f"{_fmt(r.get('photographed_inspection_voxels'))} ({_fmt(100 * r['photographed_fraction']) if r.get('photographed_fraction') is not None else '-'} %)",
-                    )
-                ]
-                if r.get("photographed_inspection_voxels") is not None
-                else []
-            ),
-            (
-                "straight-line / flown length",
-                f"{_fmt(r['tour_length_m'])} / {_fmt(r['flown_length_m'])} m",
-            ),
-            (
-                "legs planned / replanned",
-                f"{_fmt(r['legs_planned'])} / {_fmt(r['legs_replanned'])}",
-            ),
-            ("re-solves", resolves_text(r, r.get("max_resolves"))),
-            (
-                "dropped viewpoints",
-                dropped_text(
-                    int(r.get("dropped") or 0),
-                    r.get("dropped_by_reason") or {},
-                    int(r.get("clusters_removed") or 0),
-                ),
-            ),
-        ]
-    if f:
-        rows.append(
-            (
-                "estimated flight time",
-                f"{f['estimated_time_s'] / 60:.1f} min at {f['speed_m_s']:g} m/s, stopping {f['hold_s']:g} s per photo",
-            )
-        )
-    rows += coverage_rows(doc.get("coverage"))
-    mi = doc.get("mission")
-    if mi:
-        rows.append(("mission", f"{mi.get('file')} ({plural(int(mi.get('items') or 0), 'item')})"))
-    st = doc.get("stages_s")
-    if st:
-        rows.append(("time per stage", ", ".join(f"{k} {v:.1f}s" for k, v in st.items())))
-        rows.append(("total time", f"{doc['total_s']:.1f} s"))
-    width = max((len(k) for k, _ in rows), default=10)
-    lines = [f"{k.ljust(width)}  {_fmt(v)}" for k, v in rows]
-    if t or r:
-        lines += ["lengths:"] + [f"  {k.ljust(width - 2)}  {v}" for k, v in LENGTHS_GLOSSARY]
-    return "\n".join(lines)
-
-
-def _pct(v: float | None) -> str:
-    return "-" if v is None else f"{100 * float(v):.1f} %"
-
-
-def coverage_rows(cov: dict[str, Any] | None) -> list[tuple[str, object]]:
-    """Table rows of the surface coverage read back from the mission file (map, true mesh).
-
-    Parameters
-    ----------
-    cov : dict, optional
-        The ``coverage`` section of a report.
-
-    Returns
-    -------
-    list of (str, object)
-        Label and value per row; none without ``cov``.
-    """
-    rows: list[tuple[str, object]] = []
-    if not cov:
-        return rows
-    for key, label in (
-        ("map", "surface coverage (map)"),
-        ("truth", "surface coverage (true mesh)"),  # spots >= 1 m off the mesh
-    ):
-        c = cov.get(key)
-        if not isinstance(c, dict) or "fraction" not in c:
-            continue
-        ins = sum((c.get("area_m2", {}).get("inspectable") or {}).values())
-        by = c.get("by_class") or {}
-        rows.append(
-            (
-                label,
-                f"{_pct(c['fraction'])} of {ins:.0f} m2 inspectable (top {_pct(by.get('top'))}, "
-                f"sides {_pct(by.get('side'))}, underside {_pct(by.get('underside'))}); "
-                f"{_pct(c.get('fraction_of_all_surface'))} of all bridge surface",
-            )
-        )
-        a = c.get("any_spot")
-        if isinstance(a, dict) and "fraction" in a:
-            ab = a.get("by_class") or {}
-            rows.append(
-                (
-                    "  spots < 1 m off the mesh too",
-                    f"{_pct(a.get('fraction'))} of {sum((a.get('inspectable_m2') or {}).values()):.0f}"
-                    f" m2 (top {_pct(ab.get('top'))}, sides {_pct(ab.get('side'))}, underside "
-                    f"{_pct(ab.get('underside'))})",
-                )
-            )
-        if c.get("min_clearance_m") is not None:
-            rows.append(
-                (
-                    "min leg clearance to truth",
-                    f"{_fmt(c['min_clearance_m'])} m ({c.get('legs_under_1m')} legs under 1 m)",
-                )
-            )
-    return rows
-
-
 def write_report(doc: Mapping[str, object], outdir: str | os.PathLike[str]) -> Path:
     """Write ``report.json`` (artifact ``gatsbi-report`` version 1) into a folder, atomically.
 
@@ -551,28 +359,7 @@ def render_outdir(
             params = json.loads(found["params"].read_text())
         except json.JSONDecodeError as exc:
             raise GatsbiError(f"{str(found['params'])!r} is not valid JSON ({exc.msg})") from None
-    mparams = params.get("mission", {}) if isinstance(params.get("mission"), dict) else {}
-    speed = (
-        speed
-        if speed is not None
-        else float(mparams.get("speed") or old.get("flight", {}).get("speed_m_s") or 3.0)
-    )
-    hold_s = (
-        hold_s
-        if hold_s is not None
-        else float(mparams.get("hold_s", old.get("flight", {}).get("hold_s", 1.0)))
-    )
-    if not (math.isfinite(speed) and speed > 0):
-        raise GatsbiError(f"speed {speed!r} m/s must be > 0")
-    from gatsbi_cli.mission.flight_time import FlightModel
-
-    of = old.get("flight", {})
-
-    def kept(key: str) -> float | None:  # the run's own climb / descent speed, if it had one
-        v = of.get(key)
-        return float(v) if v is not None and v != of.get("speed_m_s") else None
-
-    model = FlightModel(speed, kept("climb_speed_m_s"), kept("descent_speed_m_s"), hold_s)
+    speed, hold_s, model = _flight_model(params, old, speed, hold_s)
     sm = SiteMap.load(found["map"]) if "map" in found else None
     plan_meta: PlanMeta | None = None
     if "plan" in found or (d / (ARTIFACTS["plan"] + ".json")).is_file():
@@ -583,27 +370,7 @@ def render_outdir(
     tg = (plan_meta or {}).get("takeoff_ground")
     if route is not None and route.takeoff_ground is None and tg:
         route.takeoff_ground = (float(tg[0]), float(tg[1]), float(tg[2]))
-    mission = old.get("mission")
-    if "mission" in found:
-        from gatsbi_cli.mission.reader import read_mission
-
-        mf = read_mission(found["mission"])
-        mission = {
-            "file": ARTIFACTS["mission"],
-            "items": len(mf.items),
-            "home": list(mf.home) if mf.home else None,
-        }
-    coverage = old.get("coverage")
-    if "mission" in found and sm is not None and plan_meta is not None and tg:
-        from gatsbi_cli.mission.score import score_written_mission
-
-        # the map figure is re-counted from the mission file; the true-mesh one is kept
-        fresh, gsd = score_written_mission(found["mission"], sm, plan_meta, tg)
-        if isinstance(coverage, dict) and "truth" in coverage:
-            fresh["truth"] = coverage["truth"]
-        coverage = fresh
-        if mission is not None:
-            mission["photo_gsd_mm"] = gsd
+    mission, coverage = _mission_and_coverage(found, old, sm, plan_meta, tg)
     doc = build_report(
         sm=sm,
         plan_meta=plan_meta,
@@ -629,3 +396,67 @@ def render_outdir(
         ]
     write_report(doc, d)
     return doc
+
+
+def _flight_model(
+    params: dict[str, Any], old: dict[str, Any], speed: float | None, hold_s: float | None
+) -> tuple[float, float, FlightModel]:
+    """The re-render's speed, hold and flight model: the given speed and hold, else
+    ``params.json``'s, else the old report's; the run's own climb / descent speeds are kept."""
+    mparams = params.get("mission", {}) if isinstance(params.get("mission"), dict) else {}
+    speed = (
+        speed
+        if speed is not None
+        else float(mparams.get("speed") or old.get("flight", {}).get("speed_m_s") or 3.0)
+    )
+    hold_s = (
+        hold_s
+        if hold_s is not None
+        else float(mparams.get("hold_s", old.get("flight", {}).get("hold_s", 1.0)))
+    )
+    if not (math.isfinite(speed) and speed > 0):
+        raise GatsbiError(f"speed {speed!r} m/s must be > 0")
+    from gatsbi_cli.mission.flight_time import FlightModel
+
+    of = old.get("flight", {})
+
+    def kept(key: str) -> float | None:  # the run's own climb / descent speed, if it had one
+        v = of.get(key)
+        return float(v) if v is not None and v != of.get("speed_m_s") else None
+
+    model = FlightModel(speed, kept("climb_speed_m_s"), kept("descent_speed_m_s"), hold_s)
+    return speed, hold_s, model
+
+
+def _mission_and_coverage(
+    found: dict[str, Path],
+    old: dict[str, Any],
+    sm: SiteMap | None,
+    plan_meta: PlanMeta | None,
+    tg: list[float] | None,
+) -> tuple[Any, Any]:
+    """The re-render's ``mission`` and ``coverage`` sections: read again from the mission file
+    when the folder has one (the map coverage re-counted, the true-mesh one kept), else the old
+    report's."""
+    mission = old.get("mission")
+    if "mission" in found:
+        from gatsbi_cli.mission.reader import read_mission
+
+        mf = read_mission(found["mission"])
+        mission = {
+            "file": ARTIFACTS["mission"],
+            "items": len(mf.items),
+            "home": list(mf.home) if mf.home else None,
+        }
+    coverage = old.get("coverage")
+    if "mission" in found and sm is not None and plan_meta is not None and tg:
+        from gatsbi_cli.mission.score import score_written_mission
+
+        # the map figure is re-counted from the mission file; the true-mesh one is kept
+        fresh, gsd = score_written_mission(found["mission"], sm, plan_meta, tg)
+        if isinstance(coverage, dict) and "truth" in coverage:
+            fresh["truth"] = coverage["truth"]
+        coverage = fresh
+        if mission is not None:
+            mission["photo_gsd_mm"] = gsd
+    return mission, coverage

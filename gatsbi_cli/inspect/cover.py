@@ -40,12 +40,12 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.documents import PlanCounts, PlanMeta
 from gatsbi_cli.errors import PlanError
+from gatsbi_cli.inspect.cover_meta import _photographed_before, _reasons, _round_dict
 from gatsbi_cli.inspect.surface import (
     ORIENT_NAMES,
     Surface,
     bridge_surface,
     camera_axes_array,
-    inspectable_faces,
 )
 from gatsbi_cli.inspect.view import FACE_NAMES, ViewConfig
 from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, SiteMap
@@ -69,8 +69,6 @@ LEFTOVER_MIN_GAIN_M2 = 0.5
 ALT_RADIUS_STEPS = 1.5
 ALT_SHARE = 0.97
 ALT_MAX = 3
-REASON_NO_SPOT = "no camera spot in known free space"
-REASON_HIDDEN = "not exposed to known free space"
 
 
 def orientations(gimbal: tuple[float, float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -554,47 +552,8 @@ def _meta(
     }  # fmt: skip
 
 
-def _photographed_before(
-    sm: SiteMap, surf: Surface, cfg: ViewConfig, near: float, far: float
-) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """The inspectable faces (step 1) and those earlier flights' photos saw
-    (:mod:`gatsbi_cli.inspect.inspected`); refuses a map on which they saw every one."""
-    insp, _ = inspectable_faces(surf, near, far, cfg.max_incidence)
-    from gatsbi_cli.inspect.inspected import faces_photographed
-
-    done = faces_photographed(sm, surf, cfg)
-    if len(sm.photos) and insp.any() and not (insp & ~done).any():
-        raise PlanError(
-            f"nothing left to inspect: the {len(sm.photos)} photos of the earlier flights saw all "
-            f"{int(insp.sum())} inspectable bridge faces of the map"
-        )
-    return insp, done
-
-
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
-
-
-def _round_dict(d: dict[str, float]) -> dict[str, float]:
-    return {k: round(float(v), 3) for k, v in d.items()}
-
-
-def _reasons(surf: Surface, insp: NDArray[np.bool_]) -> dict[str, int]:
-    nb = (
-        surf.fvox
-        + np.array(
-            [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
-        )[surf.fdir]
-    )
-    shape = np.asarray(surf.grid.shape)
-    inside = np.all((nb >= 0) & (nb < shape), axis=1)
-    open_ = np.zeros(surf.n, dtype=bool)
-    open_[inside] = surf.passable[nb[inside, 0], nb[inside, 1], nb[inside, 2]] > 0
-    out = {
-        REASON_HIDDEN: int((~insp & ~open_).sum()),
-        REASON_NO_SPOT: int((~insp & open_).sum()),
-    }
-    return {k: v for k, v in out.items() if v}
 
 
 def _drop_redundant(

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import LogError
+from gatsbi_cli.logs.messages import PoseSample, PoseTypeMsg, pose_from_msg
 from gatsbi_cli.logs.pointcloud import Cloud, point_times
 from gatsbi_cli.logs.poses import TfBuffer, Track, extrinsic_matrix
 
@@ -86,6 +87,46 @@ class PoseSource:
     tf: TfBuffer
     from_header: bool
     offsets: list[float]  # header - log time of pose messages, seconds
+
+
+@dataclass
+class PoseTopic:
+    """The messages of one pose topic, collected as they are read (see ``LogSource._tf_buffer``)."""
+
+    topic: str
+    msgtype: str
+    samples: list[PoseSample] = field(default_factory=list)
+    offsets: list[float] = field(default_factory=list)
+    frames: set[str] = field(default_factory=set)
+    child: str = ""
+    from_header: bool = True
+    bad: int = 0
+
+    def take(self, log_ns: int, msg: object) -> None:
+        """Add one message (NaN or zero-quaternion poses are counted, not kept)."""
+        s, fh = pose_from_msg(cast(PoseTypeMsg, msg), self.msgtype, log_ns)
+        self.from_header = self.from_header and fh
+        if fh:
+            self.offsets.append(s.stamp - log_ns * 1e-9)
+        if not (np.isfinite(s.p).all() and np.isfinite(s.q).all() and np.dot(s.q, s.q) > 1e-12):
+            self.bad += 1
+            return
+        self.samples.append(s)
+        self.frames.add(s.frame)
+        self.child = self.child or s.child
+
+    def source(self, tf: TfBuffer) -> PoseSource:
+        """The pose source, or LogError when the topic held no usable pose or changed frame."""
+        if not self.samples:
+            raise LogError(
+                f"pose topic {self.topic!r} has no usable pose ({self.bad} with NaN or zero "
+                "quaternion)"
+            )
+        if len(self.frames) > 1:
+            raise LogError(f"pose topic {self.topic!r} changes frame: {sorted(self.frames)!r}")
+        track = Track.from_samples(self.samples)
+        frame = next(iter(self.frames))
+        return PoseSource(self.topic, frame, self.child, track, tf, self.from_header, self.offsets)
 
 
 def make_placer(

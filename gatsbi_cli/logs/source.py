@@ -33,8 +33,6 @@ from gatsbi_cli.logs.messages import (
     Fix,
     NavSatFixMsg,
     PointCloud2Msg,
-    PoseSample,
-    PoseTypeMsg,
     StampedMsg,
     TFMessageMsg,
     cloud_from_msg,
@@ -42,17 +40,23 @@ from gatsbi_cli.logs.messages import (
     iso,
     msg_time,
     norm_frame,
-    pose_from_msg,
     transforms_from_tf,
 )
-from gatsbi_cli.logs.placement import TF, Placer, PoseSource, ScanStats, make_placer, place_cloud
+from gatsbi_cli.logs.placement import (
+    TF,
+    Placer,
+    PoseSource,
+    PoseTopic,
+    ScanStats,
+    make_placer,
+    place_cloud,
+)
 from gatsbi_cli.logs.pointcloud import Cloud, Column
 from gatsbi_cli.logs.poses import (
     DEFAULT_TOL,
     GAP_FACTOR,
     MIN_GAP_S,
     TfBuffer,
-    Track,
 )
 
 if TYPE_CHECKING:
@@ -72,46 +76,6 @@ class Scan:
     origin: NDArray[np.float64]
     fields: dict[str, Column] = field(default_factory=dict)
     frame_id: str = ""
-
-
-@dataclass
-class _PoseTopic:
-    """The messages of one pose topic, collected as they are read (see ``_tf_buffer``)."""
-
-    topic: str
-    msgtype: str
-    samples: list[PoseSample] = field(default_factory=list)
-    offsets: list[float] = field(default_factory=list)
-    frames: set[str] = field(default_factory=set)
-    child: str = ""
-    from_header: bool = True
-    bad: int = 0
-
-    def take(self, log_ns: int, msg: object) -> None:
-        """Add one message (NaN or zero-quaternion poses are counted, not kept)."""
-        s, fh = pose_from_msg(cast(PoseTypeMsg, msg), self.msgtype, log_ns)
-        self.from_header = self.from_header and fh
-        if fh:
-            self.offsets.append(s.stamp - log_ns * 1e-9)
-        if not (np.isfinite(s.p).all() and np.isfinite(s.q).all() and np.dot(s.q, s.q) > 1e-12):
-            self.bad += 1
-            return
-        self.samples.append(s)
-        self.frames.add(s.frame)
-        self.child = self.child or s.child
-
-    def source(self, tf: TfBuffer) -> PoseSource:
-        """The pose source, or LogError when the topic held no usable pose or changed frame."""
-        if not self.samples:
-            raise LogError(
-                f"pose topic {self.topic!r} has no usable pose ({self.bad} with NaN or zero "
-                "quaternion)"
-            )
-        if len(self.frames) > 1:
-            raise LogError(f"pose topic {self.topic!r} changes frame: {sorted(self.frames)!r}")
-        track = Track.from_samples(self.samples)
-        frame = next(iter(self.frames))
-        return PoseSource(self.topic, frame, self.child, track, tf, self.from_header, self.offsets)
 
 
 def _fmt_topics(topics: Sequence[TopicInfo], option: str) -> str:
@@ -282,7 +246,7 @@ class LogSource:
                 raise LogError(f"the TF topics of {self._label()!r} hold no usable transform")
             res = PoseSource(TF, "", "", None, tf, True, [])
         else:
-            got = _PoseTopic(topic, self.topics[topic].msgtype)
+            got = PoseTopic(topic, self.topics[topic].msgtype)
             tf = self._tf_buffer(topic, got.take)
             res = got.source(tf)
         self._poses[topic] = res

@@ -21,6 +21,7 @@ MODULES = [
     "fileio.py",
     "geo.py",
     "report.py",
+    "report_table.py",
     "route_file.py",
     "segment.py",
     "grid/mapping.py",
