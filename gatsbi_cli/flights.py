@@ -379,6 +379,51 @@ def flights_coverage_of_mission(
     return flights_coverage(sm, plan_meta, photos, world)
 
 
+def repeat_photos(
+    sm: SiteMap,
+    plan_meta: PlanMeta,
+    mission: str | os.PathLike[str],
+    launch: tuple[float, float, float],
+) -> NDArray[np.int64]:
+    """The photos of the written ``mission`` that see no map face the earlier flights' photos
+    (``sm.photos``) did not, read back as the report reads them, with the report's camera.
+
+    The planner only picks photos that see something new on the map it plans on; read back
+    from the written file (rounded positions and angles), a photo at the edge of a sight line
+    can lose it. Such a photo repeats the earlier flights' work.
+
+    Parameters
+    ----------
+    sm : SiteMap
+        The map with the earlier flights' photos.
+    plan_meta : PlanMeta
+        The plan's sidecar (camera, view limits).
+    mission : path
+        The written ``.plan``.
+    launch : tuple of float
+        Map-frame take-off the mission's planned home stands for.
+
+    Returns
+    -------
+    ndarray of int64
+        Indices into the mission's photos, in flight order (empty without earlier photos).
+    """
+    from gatsbi_cli.inspect.surface import bridge_surface, faces_seen
+    from gatsbi_cli.mission.score import judge_of, mission_photos, readback_geo
+
+    if len(sm.photos) == 0:
+        return np.zeros(0, dtype=np.int64)
+    judge, _ = judge_of(plan_meta)
+    lim = (judge.hfov_deg, judge.vfov_deg, judge.near, judge.far, judge.max_incidence_deg)
+    surf = bridge_surface(sm, judge.far + 1.0)
+    ph = sm.photos
+    done, _ = faces_seen(surf, ph[:, 3:6], ph[:, 6], ph[:, 7], *lim)
+    mp = mission_photos(mission, readback_geo(mission, launch))
+    _, per = faces_seen(surf, mp.position, mp.yaw, mp.pitch, *lim)
+    new = np.array([float(surf.area[fs[~done[fs]]].sum()) for fs in per], dtype=np.float64)
+    return np.flatnonzero(new <= 0.0).astype(np.int64)
+
+
 def _truth(
     world: World,
     sm: SiteMap,

@@ -455,8 +455,43 @@ class _Run:
         self.mission = build_mission(rd, self.mcfg)
         self.mpath = self.out / f"mission{MISSION_SUFFIX['plan']}"
         write_mission(self.mission, self.mpath, "plan")
+        if self.cfg.flights is not None and self._fly_through_repeats():
+            self.rd = as_route_data(self.route)
+            self.rd.takeoff_ground = rd.takeoff_ground
+            self.mission = build_mission(self.rd, self.mcfg)
+            write_mission(self.mission, self.mpath, "plan")
         self.files.append(self.mpath)
         self.clock.done("export", f"{len(self.mission.items)} mission items")
+
+    def _fly_through_repeats(self) -> bool:
+        """Photo points of a later flight's mission that, read back from the written file, see
+        only faces the earlier flights photographed become plain waypoints (same path, no
+        photo); the route file is rewritten. Whether any did."""
+        from gatsbi_cli.flights import repeat_photos
+        from gatsbi_cli.mission.build import resolve_geo
+        from gatsbi_cli.route_file import make_waypoint
+
+        at = resolve_geo(self.rd, self.mcfg)[1]
+        rep = set(repeat_photos(self.sm, self.plan.meta, self.mpath, at).tolist())
+        if not rep:
+            return False
+        k = 0
+        wps = []
+        for w in self.route.waypoints:
+            if w["kind"] == "photo":
+                if k in rep:
+                    w = make_waypoint(w["position"], "path")
+                k += 1
+            wps.append(w)
+        self.route.waypoints = wps
+        self.route.summary["photos"] = len(self.route.photos())
+        self.route.summary["repeat_photos_flown_through"] = len(rep)
+        self.route.save(self.out / ARTIFACTS["route"])  # staged and registered by route_stage
+        self.clock.say(
+            f"{plural(len(rep), 'photo point')} of the mission would see only faces the earlier "
+            "flights photographed: flown through without a photo"
+        )
+        return True
 
     def coverage_stage(self) -> None:
         """Coverage read back from the written mission file, not from the plan's bookkeeping;

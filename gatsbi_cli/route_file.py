@@ -88,6 +88,7 @@ class RouteSummary(TypedDict, total=False):
     input_tour_length_m: float
     flown_length_m: float
     photos: int
+    repeat_photos_flown_through: int  # a later flight's photo points that would see nothing new
     waypoints: int
     legs_planned: int
     legs_straight: int

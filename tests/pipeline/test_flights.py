@@ -291,3 +291,23 @@ def test_photos_from_image_stamps_or_the_flown_mission(
     fm = read_photos(_hover_log(tmp_path / "fm", "ros1", missed, images=False), geo,
                      flown_mission=site["plan"])  # fmt: skip
     assert len(fm) == 2 and fm.skipped == 1 and np.allclose(fm.position, pts[:2], atol=0.02)
+
+
+def test_repeat_photos_are_those_that_see_nothing_new(site: dict[str, Path]) -> None:
+    from gatsbi_cli.flights import repeat_photos
+    from gatsbi_cli.mission.score import mission_photos, readback_geo
+
+    sm, plan = _plan(site["dir"] / "survey.gmap")
+    launch = (0.0, 0.0, 0.0)  # the test mission's planned home is the map origin
+    assert len(sm.photos) == 0 and repeat_photos(sm, plan.meta, site["plan"], launch).size == 0
+    # earlier photos exactly where the mission's first photo is read back: only it repeats;
+    # all three repeat when all three were taken before
+    mp = mission_photos(site["plan"], readback_geo(site["plan"], launch))
+    rows = np.zeros((len(mp.position), 8))
+    rows[:, 0] = 1
+    rows[:, 1] = np.arange(len(rows))
+    rows[:, 3:6], rows[:, 6], rows[:, 7] = mp.position, mp.yaw, mp.pitch
+    sm.photos = rows[:1]
+    assert repeat_photos(sm, plan.meta, site["plan"], launch).tolist() == [0]
+    sm.photos = rows
+    assert repeat_photos(sm, plan.meta, site["plan"], launch).tolist() == [0, 1, 2]
