@@ -17,6 +17,7 @@ moved into place only when every stage succeeded, and ``run.json`` is rewritten 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -286,15 +287,24 @@ def run_pipeline(
     truth = validate_run(log, outdir, cfg)
     st = _import_stages()
     out = Path(outdir)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    with _locked(out):
-        staging = Path(tempfile.mkdtemp(prefix=".run-", dir=out))
-        run_id = uuid.uuid4().hex[:12]
-        try:
-            res = _run_stages(log, staging, cfg, st, truth, run_id, say, progress, detail, stage)
-            files = _commit(staging, out, run_id)
-        finally:
-            shutil.rmtree(staging, ignore_errors=True)
+    try:
+        with _locked(out):
+            staging = Path(tempfile.mkdtemp(prefix=".run-", dir=out))
+            run_id = uuid.uuid4().hex[:12]
+            try:
+                res = _run_stages(
+                    log, staging, cfg, st, truth, run_id, say, progress, detail, stage
+                )
+                files = _commit(staging, out, run_id)
+            finally:
+                shutil.rmtree(staging, ignore_errors=True)
+    except BaseException:
+        if created:  # a failed run leaves no folder it made itself (only when still empty)
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     res.outdir = out
     res.files = [*files, out / RUN_FILE]
     return res

@@ -311,3 +311,14 @@ def test_repeat_photos_are_those_that_see_nothing_new(site: dict[str, Path]) -> 
     assert repeat_photos(sm, plan.meta, site["plan"], launch).tolist() == [0]
     sm.photos = rows
     assert repeat_photos(sm, plan.meta, site["plan"], launch).tolist() == [0, 1, 2]
+
+
+def test_run_with_an_endurance_too_short_writes_nothing(
+    site: dict[str, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "new"
+    code, _, err = run_cli(
+        ["run", str(site["dir"] / "small.mcap"), *LABELS, "--endurance", "0.05", "-o", str(out)]
+    )
+    assert code == 2 and "raise --endurance" in err.strip().splitlines()[-1], err
+    assert "Traceback" not in err and not out.exists()  # not even the folder it would have made
