@@ -14,7 +14,10 @@ paper's metric), share of their true surface seen through the camera model, flig
 time, wall time, median and slowest replanning round (wall and CPU seconds), the closest
 approach to the true mesh and the flown legs under 1 m. ``rpt``: flight distance and wall time
 per replanning time. ``cracks``: cracks on 10 % of the true bridge-surface voxels, ``--trials``
-trials, found = the voxel was inspected; GATSBI with the gimbal and with the paper's fixed front
+trials, each at a random point of the true surface in its voxel, found = a photo of the flight's
+``flown.plan`` (read back: position, heading, gimbal pitch) sees that point through the judge's
+camera (70 x 55 deg, 2-10 m, incidence under 60 deg, first ray hit); beside it the paper's map
+model (found = the map voxel of the same key was inspected); GATSBI with the gimbal and with the paper's fixed front
 camera (gimbal pitch 0:0), and the frontier explorer (its camera faces the travel direction,
 level). The tables are printed as Markdown, with the load average before and after.
 """
@@ -133,10 +136,13 @@ def rpt(args: argparse.Namespace) -> None:
 
 
 def cracks(args: argparse.Namespace) -> None:
-    from gatsbi_cli.sim import make_world
-    from gatsbi_cli.sim.online import OnlineConfig, crack_study
+    from gatsbi_cli.mission.score import MissionPhotos, mission_photos, world_geo
+    from gatsbi_cli.sim import World, make_world
+    from gatsbi_cli.sim.online import OnlineConfig, crack_study, crack_study_surface
 
-    head = ["bridge", "planner / camera", "cracks found (mean %)", "std (%)", "study (s)"]
+    head = ["bridge", "planner / camera", "photos", "true surface seen (%)"]
+    head += ["cracks found, true surface (mean %)", "std (%)", "study (s)"]
+    head += ["cracks found, map voxel keys (mean %)", "std (%)"]
     print(_row(head))
     print(_row(["---"] * len(head)))
     runs = (
@@ -151,13 +157,23 @@ def cracks(args: argparse.Namespace) -> None:
             if args.cached and not (d / "summary.json").exists():
                 continue
             run_one(Path(args.out), kind, planner, front, args.rpt, args.budget_min)
-            keys = np.load(
-                Path(args.out) / tag(kind, planner, front, args.rpt) / "inspected_keys.npy"
-            )
+            keys = np.load(d / "inspected_keys.npy")
+            res = OnlineConfig().res
             t0 = time.perf_counter()
-            c = crack_study(world, keys, OnlineConfig().res, trials=args.trials)
+            # the photos as written in the flight's mission file, read back (heading, gimbal)
+            flown = World.load(d / "world.npz")
+            geo = world_geo(flown)
+            assert geo is not None
+            if (d / "flown.plan").exists():
+                photos = mission_photos(d / "flown.plan", geo)
+            else:  # a flight without photos writes no mission
+                photos = MissionPhotos(np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+            c = crack_study_surface(world, photos, res, trials=args.trials)
             dt = time.perf_counter() - t0
-            cells = [kind, name, _f(c, "found_mean", 100), _f(c, "found_std", 100), f"{dt:.2f}"]
+            k = crack_study(world, keys, res, trials=args.trials)
+            cells = [kind, name, c["photos"], _f(c, "seen_surface_fraction", 100)]
+            cells += [_f(c, "found_mean", 100), _f(c, "found_std", 100), f"{dt:.2f}"]
+            cells += [_f(k, "found_mean", 100), _f(k, "found_std", 100)]
             print(_row(cells), flush=True)
 
 

@@ -51,8 +51,10 @@ from gatsbi_cli.sim.online_output import flight_of, flown_route, plot_curves, wr
 from gatsbi_cli.sim.online_plan import LoopState, PlannerMemory, gatsbi_propose
 from gatsbi_cli.sim.online_score import (
     crack_study,
+    crack_study_surface,
     final_inspectable,
     legs_below,
+    photos_of,
     surface_voxels,
     true_clearance,
     true_scores,
@@ -79,9 +81,11 @@ __all__ = [
     "Photo",
     "RoundRecord",
     "crack_study",
+    "crack_study_surface",
     "default_start",
     "flight_of",
     "flown_route",
+    "photos_of",
     "plot_curves",
     "simulate_online",
     "surface_voxels",

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.errors import SimError
+from gatsbi_cli.mission.score import Judge, MissionPhotos
 from gatsbi_cli.sim.online_map import bridge_voxel_keys
 from gatsbi_cli.sim.online_types import (
     OnlineConfig,
@@ -72,7 +73,9 @@ def final_inspectable(
 def true_scores(world: World, result: OnlineResult, seed: int = 0) -> dict[str, float | int]:
     """Score the photos against the *true* mesh through the camera model
     (:func:`gatsbi_cli.mission.coverage.evaluate`): the share of the final inspectable voxels
-    whose true bridge surface some photo saw, and of all true bridge-surface voxels."""
+    whose true bridge surface some photo saw; and, through the judge's camera
+    (:func:`crack_study_surface`), the share of the whole true bridge surface seen and the share
+    of cracks found."""
     from gatsbi_cli.mission.coverage import evaluate
 
     res = result.config.res
@@ -91,11 +94,27 @@ def true_scores(world: World, result: OnlineResult, seed: int = 0) -> dict[str, 
         result.config.camera,
         seed=seed,
     )
+    cracks = crack_study_surface(world, photos_of(result), res, seed=seed)
     return {
         "true_inspectable_surface_fraction": round(cov.voxel_fraction, 4),
         "true_inspectable_voxels_with_surface": cov.voxels_total - cov.voxels_without_surface,
         "true_inspectable_voxels_seen": cov.voxels_covered,
+        "true_surface_seen_fraction": cracks["seen_surface_fraction"],
+        "cracks_found_mean": cracks["found_mean"],
+        "cracks_found_std": cracks["found_std"],
     }
+
+
+def photos_of(result: OnlineResult) -> MissionPhotos:
+    """The photos of a flight as :class:`gatsbi_cli.mission.score.MissionPhotos` (map frame)."""
+    ph = result.photos
+    return MissionPhotos(
+        position=np.array([p.position for p in ph], dtype=np.float64).reshape(-1, 3),
+        yaw=np.array([p.yaw for p in ph], dtype=np.float64),
+        pitch=np.array([p.pitch for p in ph], dtype=np.float64),
+        path=np.zeros((0, 3)),
+        source="flight",
+    )
 
 
 def surface_voxels(world: World, res: float, seed: int = 0) -> NDArray[np.int64]:
@@ -106,6 +125,73 @@ def surface_voxels(world: World, res: float, seed: int = 0) -> NDArray[np.int64]
     return unpack_keys(np.unique(pack_keys(np.floor(pts / res).astype(np.int64))))
 
 
+def crack_study_surface(
+    world: World,
+    photos: MissionPhotos,
+    res: float,
+    judge: Judge | None = None,
+    trials: int = 10000,
+    share: float = 0.1,
+    seed: int = 0,
+) -> dict[str, float | int]:
+    """The crack study on the *true* surface, judged from the photos alone.
+
+    Parameters
+    ----------
+    world
+        The simulated world; its bridge triangles (label 1) are the surface.
+    photos
+        The photos (map frame), e.g. read back from ``flown.plan`` with
+        :func:`gatsbi_cli.mission.score.mission_photos`.
+    res
+        Voxel size (m) of the surface voxels the cracks are put on.
+    judge
+        Camera, band and incidence limit a photo sees with (default: 70 x 55 deg, 2-10 m, 60 deg).
+    trials, share, seed
+        Monte Carlo trials, the share of surface voxels cracked per trial, the seed.
+
+    Returns
+    -------
+    dict
+        ``found_mean`` / ``found_std``: the share of the cracks found per trial. A trial puts a
+        crack on ``share`` of the voxels holding true bridge surface (uniformly, without
+        replacement), each at a uniformly random point of the surface inside its voxel (one of
+        the voxel's surface samples, spaced ``res / 4``); a crack is found when some photo sees
+        that point: in its frustum and band, at an incidence within the limit, with the first ray
+        hit on the point (:func:`gatsbi_cli.mission.score.truth_seen`). Nothing is taken from
+        the planner's map or bookkeeping. ``seen_surface_fraction``: the surface area seen.
+    """
+    from gatsbi_cli.mission.score import truth_samples, truth_seen
+
+    judge = judge or Judge()
+    pts, nrm, _ = truth_samples(world, res / 4.0, seed)
+    if len(pts) == 0:
+        raise SimError("the world has no bridge surface to put cracks on")
+    seen = truth_seen(world.scene(), pts, nrm, photos, judge)
+    codes = pack_keys(np.floor(pts / res).astype(np.int64))
+    order = np.argsort(codes, kind="stable")
+    _, start, count = np.unique(codes[order], return_index=True, return_counts=True)
+    seen_sorted = seen[order]
+    n = len(start)
+    m = max(1, int(round(share * n)))
+    rng = np.random.default_rng(seed)
+    found = np.empty(trials, dtype=np.float64)
+    for i in range(trials):
+        v = rng.choice(n, size=m, replace=False)
+        at = start[v] + (rng.random(m) * count[v]).astype(np.int64)
+        found[i] = seen_sorted[at].mean()
+    return {
+        "surface_voxels": n,
+        "surface_samples": int(len(pts)),
+        "cracks_per_trial": m,
+        "trials": trials,
+        "photos": int(len(photos.position)),
+        "seen_surface_fraction": round(float(seen.mean()), 4),
+        "found_mean": round(float(found.mean()), 4),
+        "found_std": round(float(found.std()), 4),
+    }
+
+
 def crack_study(
     world: World,
     inspected_keys: NDArray[np.int64],
@@ -114,8 +200,11 @@ def crack_study(
     share: float = 0.1,
     seed: int = 0,
 ) -> dict[str, float | int]:
-    """Cracks on ``share`` of the true bridge-surface voxels, ``trials`` times; a crack is found
-    when its voxel was inspected. Returns the mean and standard deviation of the found share.
+    """The paper's crack model on the map: cracks on ``share`` of the true bridge-surface voxels,
+    ``trials`` times; a crack is found when the map voxel of the same key was inspected (V_BI).
+    A surface lying on a voxel boundary whose LiDAR returns fell in the neighbouring voxel, or
+    that the map never holds as an exposed bridge face, counts as not found:
+    :func:`crack_study_surface` judges the true surface through the photos instead. Returns the mean and standard deviation of the found share.
 
     Drawing ``m`` crack voxels uniformly without replacement from ``S`` surface voxels of which
     ``g`` were inspected makes the found count hypergeometric(g, S - g, m): sampled exactly.
