@@ -14,6 +14,9 @@ import numpy as np
 from numba import njit, prange
 
 from gatsbi_cli.grid._kernels import integrate_scan
+from gatsbi_cli.numba_layer import prefer_quiet_layer
+
+prefer_quiet_layer()  # before the first parallel call: no TBB warning on stderr
 
 
 @njit(cache=True, parallel=True)

@@ -229,15 +229,6 @@ class OccupancyGrid:
     def _insert_two(
         self, pts32: NDArray[np.float32], o32: NDArray[np.float32], maxrange: float
     ) -> None:
-        import os
-
-        import numba
-
-        if not any(
-            v in os.environ for v in ("NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY")
-        ):
-            # TBB first (numba's default) warns on stderr when the installed TBB is too old
-            numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
         from gatsbi_cli.grid import _kernels_mt as mt
 
         a, b = self._stores

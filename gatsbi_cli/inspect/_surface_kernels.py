@@ -13,6 +13,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from gatsbi_cli.numba_layer import prefer_quiet_layer
+
+prefer_quiet_layer()  # before the first parallel call: no TBB warning on stderr
+
 NORMALS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
 )
