@@ -134,6 +134,65 @@ def acc_of(t: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64
     return np.clip(acc, -20.0, 20.0)
 
 
+def corner_indices(pts: NDArray[np.float64], tol: float = 0.01) -> NDArray[np.int64]:
+    """Indices of the vertices of the polyline ``pts (K, 3)`` that a straight-line replay needs:
+    the ends and every point off the chord of its neighbours by more than ``tol`` metres
+    (Douglas-Peucker), in order."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    n = len(pts)
+    if n <= 2:
+        return np.arange(n, dtype=np.int64)
+    keep = np.zeros(n, dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, n - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        d = pts[b] - pts[a]
+        ln = float(np.linalg.norm(d))
+        q = pts[a + 1 : b] - pts[a]
+        if ln < 1e-12:
+            off = np.linalg.norm(q, axis=1)
+        else:
+            off = np.linalg.norm(np.cross(q, d / ln), axis=1)
+        k = int(np.argmax(off))
+        if off[k] > tol:
+            keep[a + 1 + k] = True
+            stack += [(a, a + 1 + k), (a + 1 + k, b)]
+    return np.flatnonzero(keep)
+
+
+def record_run(
+    drone: Drone,
+    passed: list[PassedPoint],
+    pts: NDArray[np.float64],
+    i0: int,
+    rnd: int | None = None,
+) -> None:
+    """Record the polyline ``pts (K, 3)`` the drone has just flown (its samples from ``i0`` on) in
+    ``passed``: every corner before the end (see :func:`corner_indices`, from the position it
+    started at), each as a ``path`` point at the time the drone was nearest it, so that straight
+    lines between the passed points replay the flight within a centimetre; then the end, where
+    the drone is now. Each entry carries the round ``rnd`` when given; the corners are marked
+    ``bend`` (flown through without a stop: :func:`backtrack` goes back to stops only)."""
+    p = np.asarray(drone.p[i0:]).reshape(-1, 3)
+    t = np.asarray(drone.t[i0:])
+    poly = np.vstack([p[:1], np.asarray(pts, dtype=np.float64).reshape(-1, 3)])
+    marks: list[tuple[list[float], float, bool]] = []
+    for k in corner_indices(poly)[1:-1]:
+        j = int(np.argmin(np.linalg.norm(p - poly[k], axis=1)))
+        marks.append((poly[k].tolist(), float(t[j]), True))
+    marks.append((drone.pos.tolist(), drone.now, False))
+    for pos, tk, bend in marks:
+        e: PassedPoint = {"position": pos, "kind": "path", "t": tk}
+        if bend:
+            e["bend"] = True
+        if rnd is not None:
+            e["round"] = rnd
+        passed.append(e)
+
+
 def fly_leg(
     drone: Drone,
     leg: Leg,
@@ -178,6 +237,7 @@ def fly_leg(
         nxt = next((j for j in range(i, len(leg.points)) if leg.kinds[j] == "photo"), None)
         yaw_goal = float(leg.yaw[nxt]) if (nxt is not None and not frontier_mode) else None
         pitch_goal = float(leg.pitch[nxt]) if (nxt is not None and not frontier_mode) else 0.0
+        i0 = len(drone.p) - 1
         drone.run(
             np.array(run),
             yaw_goal,
@@ -185,10 +245,8 @@ def fly_leg(
             face_travel=frontier_mode,
             on_sample=shoot if frontier_mode else None,
         )
+        record_run(drone, passed, np.array(run), i0, rnd)
         run = []
-        passed.append(
-            {"position": drone.pos.tolist(), "kind": "path", "t": drone.now, "round": rnd}
-        )
         if is_photo:
             drone.turn_to(yaw_goal, pitch_goal)
             drone.hover(cfg.hold_s)
@@ -223,15 +281,17 @@ def backtrack(drone: Drone, passed: list[PassedPoint], t_before: float | None = 
     stops = [
         float(w.get("t", 0.0))
         for w in passed
-        if float(w.get("t", 0.0)) < t_end - 1e-6
+        if not w.get("bend", False)
+        and float(w.get("t", 0.0)) < t_end - 1e-6
         and float(np.linalg.norm(np.asarray(w["position"]) - here)) > BACKTRACK_MIN_M
     ]
     t_back = stops[-1] if stops else 0.0
     i = int(np.searchsorted(t, t_back))
     j = int(np.searchsorted(t, t_end, side="right"))
     path = np.vstack([p[i:j][::-1][::5], p[i][None, :]])
+    i0 = len(drone.p) - 1
     drone.run(path, None, 0.0)
-    passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+    record_run(drone, passed, path, i0)
     return t_back
 
 
@@ -260,8 +320,9 @@ def return_home(
             leg = route_to_leg(route, upto_vertex=1)
             if not any(k == "photo" for k in leg.kinds):
                 raise RouteError("the start is not reachable in the map")
+            i0 = len(drone.p) - 1
             drone.run(leg.points, None, 0.0)
-            passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+            record_run(drone, passed, leg.points, i0)
             if attempt:
                 note = f"routed home after backing off {attempt} stop(s)"
             break
@@ -273,11 +334,15 @@ def return_home(
             note = f"no route home ({str(exc)[:120]}); retraced the flown path"
             p = np.asarray(drone.p).reshape(-1, 3)
             k = int(np.flatnonzero(np.linalg.norm(p - start, axis=1) < 0.5 * cfg.res)[-1:].sum())
-            drone.run(np.vstack([p[k:][::-1][::5], start[None, :]]), None, 0.0)
-            passed.append({"position": drone.pos.tolist(), "kind": "path", "t": drone.now})
+            path = np.vstack([p[k:][::-1][::5], start[None, :]])
+            i0 = len(drone.p) - 1
+            drone.run(path, None, 0.0)
+            record_run(drone, passed, path, i0)
     drone.turn_to(None, 0.0)
+    # the mission's last waypoint is the top of the take-off column; the descent below it is
+    # the mission's landing item, not a leg (a leg ending on the ground is no leg to score)
+    passed.append({"position": drone.pos.tolist(), "kind": "land", "t": drone.now})
     target = np.array([drone.pos[0], drone.pos[1], rest[2]])
     if np.linalg.norm(drone.pos - target) > 0.05:
         drone.run(target[None, :], None, 0.0, speed=cfg.climb_speed)
-    passed.append({"position": drone.pos.tolist(), "kind": "land", "t": drone.now})
     return note

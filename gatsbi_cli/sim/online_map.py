@@ -41,6 +41,9 @@ class Mapper:
         self.origins: list[tuple[float, float, float, float]] = []
         self.start_time = start_time
         self.bridge_points = 0
+        # packed keys of every voxel a LiDAR return (within range) ever fell in, env and bridge
+        self.hit_parts: list[NDArray[np.int64]] = []
+        self.bridge_hit_parts: list[NDArray[np.int64]] = []
         self.cast_s = 0.0  # wall seconds spent simulating the LiDAR (ray casting the true mesh)
         self.cast_cpu_s = 0.0  # and CPU seconds
 
@@ -84,11 +87,13 @@ class Mapper:
             self.cast_s += time.perf_counter() - t_cast
             self.cast_cpu_s += time.process_time() - c_cast
             self.env.insert_scan(pts[ok | miss], origin)
+            ret = ok & (np.linalg.norm(pts - origin, axis=1) <= self.cfg.max_range)
+            self.hit_parts.append(self._codes(pts[ret]))
             b = ok & (sw.label == 1)
             if b.any():
                 self.bridge.insert_scan(pts[b], origin)
-                in_range = np.linalg.norm(pts[b] - origin, axis=1) <= self.cfg.max_range
-                self.bridge_points += int(in_range.sum())
+                self.bridge_points += int((b & ret).sum())
+                self.bridge_hit_parts.append(self._codes(pts[b & ret]))
             keep = sw.hit
             self.scans.append(
                 SimScan(
@@ -105,16 +110,42 @@ class Mapper:
             n += 1
         return n
 
+    def _codes(self, pts: NDArray[np.float64]) -> NDArray[np.int64]:
+        from gatsbi_cli.sitemap import keys_of
+
+        # the grid keys the float32 points it is given (floor(x * (1 / res)))
+        return np.unique(
+            pack_keys(keys_of(pts.astype(np.float32).astype(np.float64), self.cfg.res))
+        )
+
+    @staticmethod
+    def _merged(parts: list[NDArray[np.int64]]) -> NDArray[np.int64]:
+        """The union of ``parts`` (sorted packed keys), kept as one part."""
+        if len(parts) > 1:
+            parts[:] = [np.unique(np.concatenate(parts))]
+        return parts[0] if parts else np.zeros(0, dtype=np.int64)
+
     def snapshot(
         self, home: GeoHome, takeoff: NDArray[np.float64], inspected: NDArray[np.int64]
     ) -> SiteMap:
-        """The current map as a segmented SiteMap (bridge grid), with ``inspected`` keys as V_BI."""
+        """The current map as a segmented SiteMap (bridge grid), with ``inspected`` keys as V_BI.
+
+        A voxel a LiDAR return ever fell in holds real surface: it is occupied in the snapshot
+        even where later rays carved its log-odds below the threshold. A thin deck seen at a
+        grazing angle is the case: rays that pass just above its top surface, inside the voxel
+        the surface is in, clear that voxel miss by miss, and the map's top drops by a voxel or
+        more (the box girder's 60-minute flight passed 0.65 m over the deck's top while the map,
+        so carved, held 1.25 m). The photo judge sees the same snapshot, so such a voxel also
+        blocks a line of sight, as its surface does.
+        """
         from gatsbi_cli.segment import SegmentConfig, segment_map
         from gatsbi_cli.sitemap import SiteMap
 
         keys, lo = self.env.to_arrays()
         bkeys, blo = self.bridge.to_arrays()
         s = self.sensor
+        lo = _sticky(keys, lo, self._merged(self.hit_parts), s.threshold_log)
+        blo = _sticky(bkeys, blo, self._merged(self.bridge_hit_parts), s.threshold_log)
         sm = SiteMap(
             res=self.cfg.res,
             keys=keys,
@@ -140,6 +171,23 @@ class Mapper:
             threshold=s.threshold_log,
         )
         return with_inspected(segment_map(sm, SegmentConfig(use_bridge_grid=True)), inspected)
+
+
+def _sticky(
+    keys: NDArray[np.int32], lo: NDArray[np.float32], hits: NDArray[np.int64], threshold: float
+) -> NDArray[np.float32]:
+    """Log-odds ``lo`` of ``keys`` with every voxel in ``hits`` (sorted packed keys) raised to
+    at least ``threshold`` (occupied)."""
+    if len(hits) == 0 or len(keys) == 0:
+        return lo
+    c = pack_keys(keys.astype(np.int64))
+    pos = np.minimum(np.searchsorted(hits, c), len(hits) - 1)
+    up = (hits[pos] == c) & (lo < threshold)
+    if not up.any():
+        return lo
+    out = lo.copy()
+    out[up] = np.float32(threshold)
+    return out
 
 
 def with_inspected(sm: SiteMap, inspected: NDArray[np.int64]) -> SiteMap:

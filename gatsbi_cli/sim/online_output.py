@@ -138,7 +138,8 @@ def write_outputs(
     files.append(str(out / log_name))
     if result.photos:  # a mission needs photo points; a flight without photos has none
         mission = build_mission(
-            flown_route(result), MissionConfig(speed=result.config.speed, home=result.home)
+            flown_route(result),
+            MissionConfig(speed=result.config.speed, home=result.home, end="land"),
         )
         write_mission(mission, out / "flown.plan", "plan")
         files.append(str(out / "flown.plan"))

@@ -32,7 +32,8 @@ Json = dict[str, object]
 
 class PassedPoint(TypedDict, total=False):
     """A waypoint the drone passed: position, kind (takeoff | path | photo | land), flight time
-    ``t`` (s), the round, and for photos the yaw (rad ENU) and gimbal pitch (deg)."""
+    ``t`` (s), the round, for photos the yaw (rad ENU) and gimbal pitch (deg); ``bend``: a corner
+    of the flown path passed without a stop (recorded so the waypoints replay the flight)."""
 
     position: list[float]
     kind: str
@@ -40,6 +41,7 @@ class PassedPoint(TypedDict, total=False):
     round: int
     yaw: float
     pitch: float
+    bend: bool
 
 
 @dataclass
