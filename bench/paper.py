@@ -16,8 +16,11 @@ approach to the true mesh and the flown legs under 1 m. ``rpt``: flight distance
 per replanning time. ``cracks``: cracks on 10 % of the true bridge-surface voxels, ``--trials``
 trials, each at a random point of the true surface in its voxel, found = a photo of the flight's
 ``flown.plan`` (read back: position, heading, gimbal pitch) sees that point through the judge's
-camera (70 x 55 deg, 2-10 m, incidence under 60 deg, first ray hit); beside it the paper's map
-model (found = the map voxel of the same key was inspected); GATSBI with the gimbal and with the paper's fixed front
+camera (70 x 55 deg, 2-10 m, incidence under 60 deg, first ray hit), on all of the true bridge
+surface, on its exposed part (not covered by other geometry) and on its inspectable part (seen
+within the band and incidence limit from a known free voxel of the final map at least 1 m from
+the mesh); beside them the paper's map model (found = the map voxel of the same key was
+inspected); GATSBI with the gimbal and with the paper's fixed front
 camera (gimbal pitch 0:0), and the frontier explorer (its camera faces the travel direction,
 level). The tables are printed as Markdown, with the load average before and after.
 """
@@ -139,10 +142,11 @@ def cracks(args: argparse.Namespace) -> None:
     from gatsbi_cli.mission.score import MissionPhotos, mission_photos, world_geo
     from gatsbi_cli.sim import World, make_world
     from gatsbi_cli.sim.online import OnlineConfig, crack_study, crack_study_surface
+    from gatsbi_cli.sitemap import SiteMap
 
     head = ["bridge", "planner / camera", "photos", "true surface seen (%)"]
-    head += ["cracks found, true surface (mean %)", "std (%)", "study (s)"]
-    head += ["cracks found, map voxel keys (mean %)", "std (%)"]
+    head += ["cracks found: all true surface (mean +- std %)", "exposed surface"]
+    head += ["inspectable surface (1 m rule)", "map voxel keys (the paper's)", "study (s)"]
     print(_row(head))
     print(_row(["---"] * len(head)))
     runs = (
@@ -168,12 +172,16 @@ def cracks(args: argparse.Namespace) -> None:
                 photos = mission_photos(d / "flown.plan", geo)
             else:  # a flight without photos writes no mission
                 photos = MissionPhotos(np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
-            c = crack_study_surface(world, photos, res, trials=args.trials)
+            sm = SiteMap.load(d / "site.gmap")
+            c = crack_study_surface(world, photos, res, trials=args.trials, sm=sm, spacing=res / 2)
             dt = time.perf_counter() - t0
             k = crack_study(world, keys, res, trials=args.trials)
+
+            def pm(doc: dict[str, float | int], pre: str = "") -> str:
+                return _f(doc, pre + "found_mean", 100) + " +- " + _f(doc, pre + "found_std", 100)
+
             cells = [kind, name, c["photos"], _f(c, "seen_surface_fraction", 100)]
-            cells += [_f(c, "found_mean", 100), _f(c, "found_std", 100), f"{dt:.2f}"]
-            cells += [_f(k, "found_mean", 100), _f(k, "found_std", 100)]
+            cells += [pm(c), pm(c, "exposed_"), pm(c, "inspectable_"), pm(k), f"{dt:.1f}"]
             print(_row(cells), flush=True)
 
 

@@ -113,7 +113,7 @@ def propose(st: LoopState) -> Proposal:
         return Proposal(None, "no reachable frontier", plan_s=t1 - t0, note=note)
     goals = goals[np.argsort(np.linalg.norm(goals - here, axis=1))[:MAX_GOALS]]
     try:
-        route = point_route(sm, here, goals, cfg)
+        route = point_route(st.obstacles, here, goals, cfg)
     except RouteError as exc:
         return Proposal(
             None,

@@ -340,6 +340,7 @@ class OnlineLoop:
             self.site_hi,
             r,
             self.memory,
+            self.mapper.obstacle_map(self.sm),
         )
         return gatsbi_propose(st) if cfg.planner == "gatsbi" else frontier.propose(st)
 
@@ -433,7 +434,9 @@ class OnlineLoop:
         """Return to the start column, land, and score the flight against the true mesh."""
         t_home = time.perf_counter()
         cfg, drone = self.cfg, self.drone
-        note = return_home(self.sm, drone, self.start, self.rest, cfg, self.passed)
+        note = return_home(
+            self.mapper.obstacle_map(self.sm), drone, self.start, self.rest, cfg, self.passed
+        )
         self.mapper.scan_until(drone)
         stop = self.stop + (f"; {note}" if note else "")
         self.sm = self.snapshot()

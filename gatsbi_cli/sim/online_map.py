@@ -41,9 +41,8 @@ class Mapper:
         self.origins: list[tuple[float, float, float, float]] = []
         self.start_time = start_time
         self.bridge_points = 0
-        # packed keys of every voxel a LiDAR return (within range) ever fell in, env and bridge
+        # packed keys of every voxel a LiDAR return (within range) ever fell in
         self.hit_parts: list[NDArray[np.int64]] = []
-        self.bridge_hit_parts: list[NDArray[np.int64]] = []
         self.cast_s = 0.0  # wall seconds spent simulating the LiDAR (ray casting the true mesh)
         self.cast_cpu_s = 0.0  # and CPU seconds
 
@@ -93,7 +92,6 @@ class Mapper:
             if b.any():
                 self.bridge.insert_scan(pts[b], origin)
                 self.bridge_points += int((b & ret).sum())
-                self.bridge_hit_parts.append(self._codes(pts[b & ret]))
             keep = sw.hit
             self.scans.append(
                 SimScan(
@@ -125,27 +123,33 @@ class Mapper:
             parts[:] = [np.unique(np.concatenate(parts))]
         return parts[0] if parts else np.zeros(0, dtype=np.int64)
 
+    def obstacle_map(self, sm: SiteMap) -> SiteMap:
+        """``sm`` for motion planning: every voxel a LiDAR return ever fell in is occupied, even
+        where later rays carved its log-odds below the threshold.
+
+        A thin deck flange seen at a grazing angle is the case: rays that pass just above its top
+        surface, inside the voxel the surface is in, clear that voxel miss by miss (and rays from
+        below clear the one under it), and the map's top drops by a voxel or more: the box
+        girder's 60-minute flight passed 0.65 m over the deck's top where the map, so carved,
+        held its top 0.6 m lower. The route stage keeps its clearance from these voxels too. The
+        photo judge and the planner's sight lines keep the map as mapped (a return scattered
+        into the voxel in front of a face must not hide the face).
+        """
+        import dataclasses
+
+        lo = _sticky(sm.keys, sm.logodds, self._merged(self.hit_parts), sm.threshold)
+        return sm if lo is sm.logodds else dataclasses.replace(sm, logodds=lo)
+
     def snapshot(
         self, home: GeoHome, takeoff: NDArray[np.float64], inspected: NDArray[np.int64]
     ) -> SiteMap:
-        """The current map as a segmented SiteMap (bridge grid), with ``inspected`` keys as V_BI.
-
-        A voxel a LiDAR return ever fell in holds real surface: it is occupied in the snapshot
-        even where later rays carved its log-odds below the threshold. A thin deck seen at a
-        grazing angle is the case: rays that pass just above its top surface, inside the voxel
-        the surface is in, clear that voxel miss by miss, and the map's top drops by a voxel or
-        more (the box girder's 60-minute flight passed 0.65 m over the deck's top while the map,
-        so carved, held 1.25 m). The photo judge sees the same snapshot, so such a voxel also
-        blocks a line of sight, as its surface does.
-        """
+        """The current map as a segmented SiteMap (bridge grid), with ``inspected`` keys as V_BI."""
         from gatsbi_cli.segment import SegmentConfig, segment_map
         from gatsbi_cli.sitemap import SiteMap
 
         keys, lo = self.env.to_arrays()
         bkeys, blo = self.bridge.to_arrays()
         s = self.sensor
-        lo = _sticky(keys, lo, self._merged(self.hit_parts), s.threshold_log)
-        blo = _sticky(bkeys, blo, self._merged(self.bridge_hit_parts), s.threshold_log)
         sm = SiteMap(
             res=self.cfg.res,
             keys=keys,

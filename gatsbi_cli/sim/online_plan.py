@@ -53,6 +53,13 @@ class LoopState:
     site_hi: NDArray[np.float64]
     round: int
     memory: PlannerMemory = field(default_factory=PlannerMemory)
+    #: the map the routes keep their clearance in (every voxel a return fell in occupied:
+    #: :meth:`gatsbi_cli.sim.online_map.Mapper.obstacle_map`); None: ``sm``
+    route_sm: SiteMap | None = None
+
+    @property
+    def obstacles(self) -> SiteMap:
+        return self.sm if self.route_sm is None else self.route_sm
 
 
 def gatsbi_propose(st: LoopState) -> Proposal:
@@ -144,10 +151,14 @@ def _route(st: LoopState, plan: Plan, tour: list[int]) -> tuple[Route, list[int]
 
     cfg = st.cfg
     if cfg.full_route:
-        return route_tour(st.sm, plan, tour, _route_config(cfg), progress=st.memory.say), None
+        return route_tour(
+            st.obstacles, plan, tour, _route_config(cfg), progress=st.memory.say
+        ), None
     horizon = HORIZON_FACTOR * cfg.rpt + HORIZON_EXTRA_S
     stop = photo_stop_s(cfg.yaw_rate_deg, cfg.hold_s)
-    route, visited = route_horizon(st.sm, plan, tour, _route_config(cfg), horizon, cfg.speed, stop)
+    route, visited = route_horizon(
+        st.obstacles, plan, tour, _route_config(cfg), horizon, cfg.speed, stop
+    )
     return route, visited
 
 

@@ -102,6 +102,8 @@ def true_scores(world: World, result: OnlineResult, seed: int = 0) -> dict[str, 
         "true_surface_seen_fraction": cracks["seen_surface_fraction"],
         "cracks_found_mean": cracks["found_mean"],
         "cracks_found_std": cracks["found_std"],
+        "true_exposed_surface_seen_fraction": cracks["exposed_seen_fraction"],
+        "cracks_found_exposed_mean": cracks["exposed_found_mean"],
     }
 
 
@@ -133,6 +135,8 @@ def crack_study_surface(
     trials: int = 10000,
     share: float = 0.1,
     seed: int = 0,
+    sm: SiteMap | None = None,
+    spacing: float | None = None,
 ) -> dict[str, float | int]:
     """The crack study on the *true* surface, judged from the photos alone.
 
@@ -149,6 +153,10 @@ def crack_study_surface(
         Camera, band and incidence limit a photo sees with (default: 70 x 55 deg, 2-10 m, 60 deg).
     trials, share, seed
         Monte Carlo trials, the share of surface voxels cracked per trial, the seed.
+    sm
+        The flight's final map: with it the study is also run on the inspectable surface.
+    spacing
+        Surface sample spacing (m; default ``res / 4``).
 
     Returns
     -------
@@ -156,40 +164,74 @@ def crack_study_surface(
         ``found_mean`` / ``found_std``: the share of the cracks found per trial. A trial puts a
         crack on ``share`` of the voxels holding true bridge surface (uniformly, without
         replacement), each at a uniformly random point of the surface inside its voxel (one of
-        the voxel's surface samples, spaced ``res / 4``); a crack is found when some photo sees
-        that point: in its frustum and band, at an incidence within the limit, with the first ray
-        hit on the point (:func:`gatsbi_cli.mission.score.truth_seen`). Nothing is taken from
-        the planner's map or bookkeeping. ``seen_surface_fraction``: the surface area seen.
+        the voxel's surface samples); a crack is found when some photo sees that point: in its
+        frustum and band, at an incidence within the limit, with the first ray hit on the point
+        (:func:`gatsbi_cli.mission.score.truth_seen`). Nothing is taken from the planner's map
+        or bookkeeping. The same study on two smaller surfaces: ``exposed_*``, the surface not
+        covered by other geometry (2 cm out along its normal is outside every closed part of
+        the mesh: a deck face resting on a pier is not), and with ``sm`` ``inspectable_*``, the
+        surface some known free voxel of the map at least 1 m from the mesh sees within the
+        band and the incidence limit (:func:`gatsbi_cli.mission.score.truth_inspectable`).
+        ``*_seen_fraction``: the share of that surface seen.
     """
-    from gatsbi_cli.mission.score import truth_samples, truth_seen
+    import open3d as o3d
+
+    from gatsbi_cli.mission.score import truth_inspectable, truth_samples, truth_seen
 
     judge = judge or Judge()
-    pts, nrm, _ = truth_samples(world, res / 4.0, seed)
+    pts, nrm, _ = truth_samples(world, spacing or res / 4.0, seed)
     if len(pts) == 0:
         raise SimError("the world has no bridge surface to put cracks on")
-    seen = truth_seen(world.scene(), pts, nrm, photos, judge)
+    scene = world.scene()
+    seen = truth_seen(scene, pts, nrm, photos, judge)
+    probe = o3d.core.Tensor.from_numpy(np.ascontiguousarray(pts + 0.02 * nrm, dtype=np.float32))
+    exposed = scene.compute_occupancy(probe, nsamples=3).numpy() == 0
     codes = pack_keys(np.floor(pts / res).astype(np.int64))
+    rng = np.random.default_rng(seed)
+    out: dict[str, float | int] = {
+        "surface_samples": int(len(pts)),
+        "trials": trials,
+        "photos": int(len(photos.position)),
+        "exposed_fraction": round(float(exposed.mean()), 4),
+    }
+    parts = [("", np.ones(len(pts), dtype=bool)), ("exposed_", exposed)]
+    if sm is not None:
+        parts.append(("inspectable_", truth_inspectable(scene, pts, nrm, sm, judge, seed)))
+    for name, mask in parts:
+        n, m, found = _draw(codes[mask], seen[mask], share, trials, rng)
+        out[f"{name}surface_voxels"] = n
+        out[f"{name}cracks_per_trial"] = m
+        out[f"{name}seen_fraction" if name else "seen_surface_fraction"] = round(
+            float(seen[mask].mean()) if mask.any() else 0.0, 4
+        )
+        out[f"{name}found_mean"] = round(float(found.mean()), 4)
+        out[f"{name}found_std"] = round(float(found.std()), 4)
+    return out
+
+
+def _draw(
+    codes: NDArray[np.int64],
+    seen: NDArray[np.bool_],
+    share: float,
+    trials: int,
+    rng: np.random.Generator,
+) -> tuple[int, int, NDArray[np.float64]]:
+    """Cracks on ``share`` of the voxels of the samples ``codes`` (packed keys), each at one of its
+    voxel's samples drawn uniformly; per trial, the share whose sample is ``seen``. Returns the
+    voxel count, the cracks per trial and the found share of every trial."""
+    if len(codes) == 0:
+        return 0, 0, np.zeros(1)
     order = np.argsort(codes, kind="stable")
     _, start, count = np.unique(codes[order], return_index=True, return_counts=True)
     seen_sorted = seen[order]
     n = len(start)
     m = max(1, int(round(share * n)))
-    rng = np.random.default_rng(seed)
     found = np.empty(trials, dtype=np.float64)
     for i in range(trials):
         v = rng.choice(n, size=m, replace=False)
         at = start[v] + (rng.random(m) * count[v]).astype(np.int64)
         found[i] = seen_sorted[at].mean()
-    return {
-        "surface_voxels": n,
-        "surface_samples": int(len(pts)),
-        "cracks_per_trial": m,
-        "trials": trials,
-        "photos": int(len(photos.position)),
-        "seen_surface_fraction": round(float(seen.mean()), 4),
-        "found_mean": round(float(found.mean()), 4),
-        "found_std": round(float(found.std()), 4),
-    }
+    return n, m, found
 
 
 def crack_study(

@@ -70,3 +70,18 @@ def test_no_bridge_surface_is_a_clear_error() -> None:
     w.labels[:] = 0
     with pytest.raises(SimError, match="no bridge surface"):
         crack_study_surface(w, down_photo(2.0, 2.0, 5.3), 0.5, trials=5)
+
+
+def test_surface_under_other_geometry_is_not_exposed() -> None:
+    from gatsbi_cli.sim.mesh import MeshBuilder
+
+    # a 2 x 2 x 1 m block standing on a 4 x 4 x 1 m slab: the slab's top under the block and the
+    # block's bottom (4 m^2 each) are covered, 56 of the 64 m^2 exposed
+    mb = MeshBuilder()
+    mb.box((0, 0, 0), (4, 4, 1), 1)
+    mb.box((1, 1, 1), (3, 3, 2), 1)
+    v, t, lab = mb.arrays()
+    w = World(v, t, lab, {})
+    c = crack_study_surface(w, down_photo(2.0, 2.0, 30.0), 0.5, trials=20)
+    assert c["exposed_fraction"] == pytest.approx(56 / 64, abs=0.01)
+    assert c["found_mean"] == 0.0 and c["exposed_found_mean"] == 0.0

@@ -235,13 +235,14 @@ def test_simulate_refuses_bad_usage(tmp_path: Path, args: list[str], message: st
     assert not out.exists()
 
 
-def test_every_voxel_a_return_fell_in_is_occupied_in_the_snapshot(takeoff: OnlineLoop) -> None:
+def test_every_voxel_a_return_fell_in_is_an_obstacle_for_the_routes(takeoff: OnlineLoop) -> None:
     from gatsbi_cli.sim.online_map import _sticky
 
     hits = np.unique(np.concatenate(takeoff.mapper.hit_parts))
-    sm = takeoff.sm
+    sm = takeoff.mapper.obstacle_map(takeoff.sm)
     occ = set(pack_keys(sm.keys[sm.occupied]).tolist())
     assert len(hits) > 100 and set(hits.tolist()) <= occ
+    assert np.array_equal(sm.keys, takeoff.sm.keys)  # the same voxels, only raised
     # the rule itself: raised to the threshold, never lowered, other voxels untouched
     keys = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], dtype=np.int32)
     lo = np.array([-2.0, 3.0, -1.0], dtype=np.float32)
