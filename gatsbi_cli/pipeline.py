@@ -187,32 +187,6 @@ def _import_stages() -> dict[str, ModuleType]:
     return mods
 
 
-#: Peak bytes per voxel offset of the planner's offset tables (offsets, vectors, distances,
-#: angles, masks and their temporaries).
-PLAN_BYTES_PER_OFFSET = 160
-PLAN_MEMORY_SHARE = 0.5
-
-
-def check_plan_size(res: float, view_max: float, clearance: float | None) -> None:
-    """Refuse, before planning, a view band or clearance whose voxel-offset tables (a cube of
-    ``2 * distance / res`` voxels a side) cannot fit in memory, with the numbers."""
-    from gatsbi_cli.fileio import available_memory, gib
-
-    budget = PLAN_MEMORY_SHARE * available_memory()
-    for option, dist in (("--view", view_max), ("--clearance", clearance)):
-        if dist is None:
-            continue
-        side = 2.0 * math.ceil(dist / res + 0.5) + 3.0
-        need = side**3 * PLAN_BYTES_PER_OFFSET
-        if not need <= budget:
-            fit = ((budget / PLAN_BYTES_PER_OFFSET) ** (1 / 3) - 4.0) / 2.0 * res
-            raise UsageError(
-                f"{option} {dist:g} m at map resolution {res:g} m needs offset tables of "
-                f"{gib(need)}, {gib(budget)} available; keep {option} below {max(fit, 0):.3g} m "
-                "(or plan on a coarser map)"
-            )
-
-
 def validate_run(
     log: str | os.PathLike[str], outdir: str | os.PathLike[str], cfg: RunConfig
 ) -> World | None:
@@ -230,6 +204,8 @@ def validate_run(
     if isinstance(cfg.seed, bool) or not 0 <= int(cfg.seed) < 2**63:
         raise UsageError(f"--seed {cfg.seed!r} must be a non-negative integer below 2**63")
     cfg.mission.validate()
+    from gatsbi_cli.inspect.plan_size import check_plan_size
+
     check_plan_size(cfg.map.res, cfg.view.view_max, cfg.view.clearance)
     if cfg.truth:
         from gatsbi_cli.sim import World

@@ -34,7 +34,7 @@ def cmd(map_path: str, output: str | None, as_json: bool, **o: Any) -> None:
     from gatsbi_cli.clearance import below_default_warning
     from gatsbi_cli.fileio import check_output
     from gatsbi_cli.inspect import plan_viewpoints, write_plan
-    from gatsbi_cli.pipeline import check_plan_size
+    from gatsbi_cli.inspect.plan_size import check_plan_size
     from gatsbi_cli.sitemap import SiteMap
 
     cfg = view_config(o)
