@@ -40,8 +40,7 @@ F_MAX_REMOVAL = 4  #: largest share of the sets removed per trial
 F_LOCAL_SEARCH = 5  #: 1.0 = run the local search after each insertion
 F_REMOVAL_POWER = 6  #: removal size k = 1 + u**p * kmax
 F_NOISE = 7  #: noise of the noisy insertion heuristics
-F_SWAP = 8  #: 1.0 = the local search also tries segment swaps (``_klocal._segment_swap``)
-N_FSTATE = 9
+N_FSTATE = 8
 # istate (int64) slots
 I_TRIALS = 0  #: trials done (updated)
 I_IMPROVEMENTS = 1  #: new best tours found (updated)
@@ -62,7 +61,6 @@ def lns_state(
     local_search: bool,
     removal_power: float,
     noise: float,
-    swap: bool = False,
 ) -> np.ndarray:
     """A fresh ``fstate`` (current and best cost both ``cost``)."""
     f = np.zeros(N_FSTATE)
@@ -74,7 +72,6 @@ def lns_state(
     f[F_LOCAL_SEARCH] = 1.0 if local_search else 0.0
     f[F_REMOVAL_POWER] = removal_power
     f[F_NOISE] = noise
-    f[F_SWAP] = 1.0 if swap else 0.0
     return f
 
 
@@ -215,7 +212,6 @@ def lns_chunk(prob, tours, state, ntrials, work):  # type: ignore[no-untyped-def
     use_ls = fstate[F_LOCAL_SEARCH] > 0.0
     kpow = fstate[F_REMOVAL_POWER]
     noise_hi = fstate[F_NOISE]
-    swap = fstate[F_SWAP] > 0.0
     srem = np.zeros(wrem.shape[0])
     nrem_used = np.zeros(wrem.shape[0])
     sins = np.zeros(wins.shape[0])
@@ -245,7 +241,7 @@ def lns_chunk(prob, tours, state, ntrials, work):  # type: ignore[no-untyped-def
             top = _activate(prv[r], active, stack, top)
             top = _activate(nxt[r], active, stack, top)
         if use_ls:
-            cost = local_search(prob, work, cost, top, 50 * m, swap)
+            cost = local_search(prob, work, cost, top, 50 * m)
         else:
             while top > 0:
                 top -= 1
@@ -270,7 +266,7 @@ def lns_chunk(prob, tours, state, ntrials, work):  # type: ignore[no-untyped-def
             for q in range(m):
                 if vsel[q] != tmp[q]:
                     top = _activate(q, active, stack, top)
-            cost = local_search(prob, work, cost, top, 50 * m, swap)
+            cost = local_search(prob, work, cost, top, 50 * m)
         score = 0.0
         accept = False
         if cost < cur_cost:
@@ -387,7 +383,7 @@ def polish(prob, seq0, vsel0, work):  # type: ignore[no-untyped-def]
         top = 0
         for q in range(m):
             top = _activate(seq[q], active, stack, top)
-        cost = local_search(prob, work, cost, top, 1000 * m, False)
+        cost = local_search(prob, work, cost, top, 1000 * m)
         c2 = reopt(prob, work)
         if c2 >= cost:
             c2 = tour_cost(D, seq, vsel, m)

@@ -143,77 +143,11 @@ def _move_segment(seq, pos, m, i, L, t_after, rev, tmp):  # type: ignore[no-unty
 
 
 @njit(cache=True)
-def _segment_swap(D, seq, vsel, pos, nbr, s, tmp):  # type: ignore[no-untyped-def]
-    """First improving segment swap at set s; applies it and returns its (negative) delta, or 0.
-
-    The edges t1->t2, t3->t4, t5->t6 (t1 = s, t2 its successor, t4 a neighbour set of t1 and t3
-    its predecessor, t5 a neighbour set of t2 between t4 and t1, t6 its successor) become t1->t4,
-    t5->t2, t3->t6: the segments t2..t3 and t4..t5 trade places, both kept in their direction
-    (valid for asymmetric costs), i.e. an or-opt move of a segment of any length. The six sets
-    whose edges changed are left in ``tmp[m:m+6]``.
-    """
-    m = seq.shape[0]
-    kk = nbr.shape[1]
-    i = pos[s]
-    t1v = vsel[s]
-    t2 = seq[(i + 1) % m]
-    t2v = vsel[t2]
-    d12 = dist(D, t1v, t2v)
-    for r in range(kk):
-        t4 = nbr[s, r]
-        j = pos[t4]
-        if (j - i) % m < 2:  # the segment t2..t3 would be empty
-            continue
-        t4v = vsel[t4]
-        t3 = seq[(j - 1) % m]
-        t3v = vsel[t3]
-        g1 = d12 + dist(D, t3v, t4v) - dist(D, t1v, t4v)
-        if g1 <= 0:
-            continue
-        span = (i - j) % m  # t5 at offsets 0..span-1 from t4 (t1 is at offset span)
-        for r2 in range(kk):
-            t5 = nbr[t2, r2]
-            k5 = pos[t5]
-            off = (k5 - j) % m
-            if off >= span:
-                continue
-            t5v = vsel[t5]
-            t6 = seq[(k5 + 1) % m]
-            t6v = vsel[t6]
-            delta = dist(D, t5v, t2v) + dist(D, t3v, t6v) - dist(D, t5v, t6v) - g1
-            if delta < 0:
-                # new order: t4..t5, t2..t3, t6..t1
-                c = 0
-                for q in range(off + 1):
-                    tmp[c] = seq[(j + q) % m]
-                    c += 1
-                la = (j - i - 1) % m
-                for q in range(la):
-                    tmp[c] = seq[(i + 1 + q) % m]
-                    c += 1
-                for q in range(m - c):
-                    tmp[c] = seq[(k5 + 1 + q) % m]
-                    c += 1
-                for q in range(m):
-                    seq[q] = tmp[q]
-                    pos[tmp[q]] = q
-                tmp[m] = s
-                tmp[m + 1] = t2
-                tmp[m + 2] = t3
-                tmp[m + 3] = t4
-                tmp[m + 4] = t5
-                tmp[m + 5] = t6
-                return delta
-    return np.int64(0)
-
-
-@njit(cache=True)
-def local_search(prob, work, cost, top, max_moves, swap):  # type: ignore[no-untyped-def]
+def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-def]
     """First-improvement local search over the active sets; returns the new cost.
 
     The tour is ``work``'s seq/vsel/pos; the first ``top`` entries of its ``stack`` are the
-    active sets (flagged in ``active``); at most ``max_moves`` improving moves are made. ``swap``
-    adds :func:`_segment_swap` (or-opt of a segment of any length) when no other move improves.
+    active sets (flagged in ``active``); at most ``max_moves`` improving moves are made.
     """
     D, set_ptr, set_vert, nbr, sym = prob
     seq, vsel, pos, nxt, prv, in_tour, is_rem, removed, active, stack, tmp, dp, par, gains = work
@@ -376,15 +310,6 @@ def local_search(prob, work, cost, top, max_moves, swap):  # type: ignore[no-unt
                         break
                 if improved:
                     break
-            if improved or not swap or m < 6:
-                continue
-            delta = _segment_swap(D, seq, vsel, pos, nbr, s, tmp)
-            if delta < 0:
-                cost += delta
-                moves += 1
-                for q in range(6):
-                    top = _activate(tmp[m + q], active, stack, top)
-                improved = True
     # drain any leftover activity (max_moves reached)
     while top > 0:
         top -= 1

@@ -7,11 +7,10 @@ neighbours changed (vertex moves, or-opt of 1-3 sets in both orientations with v
 2-opt on symmetric instances), and the layered shortest path that re-chooses every set's vertex
 for the fixed set order. Heuristic weights adapt to their success. A search is a sequence of
 cold runs (fresh tours) each followed by warm runs (restarting from the best tour at a lower
-temperature); in default mode above 150 sets, four cold runs of half the length, and the
-warm runs add segment swaps (or-opt of a segment of any length) to the local search. Budgets are
-trial counts, so a given seed always yields the same tour; a time
-limit or Ctrl-C only cuts the search short and returns the best tour so far. ``jobs`` runs
-independent searches (seeds seed, seed+1, ...) in processes and keeps the best.
+temperature); in default mode above 150 sets, four cold runs of half the length instead of
+two. Budgets are trial counts, so a given seed always yields the same tour; a time limit or
+Ctrl-C only cuts the search short and returns the best tour so far. ``jobs`` runs independent
+searches (seeds seed, seed+1, ...) in processes and keeps the best.
 """
 
 from __future__ import annotations
@@ -57,8 +56,6 @@ class ModeConfig:
     noise: float = 0.25
     #: instances with at most this many sets remove 1..WIDE_REMOVAL * m sets, the count uniform
     wide_removal_up_to: int = 0
-    #: warm runs on more than this many sets add segment swaps to the local search (None: never)
-    warm_swap_above: int | None = None
     #: the budget for a cold search on more than ``large_above`` sets (None: this one for all)
     large: ModeConfig | None = None
     large_above: int = 150
@@ -79,16 +76,17 @@ WIDE_REMOVAL = 0.4
 
 
 #: default mode above 150 sets (trials per run capped at half the default's: the same in all)
-_LARGE = ModeConfig(4, 1, 10.0, 2000, 3000, 0.01, 0.003, 0.00001, warm_swap_above=150)
+_LARGE = ModeConfig(4, 1, 10.0, 2000, 3000, 0.01, 0.003, 0.00001)
 
 MODES: dict[str, ModeConfig] = {
     "fast": ModeConfig(1, 1, 15.0, 400, 3000, 0.01, 0.003, 0.00002),
     # default, up to 150 sets: remove up to 40 % of the sets, the count uniform (GLNS's balance)
     # instead of up to 30 % skewed to small counts: 89pcb442 went from +0.383 % (seeds 1, 2, 3)
     # to optimal (seeds 1, 2, 3); above 150 sets it cost 1.8x the time for no gain on 217vm1084
-    # above 150 sets: four cold runs of half the length (the same trials in all), and the warm
-    # runs add segment swaps: 157rat783, 200dsj1000 and 217vm1084 (seeds 1-8) had a mean gap of
-    # 0.314 %, 0.033 % and 0.144 % per search, against 0.360 %, 0.258 % and 0.201 % (seeds 1-4)
+    # above 150 sets: four cold runs of half the length, each with its warm run (the same trials
+    # per search): more starting points; mean gap per search over seeds 1-12 (212u1060: 1-6)
+    # 0.335 % on 157rat783, 0.107 % on 200dsj1000, 0.148 % on 217vm1084, 0.148 % on 212u1060,
+    # against 0.360 %, 0.258 %, 0.201 %, 0.164 % (seeds 1-4) with two full-length cold runs
     "default": ModeConfig(
         2, 1, 20.0, 4000, 6000, 0.01, 0.003, 0.00001, wide_removal_up_to=150, large=_LARGE
     ),
@@ -308,12 +306,8 @@ class _Run:
         if self.best is None or cost < self.best[0]:
             self.best = (int(cost), seq.copy(), vsel.copy())
 
-    def anneal(
-        self, seq: np.ndarray, vsel: np.ndarray, cost: int, t0: float, warm: bool = False
-    ) -> None:
-        """One annealing run of ``trials`` LNS trials from (seq, vsel), in chunks; a ``warm``
-        run (from the best tour so far) adds the segment swaps of :attr:`ModeConfig.warm_swap_above`.
-        """
+    def anneal(self, seq: np.ndarray, vsel: np.ndarray, cost: int, t0: float) -> None:
+        """One annealing run of ``trials`` LNS trials from (seq, vsel), in chunks."""
         k = _kernels()
         cfg = self.cfg
         ln2 = math.log(2.0)
@@ -322,10 +316,8 @@ class _Run:
         temp_end = cfg.t_end * scale / ln2
         cool = (temp_end / temp0) ** (1.0 / self.trials)
         max_removal, removal_power = cfg.removal(self.p.m)
-        above = cfg.warm_swap_above
-        swap = warm and above is not None and self.p.m > above
         fstate = k.lns_state(
-            temp0, cool, float(cost), max_removal, cfg.local_search, removal_power, cfg.noise, swap
+            temp0, cool, float(cost), max_removal, cfg.local_search, removal_power, cfg.noise
         )
         state = (fstate, np.zeros(k.N_ISTATE, np.int64), self.wrem, self.wins, self.st)
         tours = (seq.copy(), vsel.copy(), seq.copy(), vsel.copy())  # current, best
@@ -394,7 +386,7 @@ def _search(
                     assert run.best is not None
                     seq, vsel, cost = run.best[1].copy(), run.best[2].copy(), run.best[0]
                     t0 = cfg.t0_warm
-                run.anneal(seq, vsel, int(cost), t0, warm=w > 0)
+                run.anneal(seq, vsel, int(cost), t0)
     except TimeoutError:
         pass
     except KeyboardInterrupt:

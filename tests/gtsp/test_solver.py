@@ -284,44 +284,6 @@ def test_cli_interrupt_with_jobs_writes_best_tour(tmp_path: Path, shared_dir: Pa
     assert tf.cost == read_gtsplib(inst).tour_cost(tf.tour)
 
 
-@pytest.mark.parametrize("kind", ["euc", "asym"])
-def test_segment_swap_never_worsens_and_keeps_a_tour(kind: str) -> None:
-    """From every set of 40 random tours, the segment swap returns the exact change of the
-    tour's cost, never positive, and leaves a permutation with its inverse; the local search with
-    swaps never ends above its start. Most tours see at least one improving swap."""
-    from gatsbi_cli.gtsp import _kernels as k
-    from gatsbi_cli.gtsp._klocal import _activate, _segment_swap
-    from gatsbi_cli.gtsp.solver import _work, prepare
-
-    rng = np.random.default_rng(11)
-    improved_tours = 0
-    for t in range(40):
-        inst = random_instance(100 + t, int(rng.integers(6, 40)), kind)
-        p = prepare(inst)
-        w = _work(p)
-        seq, vsel, pos, active, stack, tmp = w[0], w[1], w[2], w[8], w[9], w[10]
-        m = p.m
-        seq[:] = rng.permutation(m)
-        pos[seq] = np.arange(m)
-        for s in range(m):
-            vsel[s] = inst.sets[s][rng.integers(inst.sets[s].size)]
-        cost = k.tour_cost(p.D, seq, vsel, m)
-        start = cost
-        for s in range(m):
-            delta = _segment_swap(p.D, seq, vsel, pos, p.nbr, s, tmp)
-            new = k.tour_cost(p.D, seq, vsel, m)
-            assert delta <= 0 and new == cost + delta
-            assert sorted(seq.tolist()) == list(range(m)) and np.array_equal(pos[seq], np.arange(m))
-            cost = new
-        improved_tours += cost < start
-        top = 0
-        for q in range(m):
-            top = _activate(seq[q], active, stack, top)
-        after = k.local_search(p.prob, w, cost, top, 1000 * m, True)
-        assert after <= cost and after == k.tour_cost(p.D, seq, vsel, m)
-    assert improved_tours >= 30
-
-
 def test_default_mode_above_150_sets_keeps_the_trial_budget() -> None:
     """Instances of at most 150 sets run the default budget as it was; above, four cold runs of
     half the trials each: the same trials per search at every size up to 3,000 sets."""
@@ -329,7 +291,7 @@ def test_default_mode_above_150_sets_keeps_the_trial_budget() -> None:
 
     d = MODES["default"]
     assert d.for_sets(150) is d and d.for_sets(151) is d.large
-    assert d.large is not None and d.warm_swap_above is None
+    assert d.large is not None and d.large.cold_runs == 2 * d.cold_runs
     for m in range(151, 3001, 7):
         big = d.for_sets(m)
         old = d.cold_runs * (d.warm_runs + 1) * _trials_per_run(d, m, 1.0, None)
