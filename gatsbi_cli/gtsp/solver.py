@@ -7,9 +7,10 @@ neighbours changed (vertex moves, or-opt of 1-3 sets in both orientations with v
 2-opt on symmetric instances), and the layered shortest path that re-chooses every set's vertex
 for the fixed set order. Heuristic weights adapt to their success. A search is a sequence of
 cold runs (fresh tours) each followed by warm runs (restarting from the best tour at a lower
-temperature). Budgets are trial counts, so a given seed always yields the same tour; a time
-limit or Ctrl-C only cuts the search short and returns the best tour so far. ``jobs`` runs
-independent searches (seeds seed, seed+1, ...) in processes and keeps the best.
+temperature); in default mode above 150 sets, four cold runs of half the length instead of
+two. Budgets are trial counts, so a given seed always yields the same tour; a time limit or
+Ctrl-C only cuts the search short and returns the best tour so far. ``jobs`` runs independent
+searches (seeds seed, seed+1, ...) in processes and keeps the best.
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ class ModeConfig:
     noise: float = 0.25
     #: instances with at most this many sets remove 1..WIDE_REMOVAL * m sets, the count uniform
     wide_removal_up_to: int = 0
+    #: the budget for a cold search on more than ``large_above`` sets (None: this one for all)
+    large: ModeConfig | None = None
+    large_above: int = 150
 
     def removal(self, m: int) -> tuple[float, float]:
         """(largest share of the sets removed per trial, power of the removal-size law)."""
@@ -62,17 +66,30 @@ class ModeConfig:
             self.max_removal, self.removal_power
         )  # fmt: skip
 
+    def for_sets(self, m: int) -> ModeConfig:
+        """The budget for a cold search on m sets: :attr:`large` above :attr:`large_above`."""
+        return self.large if self.large is not None and m > self.large_above else self
+
 
 #: The removal share of :attr:`ModeConfig.wide_removal_up_to`.
 WIDE_REMOVAL = 0.4
 
+
+#: default mode above 150 sets (trials per run capped at half the default's: the same in all)
+_LARGE = ModeConfig(4, 1, 10.0, 2000, 3000, 0.01, 0.003, 0.00001)
 
 MODES: dict[str, ModeConfig] = {
     "fast": ModeConfig(1, 1, 15.0, 400, 3000, 0.01, 0.003, 0.00002),
     # default, up to 150 sets: remove up to 40 % of the sets, the count uniform (GLNS's balance)
     # instead of up to 30 % skewed to small counts: 89pcb442 went from +0.383 % (seeds 1, 2, 3)
     # to optimal (seeds 1, 2, 3); above 150 sets it cost 1.8x the time for no gain on 217vm1084
-    "default": ModeConfig(2, 1, 20.0, 4000, 6000, 0.01, 0.003, 0.00001, wide_removal_up_to=150),
+    # above 150 sets: four cold runs of half the length, each with its warm run (the same trials
+    # per search): more starting points; mean gap per search over seeds 1-12 (212u1060: 1-6)
+    # 0.335 % on 157rat783, 0.107 % on 200dsj1000, 0.148 % on 217vm1084, 0.148 % on 212u1060,
+    # against 0.360 %, 0.258 %, 0.201 %, 0.164 % (seeds 1-4) with two full-length cold runs
+    "default": ModeConfig(
+        2, 1, 20.0, 4000, 6000, 0.01, 0.003, 0.00001, wide_removal_up_to=150, large=_LARGE
+    ),
     "slow": ModeConfig(4, 2, 80.0, 5000, 30000, 0.01, 0.003, 0.000005),
 }
 
@@ -343,6 +360,8 @@ def _search(
     if m == 1:
         s = p.set_vert[p.set_ptr[0] : p.set_ptr[1]]
         return 0, np.zeros(1, np.int64), np.array([int(s[0])], np.int64), stats
+    if init is None:  # a warm start keeps the mode's own budget at every size
+        cfg = cfg.for_sets(m)
     trials = _trials_per_run(cfg, m, budget_scale, max_trials)
     n_runs = 1 if init is not None else cfg.cold_runs
     run = _Run(

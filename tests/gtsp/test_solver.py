@@ -282,3 +282,17 @@ def test_cli_interrupt_with_jobs_writes_best_tour(tmp_path: Path, shared_dir: Pa
     assert "(interrupted)" in err
     tf = read_tour(out)
     assert tf.cost == read_gtsplib(inst).tour_cost(tf.tour)
+
+
+def test_default_mode_above_150_sets_keeps_the_trial_budget() -> None:
+    """Instances of at most 150 sets run the default budget as it was; above, four cold runs of
+    half the trials each: the same trials per search at every size up to 3,000 sets."""
+    from gatsbi_cli.gtsp.solver import MODES, _trials_per_run
+
+    d = MODES["default"]
+    assert d.for_sets(150) is d and d.for_sets(151) is d.large
+    assert d.large is not None and d.large.cold_runs == 2 * d.cold_runs
+    for m in range(151, 3001, 7):
+        big = d.for_sets(m)
+        old = d.cold_runs * (d.warm_runs + 1) * _trials_per_run(d, m, 1.0, None)
+        assert big.cold_runs * (big.warm_runs + 1) * _trials_per_run(big, m, 1.0, None) == old
