@@ -377,7 +377,8 @@ class OnlineLoop:
         drone = self.drone
         i0 = len(drone.t)
         self.back_t = backtrack(drone, self.passed, self.back_t)
-        self.unfree += unfree_samples(self.sm, np.asarray(drone.p[i0:]), self.cfg)
+        rec.unfree_samples = unfree_samples(self.sm, np.asarray(drone.p[i0:]), self.cfg)
+        self.unfree += rec.unfree_samples
         self.mapper.scan_until(drone)
         self.sm = self.snapshot()
         rec.t_end = drone.now
@@ -396,7 +397,8 @@ class OnlineLoop:
         n_ph0 = len(self.photos)
         fly_leg(drone, prop.leg, cfg, self.photos, self.passed, r, t_limit=drone.now + cfg.rpt)
         self.back_t, self.backtracks = None, 0
-        self.unfree += unfree_samples(self.sm, np.asarray(drone.p[i0:]), cfg)
+        rec.unfree_samples = unfree_samples(self.sm, np.asarray(drone.p[i0:]), cfg)
+        self.unfree += rec.unfree_samples
         t_map = time.perf_counter()
         cpu0 = time.process_time()
         cast0, cast_cpu0 = self.mapper.cast_s, self.mapper.cast_cpu_s

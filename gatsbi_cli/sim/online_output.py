@@ -109,6 +109,7 @@ ROUND_COLUMNS = (
     "inspectable_left",
     "env_known",
     "flown_m",
+    "unfree_samples",
 )
 
 

@@ -192,7 +192,7 @@ class RoundRecord:
     """What one round did and cost: wall seconds for the map update (inserting the round's sweeps
     into both grids, the snapshot, its segmentation and the photo bookkeeping), plan, solve and
     route; ``sim_s`` the simulator's own wall time (flight samples and LiDAR ray casting against
-    the true mesh, which a real drone does not spend); flight seconds."""
+    the true mesh, which a real drone does not spend); flight seconds; ``unfree_samples``."""
 
     index: int
     t_start: float
@@ -212,6 +212,8 @@ class RoundRecord:
     env_occupied: int = 0
     flown_m: float = 0.0
     replan_cpu_s: float = 0.0
+    #: flown samples of the round (or of its back-off) in voxels its map did not hold free
+    unfree_samples: int = 0
     note: str = ""
 
     @property
