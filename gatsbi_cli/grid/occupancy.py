@@ -210,6 +210,31 @@ class OccupancyGrid:
         o32 = o.astype(np.float32)
         self.scans += 1
         maxrange = -1.0 if self.max_range is None else self.max_range
+        self._integrate(pts32, o32, maxrange)
+
+    def clear_rays(self, towards: ArrayLike, origin: ArrayLike, reach: float) -> None:
+        """Rays of the last :meth:`insert_scan` that returned nothing: clear each from ``origin``
+        for ``reach`` metres towards ``towards (N, 3)`` (points further than ``reach``), marking
+        nothing occupied, as OctoMap treats a cloud's points beyond its max range. They belong
+        to that scan: a voxel it already updated is not updated again (occupied still wins)."""
+        if not (math.isfinite(reach) and reach > self.min_range):
+            raise MapError(f"reach {reach!r} must be a number of metres above the min range")
+        if self.scans == 0:
+            raise MapError("clear_rays belongs to a scan: call insert_scan first")
+        o = np.asarray(origin, dtype=np.float64).reshape(-1)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise MapError(f"scan origin {o.tolist()!r} must be 3 finite numbers")
+        d = np.asarray(towards, dtype=np.float64).reshape(-1, 3) - o
+        d = d[np.isfinite(d).all(axis=1)]
+        n = np.linalg.norm(d, axis=1)
+        d = d[n > 0] / n[n > 0, None]
+        # beyond the reach, so the kernel clips every ray there and marks no end point
+        ends = np.ascontiguousarray((o + d * (reach + 1.0)).astype(np.float32))
+        self._integrate(ends, o.astype(np.float32), float(reach))
+
+    def _integrate(
+        self, pts32: NDArray[np.float32], o32: NDArray[np.float32], maxrange: float
+    ) -> None:
         if self.threads == 2:
             self._insert_two(pts32, o32, maxrange)
             return

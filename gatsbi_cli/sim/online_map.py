@@ -79,13 +79,16 @@ class Mapper:
             # clear it up to miss_range (every MISS_STRIDE-th column): the planners need the
             # free space near the bridge, not the whole sky
             miss = ~sw.hit & (col % MISS_STRIDE == 0)
-            far_l = dirs.reshape(C, B, 3) * min(self.cfg.max_range, self.cfg.miss_range)
+            reach = min(self.cfg.max_range, self.cfg.miss_range)
+            far_l = dirs.reshape(C, B, 3) * reach
             far = (np.matmul(far_l, R_ml.transpose(0, 2, 1)) + o[:, None, :]).reshape(-1, 3)
-            pts[miss] = far[miss]
             origin = o[0]
             self.cast_s += time.perf_counter() - t_cast
             self.cast_cpu_s += time.process_time() - c_cast
-            self.env.insert_scan(pts[ok | miss], origin)
+            self.env.insert_scan(pts[ok], origin)
+            if miss.any():
+                # cleared, never marked: a ray that returned nothing has no end point
+                self.env.clear_rays(far[miss], origin, reach)
             ret = ok & (np.linalg.norm(pts - origin, axis=1) <= self.cfg.max_range)
             self.hit_parts.append(self._codes(pts[ret]))
             b = ok & (sw.label == 1)

@@ -256,3 +256,16 @@ def test_two_threads_bit_identical() -> None:
         [a[0][::97].astype(np.float64) * 0.2 + 0.1, rng.uniform(-20, 20, (200, 3))]
     )
     assert np.array_equal(one.logodds_at(probe), two.logodds_at(probe), equal_nan=True)
+
+
+def test_clear_rays_needs_its_scan_and_a_reach() -> None:
+    g = OccupancyGrid(0.5, max_range=40.0)
+    with pytest.raises(MapError, match="call insert_scan first"):
+        g.clear_rays(np.array([[5.0, 0.0, 0.0]]), np.zeros(3), 3.0)
+    g.insert_scan(np.array([[5.2, 0.1, 0.1]]), np.zeros(3))
+    with pytest.raises(MapError, match="reach"):
+        g.clear_rays(np.array([[5.0, 0.0, 0.0]]), np.zeros(3), float("nan"))
+    g.clear_rays(np.array([[0.1, 5.2, 0.1]]), np.zeros(3), 3.0)
+    keys, lo = g.to_arrays()
+    assert keys[lo > 0].tolist() == [[10, 0, 0]]  # the return; the cleared ray marked nothing
+    assert keys[:, 1].max() == 4  # cleared to 3 m (its end voxel excluded, as OctoMap does)

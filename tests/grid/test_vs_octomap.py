@@ -62,3 +62,31 @@ def test_sample_log_scans_bit_identical() -> None:
     ours, theirs = both(scans, 0.5, 40.0)
     assert len(ours[0]) > 10000
     assert_same_voxels(ours, theirs)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_rays_without_return_clear_like_points_beyond_max_range(threads: int) -> None:
+    """``insert_scan(returns)`` then ``clear_rays(no-returns, reach)`` is OctoMap's one
+    ``insertPointCloud(returns + far points, maxrange=reach)``: the rays that returned nothing
+    are cleared to ``reach`` and mark no voxel occupied, in the same scan as the returns."""
+    res, reach = 0.25, 6.0
+    rng = np.random.default_rng(11)
+    g = OccupancyGrid(res, max_range=40.0, threads=threads)
+    t = octomap.OcTree(res)
+    for _ in range(4):
+        o = rng.uniform(-1.0, 1.0, 3)
+        d = rng.normal(size=(900, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        r = rng.uniform(1.0, reach - 0.5, len(d))
+        ret = rng.random(len(d)) < 0.6
+        pts = o + d * r[:, None]
+        far = o + d * rng.uniform(reach + 0.5, 30.0, len(d))[:, None]
+        g.insert_scan(pts[ret], o)
+        g.clear_rays(far[~ret], o, reach)
+        cloud = np.vstack([pts[ret], far[~ret]])
+        t.insertPointCloud(
+            np.ascontiguousarray(cloud, np.float64), o.astype(np.float64), maxrange=reach
+        )
+    ours = g.to_arrays()
+    assert (ours[1] > 0).sum() > 500 and (ours[1] < 0).sum() > 5000
+    assert_same_voxels(ours, octomap_voxels(t))

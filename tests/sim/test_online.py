@@ -248,3 +248,16 @@ def test_every_voxel_a_return_fell_in_is_an_obstacle_for_the_routes(takeoff: Onl
     lo = np.array([-2.0, 3.0, -1.0], dtype=np.float32)
     out = _sticky(keys, lo, np.sort(pack_keys(keys[:2])), 0.0)
     assert out.tolist() == [0.0, 3.0, -1.0] and lo.tolist() == [-2.0, 3.0, -1.0]
+
+
+def test_rays_that_returned_nothing_mark_no_voxel_occupied(takeoff: OnlineLoop) -> None:
+    """The take-off's sky rays are cleared to ``miss_range`` without an end point: every occupied
+    voxel of the map holds true geometry (its centre within its half-diagonal plus the LiDAR's
+    noise of the mesh), and the cleared rays did reach the sky above the drone."""
+    keys, lo = takeoff.mapper.env.to_arrays()
+    res = takeoff.cfg.res
+    centres = (keys.astype(np.float64) + 0.5) * res
+    occ = centres[lo > 0]
+    assert len(occ) > 100
+    assert takeoff.world.distance(occ).max() < res * math.sqrt(3) / 2 + 0.1
+    assert (centres[lo < 0][:, 2] > START[2] + 0.8 * takeoff.cfg.miss_range).any()
