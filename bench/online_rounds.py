@@ -30,7 +30,7 @@ sys.path[0] = str(Path(__file__).resolve().parents[1])
 
 from gatsbi_cli.sim import make_world  # noqa: E402
 from gatsbi_cli.sim import online_horizon as H  # noqa: E402
-from gatsbi_cli.sim.online import OnlineConfig, OnlineLoop, true_scores, write_outputs  # noqa: E402
+from gatsbi_cli.sim.online import OnlineConfig, OnlineLoop, write_outputs  # noqa: E402
 from gatsbi_cli.sim.online_map import bridge_voxel_keys, photo_inspects  # noqa: E402
 from gatsbi_cli.sim.online_types import pack_keys  # noqa: E402
 
@@ -130,8 +130,7 @@ def main() -> None:
             break
     loop.stop = stop or f"round cap {cfg.max_rounds} reached"
     res = loop.land()
-    res.scores.update(true_scores(world, res))
-    write_outputs(res, world, args.out)
+    write_outputs(res, world, args.out, score_truth=True)
     np.save(Path(args.out) / "inspected_keys.npy", res.inspected_keys)
     print(json.dumps({"summary": res.summary()}), flush=True)
 

@@ -54,7 +54,7 @@ def run_one(
     if (d / "summary.json").exists():
         return json.loads((d / "summary.json").read_text())
     from gatsbi_cli.sim import make_world
-    from gatsbi_cli.sim.online import OnlineConfig, simulate_online, true_scores, write_outputs
+    from gatsbi_cli.sim.online import OnlineConfig, simulate_online, write_outputs
 
     world = make_world(kind, seed=0)
     kw: dict[str, object] = {"planner": planner, "rpt": rpt, "budget_s": budget_min * 60.0}
@@ -64,8 +64,7 @@ def run_one(
     t0 = time.perf_counter()
     name = d.name
     res = simulate_online(world, cfg, say=lambda m: print(f"  [{name}] {m}", file=sys.stderr))
-    res.scores.update(true_scores(world, res))
-    write_outputs(res, world, str(d))
+    write_outputs(res, world, str(d), score_truth=True)
     s = res.summary()
     s["bench_wall_s"] = round(time.perf_counter() - t0, 1)
     s["load_avg_end"] = os.getloadavg()[0]

@@ -99,7 +99,7 @@ def cmd(
     photos.csv, rounds.csv, report.json, inspection.png, exploration.png.
     """
     from gatsbi_cli.geo import parse_home
-    from gatsbi_cli.sim.online import OnlineConfig, simulate_online, true_scores, write_outputs
+    from gatsbi_cli.sim.online import OnlineConfig, simulate_online, write_outputs
 
     given = [n for n, v in (("--bridge", kind), ("--world", world_path), ("--mesh", mesh)) if v]
     if len(given) != 1:
@@ -144,12 +144,12 @@ def cmd(
         assert mesh is not None
         world = world_from_meshes(mesh, obstacles)
     result = simulate_online(world, cfg, say=note)
-    result.scores.update(true_scores(world, result, seed=seed))
-    files = write_outputs(result, world, str(out))
+    # the true-surface figures are scored from flown.plan as written and read back
+    files = write_outputs(result, world, str(out), score_truth=True, seed=seed)
     s = result.summary()
     note(
         f"{planner}: {100 * result.inspected_fraction:.1f} % of {s['inspectable_voxels']} "
-        f"inspectable voxels inspected ({100 * result.scores['true_inspectable_surface_fraction']:.1f}"
+        f"inspectable voxels inspected ({100 * float(result.scores['true_inspectable_surface_fraction']):.1f}"
         f" % of their true surface seen), {result.flown_m:.0f} m in {result.t[-1] / 60:.1f} min, "
         f"{s['rounds']} rounds, closest approach {result.min_true_clearance_m:.2f} m; "
         f"{result.stop_reason}"

@@ -14,6 +14,7 @@ from gatsbi_cli.sim.world import World
 
 if TYPE_CHECKING:
     from gatsbi_cli.mission.route_io import RouteData
+    from gatsbi_cli.mission.score import MissionPhotos
     from gatsbi_cli.sim.flight import Flight
 
 
@@ -119,9 +120,16 @@ def write_outputs(
     outdir: str,
     log_name: str = "flight.mcap",
     params: dict[str, object] | None = None,
+    score_truth: bool = False,
+    seed: int = 0,
 ) -> list[str]:
     """Write the flight log, ``flown.plan``, ``site.gmap``, ``world.npz``, ``photos.csv``,
-    ``rounds.csv``, ``report.json``, ``inspection.png`` and ``exploration.png`` into ``outdir``."""
+    ``rounds.csv``, ``report.json``, ``inspection.png`` and ``exploration.png`` into ``outdir``.
+
+    ``score_truth``: before the report is written, score the photos of ``flown.plan`` *as read
+    back from the file* (position, heading, gimbal pitch) against the true mesh
+    (:func:`gatsbi_cli.sim.online_score.true_scores`) into ``result.scores``, so the report's
+    true-surface figures are those of the mission a ground station would fly."""
     import csv
     import io
     import json
@@ -151,6 +159,10 @@ def write_outputs(
     w.meta["home_p_map"] = list(result.home.p_map)
     w.save(out / "world.npz")
     files.append(str(out / "world.npz"))
+    if score_truth:
+        from gatsbi_cli.sim.online_score import true_scores
+
+        result.scores.update(true_scores(world, result, seed, photos=_read_back(out, w)))
 
     buf = io.StringIO()
     wr = csv.writer(buf)
@@ -189,6 +201,20 @@ def write_outputs(
         fh.write("\n")
     files.append(str(out / "report.json"))
     return files
+
+
+def _read_back(out: Path, w: World) -> MissionPhotos:
+    """The photos of ``out/flown.plan`` read back into the map frame (none without the file: a
+    flight without photos writes no mission)."""
+    from gatsbi_cli.mission.score import MissionPhotos, mission_photos, world_geo
+
+    geo = world_geo(w)
+    if geo is None or not (out / "flown.plan").exists():
+        z = np.zeros((0, 3))
+        return MissionPhotos(z, np.zeros(0), np.zeros(0), z, source="no flown.plan")
+    ph = mission_photos(out / "flown.plan", geo)
+    ph.source = "flown.plan"
+    return ph
 
 
 def plot_curves(result: OnlineResult, out: Path) -> list[str]:

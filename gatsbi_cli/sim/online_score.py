@@ -70,22 +70,31 @@ def final_inspectable(
 # scores against the truth, and the studies' crack model
 
 
-def true_scores(world: World, result: OnlineResult, seed: int = 0) -> dict[str, float | int]:
+def true_scores(
+    world: World, result: OnlineResult, seed: int = 0, photos: MissionPhotos | None = None
+) -> dict[str, float | int | str]:
     """Score the photos against the *true* mesh through the camera model
     (:func:`gatsbi_cli.mission.coverage.evaluate`): the share of the final inspectable voxels
     whose true bridge surface some photo saw; and, through the judge's camera
-    (:func:`crack_study_surface`), the share of the whole true bridge surface seen and the share
-    of cracks found."""
+    (:func:`crack_study_surface`, with the final map for the inspectable part), the share of the
+    whole, the exposed and the inspectable true bridge surface seen and the cracks found on each.
+
+    ``photos``: the photos to judge, e.g. read back from the written ``flown.plan``
+    (:func:`gatsbi_cli.mission.score.mission_photos`, what :func:`write_outputs` scores); by
+    default the flight's own photo records."""
     from gatsbi_cli.mission.coverage import evaluate
 
     res = result.config.res
-    photos = [(ph.position, ph.yaw, ph.pitch) for ph in result.photos]
+    ph = photos if photos is not None else photos_of(result)
+    shots = [
+        (ph.position[i], float(ph.yaw[i]), float(ph.pitch[i])) for i in range(len(ph.position))
+    ]
     ik = result.inspectable_keys
     cov = evaluate(
         world.vertices,
         world.triangles,
         world.labels,
-        photos,
+        shots,
         (ik.astype(np.float64) + 0.5) * res,
         res,
         ik,
@@ -94,8 +103,9 @@ def true_scores(world: World, result: OnlineResult, seed: int = 0) -> dict[str, 
         result.config.camera,
         seed=seed,
     )
-    cracks = crack_study_surface(world, photos_of(result), res, seed=seed)
+    cracks = crack_study_surface(world, ph, res, seed=seed, sm=result.sitemap)
     return {
+        "scored_from": ph.source,
         "true_inspectable_surface_fraction": round(cov.voxel_fraction, 4),
         "true_inspectable_voxels_with_surface": cov.voxels_total - cov.voxels_without_surface,
         "true_inspectable_voxels_seen": cov.voxels_covered,
@@ -104,6 +114,9 @@ def true_scores(world: World, result: OnlineResult, seed: int = 0) -> dict[str, 
         "cracks_found_std": cracks["found_std"],
         "true_exposed_surface_seen_fraction": cracks["exposed_seen_fraction"],
         "cracks_found_exposed_mean": cracks["exposed_found_mean"],
+        "true_safe_surface_seen_fraction": cracks["inspectable_seen_fraction"],
+        "cracks_found_safe_mean": cracks["inspectable_found_mean"],
+        "cracks_found_safe_std": cracks["inspectable_found_std"],
     }
 
 

@@ -258,7 +258,7 @@ class OnlineResult:
     first_plan_bridge_keys: NDArray[np.int64] = field(
         default_factory=lambda: np.zeros((0, 3), np.int64)
     )
-    scores: dict[str, float | int] = field(default_factory=dict)
+    scores: dict[str, float | int | str] = field(default_factory=dict)
 
     @property
     def flown_m(self) -> float:

@@ -261,3 +261,30 @@ def test_rays_that_returned_nothing_mark_no_voxel_occupied(takeoff: OnlineLoop) 
     assert len(occ) > 100
     assert takeoff.world.distance(occ).max() < res * math.sqrt(3) / 2 + 0.1
     assert (centres[lo < 0][:, 2] > START[2] + 0.8 * takeoff.cfg.miss_range).any()
+
+
+def test_the_reports_true_surface_figures_are_those_of_the_written_flown_plan(
+    world: World, tmp_path: Path
+) -> None:
+    """One round's photos, written to ``flown.plan``: the report's true-surface and crack figures
+    equal an independent re-count from the folder's own files (the plan read back, the saved
+    map and world), not the flight's photo records."""
+    from gatsbi_cli.mission.score import mission_photos, world_geo
+    from gatsbi_cli.sim.online_score import crack_study_surface
+    from gatsbi_cli.sitemap import SiteMap
+
+    r = simulate_online(world, tiny_cfg(budget_s=25.0))
+    assert len(r.photos) >= 5
+    write_outputs(r, world, str(tmp_path), score_truth=True)
+    s = json.loads((tmp_path / "report.json").read_text())["summary"]
+    assert s["scored_from"] == "flown.plan"
+    w = World.load(tmp_path / "world.npz")
+    geo = world_geo(w)
+    assert geo is not None
+    ph = mission_photos(tmp_path / "flown.plan", geo)
+    assert len(ph.position) == len(r.photos)
+    c = crack_study_surface(w, ph, 0.5, sm=SiteMap.load(tmp_path / "site.gmap"))
+    assert 0.05 < s["true_surface_seen_fraction"] == c["seen_surface_fraction"] < 1.0
+    assert s["cracks_found_mean"] == c["found_mean"]
+    assert s["true_safe_surface_seen_fraction"] == c["inspectable_seen_fraction"]
+    assert s["cracks_found_safe_mean"] == c["inspectable_found_mean"]
