@@ -19,8 +19,9 @@ trials, each at a random point of the true surface in its voxel, found = a photo
 camera (70 x 55 deg, 2-10 m, incidence under 60 deg, first ray hit), on all of the true bridge
 surface, on its exposed part (not covered by other geometry) and on its inspectable part (seen
 within the band and incidence limit from a known free voxel of the final map at least 1 m from
-the mesh); beside them the paper's map model (found = the map voxel of the same key was
-inspected); GATSBI with the gimbal and with the paper's fixed front
+the mesh); beside them two map models: true-surface voxels by map key (found = the map voxel
+of the same key was inspected) and the paper's, read literally (cracks on the final map's bridge
+voxels, found = the voxel is in V_BI: the planner's own bookkeeping); GATSBI with the gimbal and with the paper's fixed front
 camera (gimbal pitch 0:0), and the frontier explorer (its camera faces the travel direction,
 level). The tables are printed as Markdown, with the load average before and after.
 """
@@ -140,12 +141,18 @@ def rpt(args: argparse.Namespace) -> None:
 def cracks(args: argparse.Namespace) -> None:
     from gatsbi_cli.mission.score import MissionPhotos, mission_photos, world_geo
     from gatsbi_cli.sim import World, make_world
-    from gatsbi_cli.sim.online import OnlineConfig, crack_study, crack_study_surface
+    from gatsbi_cli.sim.online import (
+        OnlineConfig,
+        crack_study,
+        crack_study_map,
+        crack_study_surface,
+    )
     from gatsbi_cli.sitemap import SiteMap
 
     head = ["bridge", "planner / camera", "photos", "true surface seen (%)"]
     head += ["cracks found: all true surface (mean +- std %)", "exposed surface"]
-    head += ["inspectable surface (1 m rule)", "map voxel keys (the paper's)", "study (s)"]
+    head += ["inspectable surface (1 m rule)", "true-surface voxels by map key"]
+    head += ["the map's bridge voxels (the paper's)", "study (s)"]
     print(_row(head))
     print(_row(["---"] * len(head)))
     runs = (
@@ -175,12 +182,13 @@ def cracks(args: argparse.Namespace) -> None:
             c = crack_study_surface(world, photos, res, trials=args.trials, sm=sm, spacing=res / 2)
             dt = time.perf_counter() - t0
             k = crack_study(world, keys, res, trials=args.trials)
+            km = crack_study_map(sm, keys, trials=args.trials)
 
             def pm(doc: dict[str, float | int], pre: str = "") -> str:
                 return _f(doc, pre + "found_mean", 100) + " +- " + _f(doc, pre + "found_std", 100)
 
             cells = [kind, name, c["photos"], _f(c, "seen_surface_fraction", 100)]
-            cells += [pm(c), pm(c, "exposed_"), pm(c, "inspectable_"), pm(k), f"{dt:.1f}"]
+            cells += [pm(c), pm(c, "exposed_"), pm(c, "inspectable_"), pm(k), pm(km), f"{dt:.1f}"]
             print(_row(cells), flush=True)
 
 

@@ -51,6 +51,7 @@ from gatsbi_cli.sim.online_output import flight_of, flown_route, plot_curves, wr
 from gatsbi_cli.sim.online_plan import LoopState, PlannerMemory, gatsbi_propose
 from gatsbi_cli.sim.online_score import (
     crack_study,
+    crack_study_map,
     crack_study_surface,
     final_inspectable,
     legs_below,
@@ -81,6 +82,7 @@ __all__ = [
     "Photo",
     "RoundRecord",
     "crack_study",
+    "crack_study_map",
     "crack_study_surface",
     "default_start",
     "flight_of",

@@ -104,6 +104,7 @@ def true_scores(
         seed=seed,
     )
     cracks = crack_study_surface(world, ph, res, seed=seed, sm=result.sitemap)
+    on_map = crack_study_map(result.sitemap, result.inspected_keys, seed=seed)
     return {
         "scored_from": ph.source,
         "true_inspectable_surface_fraction": round(cov.voxel_fraction, 4),
@@ -117,6 +118,10 @@ def true_scores(
         "true_safe_surface_seen_fraction": cracks["inspectable_seen_fraction"],
         "cracks_found_safe_mean": cracks["inspectable_found_mean"],
         "cracks_found_safe_std": cracks["inspectable_found_std"],
+        "final_bridge_voxels": on_map["surface_voxels"],
+        "final_bridge_voxels_inspected": on_map["inspected_surface_voxels"],
+        "cracks_found_map_mean": on_map["found_mean"],
+        "cracks_found_map_std": on_map["found_std"],
     }
 
 
@@ -272,6 +277,41 @@ def crack_study(
     m = max(1, int(round(share * n)))
     rng = np.random.default_rng(seed)
     found = rng.hypergeometric(g, n - g, m, size=trials) / m
+    return {
+        "surface_voxels": n,
+        "inspected_surface_voxels": g,
+        "cracks_per_trial": m,
+        "trials": trials,
+        "found_mean": round(float(found.mean()), 4),
+        "found_std": round(float(found.std()), 4),
+    }
+
+
+def crack_study_map(
+    sm: SiteMap,
+    inspected_keys: NDArray[np.int64],
+    trials: int = 10000,
+    share: float = 0.1,
+    seed: int = 0,
+) -> dict[str, float | int]:
+    """The paper's crack model read literally, on the flight's own final map: cracks on ``share``
+    of the map's bridge voxels (occupied, class bridge or inspected: every one holds LiDAR
+    returns off the bridge's surface), ``trials`` times; found = the voxel is in V_BI. Counts
+    only what the map holds: surface the LiDAR never returned from is no voxel here, so this
+    figure is the planner's own bookkeeping (:func:`crack_study_surface` judges the true
+    surface). The found count is hypergeometric, sampled exactly."""
+    from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED
+
+    if sm.classes is None:
+        raise SimError("the map is not segmented: no bridge voxels to put cracks on")
+    vb = sm.occupied & np.isin(sm.classes, (CLASS_BRIDGE, CLASS_INSPECTED))
+    n = int(vb.sum())
+    if n == 0:
+        raise SimError("the map holds no bridge voxel to put cracks on")
+    done = pack_keys(np.asarray(inspected_keys, dtype=np.int64).reshape(-1, 3))
+    g = int(np.isin(pack_keys(sm.keys[vb]), done).sum())
+    m = max(1, int(round(share * n)))
+    found = np.random.default_rng(seed).hypergeometric(g, n - g, m, size=trials) / m
     return {
         "surface_voxels": n,
         "inspected_surface_voxels": g,

@@ -7,7 +7,7 @@ import pytest
 
 from gatsbi_cli.errors import SimError
 from gatsbi_cli.mission.score import MissionPhotos
-from gatsbi_cli.sim.online_score import crack_study, crack_study_surface
+from gatsbi_cli.sim.online_score import crack_study, crack_study_map, crack_study_surface
 from gatsbi_cli.sim.world import World
 
 
@@ -63,6 +63,24 @@ def test_the_map_key_model_counts_inspected_voxels_only() -> None:
     c = crack_study(w, keys, 0.5, trials=2000, seed=1)
     assert c["surface_voxels"] == 64 and c["inspected_surface_voxels"] == 32
     assert c["found_mean"] == pytest.approx(0.5, abs=0.02)
+
+
+def test_the_papers_model_on_the_map_counts_its_bridge_voxels_in_v_bi() -> None:
+    """40 occupied bridge voxels (30 of them inspected), a free voxel and an obstacle voxel that
+    V_BI also names (a voxel that stopped being bridge): 30 of 40 found, on average."""
+    from gatsbi_cli.sitemap import CLASS_BRIDGE, CLASS_INSPECTED, CLASS_OBSTACLE, SiteMap
+
+    keys = np.array([[i, 0, 0] for i in range(42)], dtype=np.int32)
+    lo = np.full(42, 2.0, dtype=np.float32)
+    lo[40] = -1.0
+    cls = np.array([CLASS_INSPECTED] * 30 + [CLASS_BRIDGE] * 10 + [1, CLASS_OBSTACLE], np.int8)
+    sm = SiteMap(res=0.5, keys=keys, logodds=lo, classes=cls, segmented=True)
+    done = keys[[*range(30), 40, 41]].astype(np.int64)
+    c = crack_study_map(sm, done, trials=4000, seed=2)
+    assert c["surface_voxels"] == 40 and c["inspected_surface_voxels"] == 30
+    assert c["cracks_per_trial"] == 4 and c["found_mean"] == pytest.approx(0.75, abs=0.02)
+    with pytest.raises(SimError, match="no bridge voxel"):
+        crack_study_map(SiteMap(res=0.5, keys=keys, logodds=lo, classes=np.ones(42, np.int8)), done)
 
 
 def test_no_bridge_surface_is_a_clear_error() -> None:

@@ -288,3 +288,4 @@ def test_the_reports_true_surface_figures_are_those_of_the_written_flown_plan(
     assert s["cracks_found_mean"] == c["found_mean"]
     assert s["true_safe_surface_seen_fraction"] == c["inspectable_seen_fraction"]
     assert s["cracks_found_safe_mean"] == c["inspectable_found_mean"]
+    assert 0 < s["final_bridge_voxels_inspected"] <= s["final_bridge_voxels"]
