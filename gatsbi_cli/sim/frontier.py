@@ -7,7 +7,11 @@ safe free voxel nearest its centroid (the distance field keeps the clearance fro
 unknown voxels, as the route stage requires). The drone flies (RRT-Connect, through
 :func:`gatsbi_cli.sim.legs.point_route`) to the nearest reachable cluster's view point, the
 camera facing the direction of travel and level, a photo every ``photo_interval`` seconds; same
-RPT, speed, budget and clearance rules as GATSBI. It stops when no frontier is reachable.
+RPT, speed, budget and clearance rules as GATSBI. A view point the drone reached whose frontier
+is still there (the sensor cannot resolve it from there: a pocket behind a flange, a gap too
+narrow to look into) is not a goal again, as classical explorers blacklist goals that made no
+progress; without that the drone hovers between a few such points. It stops when no frontier
+is reachable.
 """
 
 from __future__ import annotations
@@ -30,6 +34,10 @@ MIN_CLUSTER = 3
 MAX_GOALS = 24
 #: view points farther than this from their cluster's centroid are not used (metres)
 MAX_VIEW_OFFSET = 6.0
+#: the drone within this of its goal reached it (metres)
+REACHED = 1.0
+#: a view point within this of one reached before is the same goal (metres)
+SAME_GOAL = 1.5
 
 
 def frontier_clusters(
@@ -106,9 +114,22 @@ def propose(st: LoopState) -> Proposal:
     goals = view_points(dense, groups, cfg.clearance_m)
     goals = goals[np.isfinite(goals[:, 0])]
     here = st.drone.pos
+    mem = st.memory
+    if mem.frontier_goal is not None and np.linalg.norm(here - mem.frontier_goal) <= REACHED:
+        mem.frontier_passed.append(mem.frontier_goal)
+    mem.frontier_goal = None
     goals = goals[np.linalg.norm(goals - here, axis=1) > 2.0 * sm.res]
+    n_view = len(goals)
+    if mem.frontier_passed and len(goals):
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(np.array(mem.frontier_passed)).query(goals)
+        goals = goals[d > SAME_GOAL]
     t1 = time.perf_counter()
-    note = f"{int(front.sum())} frontier voxels in {len(groups)} clusters, {len(goals)} view points"
+    note = (
+        f"{int(front.sum())} frontier voxels in {len(groups)} clusters, {n_view} view points"
+        f" ({n_view - len(goals)} reached before without resolving their frontier)"
+    )
     if len(goals) == 0:
         return Proposal(None, "no reachable frontier", plan_s=t1 - t0, note=note)
     goals = goals[np.argsort(np.linalg.norm(goals - here, axis=1))[:MAX_GOALS]]
@@ -129,4 +150,5 @@ def propose(st: LoopState) -> Proposal:
     leg = route_to_leg(route, upto_vertex=goal_v)
     leg.kinds = ["path"] * (len(leg.kinds) - 1) + ["photo"]
     leg.yaw[:] = math.nan
+    mem.frontier_goal = np.array(leg.points[-1], dtype=np.float64)
     return Proposal(leg, plan_s=t1 - t0, route_s=t2 - t1, note=note)

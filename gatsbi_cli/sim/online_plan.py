@@ -38,6 +38,10 @@ class PlannerMemory:
 
     say: Callable[[str], None] = _quiet
     prev_targets: list[NDArray[np.float64]] = field(default_factory=list)
+    #: the frontier explorer: the view point it flew to last, and the view points it reached
+    #: whose frontier stayed (seen from there, it did not resolve: not a goal again)
+    frontier_goal: NDArray[np.float64] | None = None
+    frontier_passed: list[NDArray[np.float64]] = field(default_factory=list)
 
 
 @dataclass

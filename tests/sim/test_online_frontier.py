@@ -79,3 +79,31 @@ def test_explorer_flies_to_a_reachable_frontier() -> None:
     goal = prop.leg.points[-1]
     assert np.all((goal > [13.0, 13.0, 3.0]) & (goal < [17.5, 17.5, 7.5]))
     assert prop.leg.kinds[-1] == "photo" and math.isnan(prop.leg.yaw[-1])
+
+
+def test_a_reached_view_point_whose_frontier_stayed_is_no_goal_again() -> None:
+    """The drone flew to the pocket's view point and the map did not change (the sensor could
+    not resolve the unknown corner from there): that point is passed over, and with no other
+    frontier the explorer ends instead of hovering on the spot."""
+    sm = room_map(pocket_open=True)
+    st = state(sm)
+    prop = frontier.propose(st)
+    assert prop.leg is not None, prop.stop
+    goal = np.asarray(prop.leg.points[-1])
+    assert st.memory.frontier_goal is not None
+    there = state(sm)
+    there.memory = st.memory
+    there.drone = Drone(there.cfg, goal + np.array([0.3, 0.0, 0.0]))
+    assert frontier.propose(there).leg is None  # at the goal: nothing else to fly to
+    assert len(st.memory.frontier_passed) == 1
+    back = state(sm)  # back at the start, where the pocket's view point is far again
+    back.memory = st.memory
+    again = frontier.propose(back)
+    assert again.leg is None and again.stop.startswith("no reachable frontier")
+    assert "1 reached before" in again.note
+    # not reached (the round ended on the way): the same goal is proposed again
+    st2 = state(sm)
+    frontier.propose(st2)
+    st3 = state(sm)
+    st3.memory = st2.memory
+    assert frontier.propose(st3).leg is not None and not st2.memory.frontier_passed
