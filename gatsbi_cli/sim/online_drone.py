@@ -303,7 +303,28 @@ def return_home(
     cfg: OnlineConfig,
     passed: list[PassedPoint],
 ) -> str:
-    """Route back to the start (the top of the take-off column), descend and land.
+    """Route back to the start (the top of the take-off column, :func:`fly_to_start`), descend
+    and land."""
+    note = fly_to_start(sm, drone, start, cfg, passed)
+    drone.turn_to(None, 0.0)
+    # the mission's last waypoint is the top of the take-off column; the descent below it is
+    # the mission's landing item, not a leg (a leg ending on the ground is no leg to score)
+    passed.append({"position": drone.pos.tolist(), "kind": "land", "t": drone.now})
+    target = np.array([drone.pos[0], drone.pos[1], rest[2]])
+    if np.linalg.norm(drone.pos - target) > 0.05:
+        drone.run(target[None, :], None, 0.0, speed=cfg.climb_speed)
+    return note
+
+
+def fly_to_start(
+    sm: SiteMap,
+    drone: Drone,
+    start: NDArray[np.float64],
+    cfg: OnlineConfig,
+    passed: list[PassedPoint],
+) -> str:
+    """Route back to the start (the top of the take-off column) in ``sm``; returns a note on
+    how ('' for a plain route).
 
     When no route leaves the drone's spot (the map changed around it), back off along the flown
     path to earlier stops (up to :data:`MAX_BACKTRACKS`) and route from there; only when that
@@ -338,11 +359,4 @@ def return_home(
             i0 = len(drone.p) - 1
             drone.run(path, None, 0.0)
             record_run(drone, passed, path, i0)
-    drone.turn_to(None, 0.0)
-    # the mission's last waypoint is the top of the take-off column; the descent below it is
-    # the mission's landing item, not a leg (a leg ending on the ground is no leg to score)
-    passed.append({"position": drone.pos.tolist(), "kind": "land", "t": drone.now})
-    target = np.array([drone.pos[0], drone.pos[1], rest[2]])
-    if np.linalg.norm(drone.pos - target) > 0.05:
-        drone.run(target[None, :], None, 0.0, speed=cfg.climb_speed)
     return note

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -66,12 +65,6 @@ def world() -> World:
     return hidden_world()
 
 
-SLOW = pytest.mark.skipif(
-    not os.environ.get("GATSBI_SLOW_TESTS"),
-    reason="the full receding-horizon flight takes minutes; set GATSBI_SLOW_TESTS=1 to run it",
-)
-
-
 @pytest.fixture(scope="module")
 def gatsbi_run(world: World) -> OnlineResult:
     return simulate_online(world, tiny_cfg(budget_s=1200.0))
@@ -123,7 +116,6 @@ def test_a_photo_counts_what_it_saw_in_the_map_the_round_was_planned_on(
     assert np.array_equal(np.sort(both), np.sort(seen))
 
 
-@SLOW
 def test_hidden_half_is_inspected_only_after_replanning(gatsbi_run: OnlineResult) -> None:
     r = gatsbi_run
     x_of = lambda k: (np.asarray(k)[:, 0] + 0.5) * 0.5  # noqa: E731
@@ -135,8 +127,9 @@ def test_hidden_half_is_inspected_only_after_replanning(gatsbi_run: OnlineResult
     assert (r.inspected_round == 0).any()
     assert len(r.rounds) >= 2
     assert r.inspected_fraction >= 0.98
-    # measured 2026-12-18: 98.2 % (1114 of 1134) when the 1200 s budget ran out, far half in
-    # rounds 2 and later only, closest approach 1.69 m; a planning failure is no normal end
+    # measured 2026-12-23: 100 % (1350 of 1350), nothing inspectable left after 706 s, the last
+    # 18 voxels (an abutment's faces the way home mapped) after flying back to look again;
+    # closest approach 2.02 m (36 s wall); a planning failure is no normal end
     assert r.stop_reason.split(";")[0] in (
         "nothing inspectable left",
         "flight budget used",
@@ -144,9 +137,10 @@ def test_hidden_half_is_inspected_only_after_replanning(gatsbi_run: OnlineResult
     )
     assert r.legs_below_1m == 0 and r.min_true_clearance_m >= 1.0
     assert r.map_unfree_samples == 0
+    if r.stop_reason.startswith("nothing inspectable left"):  # it looked once more from home
+        assert any("look again" in x.note for x in r.rounds)
 
 
-@SLOW
 def test_flown_plan_holds_every_photo(
     gatsbi_run: OnlineResult, world: World, tmp_path: Path
 ) -> None:
