@@ -83,14 +83,39 @@ def _f(s: dict[str, object], key: str, scale: float = 1.0, fmt: str = ".1f") -> 
     return "n/a" if not isinstance(v, (int, float)) else format(scale * float(v), fmt)
 
 
+#: flight minutes at which the exploration curves are compared
+CURVE_MIN = (5.0, 10.0, 20.0)
+
+
+def known_at(d: Path, minutes: tuple[float, ...] = CURVE_MIN) -> str:
+    """Environment voxels known (millions) after each of ``minutes`` of flight, from the run's
+    ``report.json`` curve ('-' past the end of the flight)."""
+    try:
+        curve = json.loads((d / "report.json").read_text())["curve"]
+    except (OSError, KeyError, ValueError):
+        return "n/a"
+    t = np.array([c["t"] for c in curve], dtype=np.float64)
+    k = np.array([c["env_known"] for c in curve], dtype=np.float64)
+    out = []
+    for m in minutes:
+        i = np.searchsorted(t, 60.0 * m, side="right") - 1
+        out.append("-" if 60.0 * m > t[-1] or i < 0 else f"{k[i] / 1e6:.2f}")
+    return " / ".join(out)
+
+
 def table(args: argparse.Namespace) -> None:
     head = ["bridge", "planner", "inspected (% inspectable voxels)", "true surface seen (%)"]
+    head += ["safe true surface seen (%)", "known voxels (M) at " + " / ".join(
+        f"{m:g}" for m in CURVE_MIN) + " min"]  # fmt: skip
     head += ["flight (m)", "flight (min)", "rounds", "replan median / max (s)"]
     head += ["max replan CPU (s)", "wall (min)", "closest (m)", "legs < 1 m", "stop"]
     print(_row(head))
     print(_row(["---"] * len(head)))
     for kind in args.bridges.split(","):
         for planner in ("gatsbi", "frontier"):
+            d = Path(args.out) / tag(kind, planner, False, args.rpt)
+            if args.cached and not (d / "summary.json").exists():
+                continue
             s = run_one(Path(args.out), kind, planner, False, args.rpt, args.budget_min)
             print(
                 _row(
@@ -99,6 +124,8 @@ def table(args: argparse.Namespace) -> None:
                         planner,
                         _f(s, "inspected_fraction", 100),
                         _f(s, "true_inspectable_surface_fraction", 100),
+                        _f(s, "true_safe_surface_seen_fraction", 100),
+                        known_at(d),
                         _f(s, "flown_m", fmt=".0f"),
                         _f(s, "flight_s", 1 / 60),
                         s["rounds"],
@@ -107,7 +134,7 @@ def table(args: argparse.Namespace) -> None:
                         _f(s, "wall_s", 1 / 60),
                         _f(s, "min_true_clearance_m", fmt=".2f"),
                         s["legs_below_1m"],
-                        str(s["stop_reason"]).split(";")[0],
+                        str(s["stop_reason"]).split(";")[0].split(" (")[0],
                     ]
                 ),
                 flush=True,
@@ -204,7 +231,9 @@ def main() -> None:
     ap.add_argument("--budget-min", type=float, default=30.0)
     ap.add_argument("--trials", type=int, default=10000)
     ap.add_argument("-o", "--out", default="bench/out/paper")
-    ap.add_argument("--cached", action="store_true", help="cracks: only the runs already flown")
+    ap.add_argument(
+        "--cached", action="store_true", help="table, cracks: only the runs already flown"
+    )
     args = ap.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     print(f"load average at start: {os.getloadavg()[0]:.2f}", file=sys.stderr)
