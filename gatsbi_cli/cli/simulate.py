@@ -3,6 +3,7 @@ baseline) in a simulated world and write the flight log, the flown mission and t
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import click
@@ -66,6 +67,11 @@ KIND_NAMES = ("arch", "box_girder", "covered", "iron_truss", "steel")
     default="38.9897,-76.9378,40",
     help="WGS84 lat,lon,alt of the take-off point (geo-references the log and flown.plan).",
 )
+@click.option(
+    "--round-maps",
+    is_flag=True,
+    help="Also write each round's map to OUT/rounds/rNNN/site.gmap (tens of MB a round).",
+)
 @click.option("-o", "--out", "outdir", required=True, help="Output folder (created if missing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 def cmd(
@@ -87,6 +93,7 @@ def cmd(
     clearance: float | None,
     decimate: int,
     home: str,
+    round_maps: bool,
     outdir: str,
     as_json: bool,
 ) -> None:
@@ -96,7 +103,8 @@ def cmd(
     used or two rounds make no progress; return and land.
 
     Writes OUT/flight.mcap (same layout as 'gatsbi sim'), flown.plan, site.gmap, world.npz,
-    photos.csv, rounds.csv, report.json, inspection.png, exploration.png.
+    photos.csv, rounds.csv, report.json, inspection.png, exploration.png, and per round
+    rounds/rNNN/ (site.gtsp, tour.txt, site.route; with --round-maps site.gmap).
     """
     from gatsbi_cli.geo import parse_home
     from gatsbi_cli.sim.online import OnlineConfig, simulate_online, write_outputs
@@ -143,9 +151,20 @@ def cmd(
     else:
         assert mesh is not None
         world = world_from_meshes(mesh, obstacles)
-    result = simulate_online(world, cfg, say=note)
-    # the true-surface figures are scored from flown.plan as written and read back
-    files = write_outputs(result, world, str(out), score_truth=True, seed=seed)
+    # each round's plan, tour and route are written as it flies, into a folder that becomes
+    # OUT/rounds only when the whole simulation has been written
+    staging = out / ".rounds.partial"
+    if staging.exists():
+        shutil.rmtree(staging)
+    try:
+        result = simulate_online(world, cfg, say=note, round_dir=staging, round_maps=round_maps)
+        # the true-surface figures are scored from flown.plan as written and read back
+        files = write_outputs(
+            result, world, str(out), score_truth=True, seed=seed, round_dir=staging
+        )
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
     s = result.summary()
     note(
         f"{planner}: {100 * result.inspected_fraction:.1f} % of {s['inspectable_voxels']} "

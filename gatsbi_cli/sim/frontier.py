@@ -151,4 +151,4 @@ def propose(st: LoopState) -> Proposal:
     leg.kinds = ["path"] * (len(leg.kinds) - 1) + ["photo"]
     leg.yaw[:] = math.nan
     mem.frontier_goal = np.array(leg.points[-1], dtype=np.float64)
-    return Proposal(leg, plan_s=t1 - t0, route_s=t2 - t1, note=note)
+    return Proposal(leg, plan_s=t1 - t0, route_s=t2 - t1, note=note, route=route)

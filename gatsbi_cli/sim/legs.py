@@ -13,7 +13,8 @@ from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from gatsbi_cli.documents import PlanMeta
-    from gatsbi_cli.gtsp import GtspInstance
+    from gatsbi_cli.gtsp import GtspInstance, SolveResult
+    from gatsbi_cli.inspect.plan import Plan
     from gatsbi_cli.motion import RouteConfig
     from gatsbi_cli.route_file import Route
     from gatsbi_cli.sim.online_types import OnlineConfig
@@ -44,6 +45,10 @@ class Proposal:
     inspectable_left: int = 0
     note: str = ""
     retry: bool = False  # the route stage failed: backing off along the flown path may help
+    #: what the round planned, for ``rounds/NNN/`` (the plan and tour of GATSBI; the route)
+    plan: Plan | None = None
+    tour: SolveResult | None = None
+    route: Route | None = None
 
 
 def route_to_leg(route: Route, upto_vertex: int | None = None) -> Leg:

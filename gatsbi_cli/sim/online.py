@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -214,6 +215,8 @@ def simulate_online(
     world: World,
     cfg: OnlineConfig,
     say: Callable[[str], None] | None = None,
+    round_dir: Path | None = None,
+    round_maps: bool = False,
 ) -> OnlineResult:
     """Fly the online inspection of ``world`` with ``cfg.planner`` (see the module docstring):
     hover and scan at the start, then round by round map, plan, fly ``cfg.rpt`` seconds and mark
@@ -227,6 +230,12 @@ def simulate_online(
         Planner, replanning time, speeds, budget, View model, map resolution, seed.
     say : callable, optional
         ``say(message)`` is told each round's progress.
+    round_dir : Path, optional
+        Write what each round planned into ``round_dir/rNNN/`` as it flies: ``site.gtsp`` (+
+        ``.json``, the plan), ``tour.txt`` (the solved tour), ``site.route`` (the route flown
+        from), the formats of ``gatsbi plan``/``solve``/``route``.
+    round_maps : bool
+        Also each round's map (``site.gmap``, the map it planned on; tens of MB a round).
 
     Returns
     -------
@@ -240,7 +249,7 @@ def simulate_online(
     SimError
         The world has no bridge, or the start is inside geometry or sees no bridge.
     """
-    loop = OnlineLoop(world, cfg, say)
+    loop = OnlineLoop(world, cfg, say, round_dir=round_dir, round_maps=round_maps)
     loop.take_off()
     loop.stop = loop.fly_rounds()
     return loop.land()
@@ -251,9 +260,15 @@ class OnlineLoop:
     round :meth:`step`), :meth:`land`."""
 
     def __init__(
-        self, world: World, cfg: OnlineConfig, say: Callable[[str], None] | None = None
+        self,
+        world: World,
+        cfg: OnlineConfig,
+        say: Callable[[str], None] | None = None,
+        round_dir: Path | None = None,
+        round_maps: bool = False,
     ) -> None:
         self.say: Callable[[str], None] = say or (lambda _m: None)
+        self.round_dir, self.round_maps = round_dir, round_maps
         self.wall0 = time.perf_counter()
         cfg.check()
         try:
@@ -397,6 +412,7 @@ class OnlineLoop:
         cpu0 = time.process_time()
         prop = self.propose(r)
         rec.replan_cpu_s = self.map_cpu_s + time.process_time() - cpu0
+        self.keep_round(r, prop)
         rec.plan_s, rec.solve_s, rec.route_s = prop.plan_s, prop.solve_s, prop.route_s
         rec.inspectable_left = prop.inspectable_left
         rec.note = prop.note or prop.stop
@@ -413,6 +429,24 @@ class OnlineLoop:
         progress = rec.new_inspected if self.cfg.planner == "gatsbi" else _known_gain(self.curve)
         self.idle = self.idle + 1 if progress == 0 else 0
         return "no progress for two rounds" if self.idle >= 2 else ""
+
+    def keep_round(self, r: int, prop: Proposal) -> None:
+        """Write round ``r``'s plan, tour, route (and map) into ``round_dir/rNNN/``."""
+        if self.round_dir is None:
+            return
+        from gatsbi_cli.gtsp.io import write_tour
+        from gatsbi_cli.inspect.plan import write_plan
+
+        d = self.round_dir / f"r{r:03d}"
+        d.mkdir(parents=True, exist_ok=True)
+        if prop.plan is not None:
+            write_plan(prop.plan, d / "site.gtsp")
+            if prop.tour is not None:
+                write_tour(d / "tour.txt", prop.tour, d / "site.gtsp", name=f"round{r}")
+        if prop.route is not None:
+            prop.route.save(d / "site.route")
+        if self.round_maps:
+            self.sm.save(d / "site.gmap")
 
     def back_off(self, rec: RoundRecord, why: str) -> None:
         """The map around the drone changed under it (new occupied voxels): fly back along the

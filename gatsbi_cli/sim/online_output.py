@@ -122,6 +122,7 @@ def write_outputs(
     params: dict[str, object] | None = None,
     score_truth: bool = False,
     seed: int = 0,
+    round_dir: Path | None = None,
 ) -> list[str]:
     """Write the flight log, ``flown.plan``, ``site.gmap``, ``world.npz``, ``photos.csv``,
     ``rounds.csv``, ``report.json``, ``inspection.png`` and ``exploration.png`` into ``outdir``.
@@ -129,7 +130,10 @@ def write_outputs(
     ``score_truth``: before the report is written, score the photos of ``flown.plan`` *as read
     back from the file* (position, heading, gimbal pitch) against the true mesh
     (:func:`gatsbi_cli.sim.online_score.true_scores`) into ``result.scores``, so the report's
-    true-surface figures are those of the mission a ground station would fly."""
+    true-surface figures are those of the mission a ground station would fly.
+
+    ``round_dir``: the per-round folder :func:`gatsbi_cli.sim.online.simulate_online` wrote
+    (``rNNN/`` each); it becomes ``outdir/rounds`` (an earlier ``rounds`` there is replaced)."""
     import csv
     import io
     import json
@@ -185,6 +189,15 @@ def write_outputs(
         fh.write(buf.getvalue())
     files.append(str(out / "rounds.csv"))
     files += plot_curves(result, out)
+    if round_dir is not None and Path(round_dir).is_dir():
+        import shutil
+
+        dest = out / "rounds"
+        if Path(round_dir).resolve() != dest.resolve():
+            if dest.exists():
+                shutil.rmtree(dest)
+            Path(round_dir).rename(dest)
+        files.append(str(dest))
     doc = {
         "kind": "gatsbi-simulate",
         "version": 1,
@@ -194,7 +207,8 @@ def write_outputs(
         "curve": result.curve,
         "photos": [ph.to_json() for ph in result.photos],
         "params": params or {"simulate": result.config.to_json()},
-        "files": [Path(f).name for f in files] + ["report.json"],
+        "files": [Path(f).name + ("/" if Path(f).is_dir() else "") for f in files]
+        + ["report.json"],
     }
     with atomic_write(out / "report.json", "w") as fh:
         json.dump(doc, fh, indent=1, allow_nan=False, default=json_default)

@@ -117,7 +117,9 @@ def gatsbi_propose(st: LoopState) -> Proposal:
     t2 = time.perf_counter()
     # the paper model counts inspectable voxels, the covering model inspectable faces
     left = int(plan.counts.get("inspectable_voxels", plan.counts.get("inspectable", 0)))
-    out = Proposal(None, plan_s=t1 - t0, solve_s=t2 - t1, inspectable_left=left)
+    out = Proposal(
+        None, plan_s=t1 - t0, solve_s=t2 - t1, inspectable_left=left, plan=plan, tour=res
+    )
     st.memory.prev_targets = _targets(plan, res.tour)
     try:
         route, visited = _route(st, plan, res.tour)
@@ -126,6 +128,7 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         out.route_s = time.perf_counter() - t2
         return out
     out.route_s = time.perf_counter() - t2
+    out.route = route
     leg = route_to_leg(route)
     if visited is None:  # the whole tour's waypoints name their plan vertices
         vs = [w.get("vertex") for w in route.waypoints[1 : 1 + len(leg.kinds)]]

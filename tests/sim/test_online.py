@@ -283,3 +283,32 @@ def test_the_reports_true_surface_figures_are_those_of_the_written_flown_plan(
     assert s["true_safe_surface_seen_fraction"] == c["inspectable_seen_fraction"]
     assert s["cracks_found_safe_mean"] == c["inspectable_found_mean"]
     assert 0 < s["final_bridge_voxels_inspected"] <= s["final_bridge_voxels"]
+
+
+def test_simulate_writes_each_rounds_plan_tour_route_and_map(world: World, tmp_path: Path) -> None:
+    """Through the command: ``rounds/r000/`` holds the round's plan, tour, route and (with
+    ``--round-maps``) map, and ``gatsbi route`` re-routes that tour on that map."""
+    wf = tmp_path / "hidden.npz"
+    world.save(wf)
+    out = tmp_path / "sim"
+    args = ["simulate", "--world", str(wf), "--start", "-4,-13,7", "--budget-min", "0.5"]
+    r = run_gatsbi([*args, "--view", "2:6", "--rpt", "30", "--round-maps", "-o", str(out)])
+    assert r.returncode == 0, r.stderr
+    r0 = out / "rounds" / "r000"
+    names = {p.name for p in r0.iterdir()}
+    assert names == {"site.gtsp", "site.gtsp.json", "tour.txt", "site.route", "site.gmap"}
+    assert not (out / ".rounds.partial").exists()
+    assert "rounds/" in json.loads((out / "report.json").read_text())["files"]
+    rr = run_gatsbi(
+        [
+            "route",
+            str(r0 / "tour.txt"),
+            "--map",
+            str(r0 / "site.gmap"),
+            "-o",
+            str(tmp_path / "re.route"),
+        ]
+    )
+    assert rr.returncode == 0, rr.stderr
+    re_route = json.loads((tmp_path / "re.route").read_text())
+    assert sum(w["kind"] == "photo" for w in re_route["waypoints"]) > 0
