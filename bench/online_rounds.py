@@ -104,7 +104,7 @@ def main() -> None:
     loop = OnlineLoop(world, cfg, say=lambda m: print("  ", m, file=sys.stderr, flush=True))
     loop.take_off()
     stop = ""
-    for r in range(cfg.max_rounds):
+    for r in range(cfg.round_cap):
         sm_plan, n_ph = loop.sm, len(loop.photos)
         WALK.clear()
         t0 = time.perf_counter()
@@ -128,7 +128,7 @@ def main() -> None:
         print(json.dumps(info), flush=True)
         if stop:
             break
-    loop.stop = stop or f"round cap {cfg.max_rounds} reached"
+    loop.stop = stop or f"round cap {cfg.round_cap} reached"
     res = loop.land()
     write_outputs(res, world, args.out, score_truth=True)
     np.save(Path(args.out) / "inspected_keys.npy", res.inspected_keys)

@@ -348,7 +348,7 @@ class OnlineLoop:
         way home sees surface no round had mapped (a small bridge's abutment faces), which
         would otherwise be left for the judge to find."""
         looks = 0
-        for r in range(self.cfg.max_rounds):
+        for r in range(self.cfg.round_cap):
             stop = self.step(r)
             if stop == DONE and self.cfg.planner == "gatsbi" and looks < LOOK_AGAIN:
                 looks += 1
@@ -356,7 +356,7 @@ class OnlineLoop:
                     continue
             if stop:
                 return stop
-        return f"round cap {self.cfg.max_rounds} reached"
+        return f"round cap {self.cfg.round_cap} reached"
 
     def look_again(self, r: int) -> bool:
         """Fly to the start mapping on the way (recorded as round ``r``'s flight); False when

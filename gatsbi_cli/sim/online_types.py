@@ -91,7 +91,9 @@ class OnlineConfig:
     route_iterations: int = 6
     full_route: bool = False
     warm_solve_budget: float = 0.25
-    max_rounds: int = 200
+    #: a safety net only (None: one round per 3 s of the flight budget, at least 200); a
+    #: frontier round flies to one near goal, often for a few seconds
+    max_rounds: int | None = None
     min_start_clearance: float = 1.0
     home: tuple[float, float, float] = DEFAULT_HOME
     start_time: float = 1_700_000_000.0
@@ -100,6 +102,13 @@ class OnlineConfig:
 
     def __post_init__(self) -> None:
         self.check()
+
+    @property
+    def round_cap(self) -> int:
+        """The most rounds a flight may take (:attr:`max_rounds`, or one per 3 s of budget)."""
+        if self.max_rounds is not None:
+            return self.max_rounds
+        return max(200, math.ceil(self.budget_s / 3.0))
 
     def check(self) -> None:
         """Raise :class:`UsageError` naming the bad option."""
@@ -135,7 +144,9 @@ class OnlineConfig:
             raise UsageError(f"--clearance {self.clearance!r} must be >= 0 metres")
         if not (isinstance(self.decimate, int) and 1 <= self.decimate <= 100):
             raise UsageError(f"--decimate {self.decimate!r} must be an integer 1..100")
-        if not (isinstance(self.max_rounds, int) and self.max_rounds >= 1):
+        if self.max_rounds is not None and not (
+            isinstance(self.max_rounds, int) and self.max_rounds >= 1
+        ):
             raise UsageError(f"max rounds {self.max_rounds!r} must be an integer >= 1")
         if self.start is not None and (
             len(self.start) != 3 or not all(math.isfinite(float(v)) for v in self.start)
