@@ -410,6 +410,7 @@ class OnlineLoop:
         if drone.now >= self.cfg.budget_s:
             return "flight budget used"
         cpu0 = time.process_time()
+        n_passed = len(self.memory.frontier_passed)
         prop = self.propose(r)
         rec.replan_cpu_s = self.map_cpu_s + time.process_time() - cpu0
         self.keep_round(r, prop)
@@ -426,7 +427,10 @@ class OnlineLoop:
             self.say(f"round {r}: {prop.stop}")
             return prop.stop
         self.fly(rec, prop)
-        progress = rec.new_inspected if self.cfg.planner == "gatsbi" else _known_gain(self.curve)
+        if self.cfg.planner == "gatsbi":
+            progress = rec.new_inspected
+        else:  # the explorer learns from new voxels, and from a goal that resolved nothing
+            progress = _known_gain(self.curve) + len(self.memory.frontier_passed) - n_passed
         self.idle = self.idle + 1 if progress == 0 else 0
         return "no progress for two rounds" if self.idle >= 2 else ""
 
