@@ -274,9 +274,14 @@ def crack_study(
     if n == 0:
         raise SimError("the world has no bridge surface to put cracks on")
     g = int(np.isin(pack_keys(S), pack_keys(inspected_keys)).sum())
+    return _hypergeometric(n, g, share, trials, seed)
+
+
+def _hypergeometric(n: int, g: int, share: float, trials: int, seed: int) -> dict[str, float | int]:
+    """Cracks on ``share`` of ``n`` voxels of which ``g`` were inspected, ``trials`` times: the
+    found count is hypergeometric(g, n - g, m), sampled exactly."""
     m = max(1, int(round(share * n)))
-    rng = np.random.default_rng(seed)
-    found = rng.hypergeometric(g, n - g, m, size=trials) / m
+    found = np.random.default_rng(seed).hypergeometric(g, n - g, m, size=trials) / m
     return {
         "surface_voxels": n,
         "inspected_surface_voxels": g,
@@ -310,13 +315,4 @@ def crack_study_map(
         raise SimError("the map holds no bridge voxel to put cracks on")
     done = pack_keys(np.asarray(inspected_keys, dtype=np.int64).reshape(-1, 3))
     g = int(np.isin(pack_keys(sm.keys[vb]), done).sum())
-    m = max(1, int(round(share * n)))
-    found = np.random.default_rng(seed).hypergeometric(g, n - g, m, size=trials) / m
-    return {
-        "surface_voxels": n,
-        "inspected_surface_voxels": g,
-        "cracks_per_trial": m,
-        "trials": trials,
-        "found_mean": round(float(found.mean()), 4),
-        "found_std": round(float(found.std()), 4),
-    }
+    return _hypergeometric(n, g, share, trials, seed)
