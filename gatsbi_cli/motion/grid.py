@@ -30,8 +30,10 @@ from gatsbi_cli.sitemap import STATE_OCCUPIED, STATE_UNKNOWN, SiteMap, keys_of
 CODE_BLOCKED = 0
 CODE_CHECK = 1
 CODE_SAFE = 2
-#: Refuse grids larger than this many nodes (memory ~ 6 bytes per node).
-MAX_NODES = 60_000_000
+#: Refuse grids larger than this many nodes (the grid itself ~ 6 bytes per node). Measured: the
+#: 500 m box girder's 61 M-node planning box ran `gatsbi run` in 2.0 GiB peak (about 33 bytes a
+#: node for the whole process), so this limit keeps a run near 5 GiB, under the 8 GiB asked.
+MAX_NODES = 160_000_000
 
 
 @dataclass
