@@ -184,12 +184,16 @@ def test_time_limit_returns_best_so_far(shared_dir: Path) -> None:
 def test_ctrl_c_returns_best_so_far(shared_dir: Path) -> None:
     inst = read_gtsplib(shared_dir / "gtsplib" / "200dsj1000.gtsp")
     solve(random_instance(1, 5, "euc"), mode="fast")  # compile outside the timer
+    # a runner that starts the tests as a background job hands them SIGINT ignored: restore
+    # Python's own handler for this test, as a terminal's process has it
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
         res = solve(inst, mode="slow", seed=1)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, old)
     assert res.stats["interrupted"] is True
     assert res.cost == inst.tour_cost(res.tour)
 
@@ -268,7 +272,14 @@ def test_cli_interrupt_with_jobs_writes_best_tour(tmp_path: Path, shared_dir: Pa
     out = tmp_path / "i.tour"
     inst = shared_dir / "gtsplib" / "200dsj1000.gtsp"
     args = [sys.executable, "-m", "gatsbi_cli", "solve", str(inst), "--mode", "slow", "--jobs", "2"]
-    p = subprocess.Popen([*args, "-o", str(out)], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [*args, "-o", str(out)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+        # as from a terminal, even when the test runner itself runs with SIGINT ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     children = Path(f"/proc/{p.pid}/task/{p.pid}/children")
     deadline = time.monotonic() + 120  # a loaded machine loads the kernels slowly
     while time.monotonic() < deadline and p.poll() is None:
