@@ -140,6 +140,14 @@ class _Store:
         )
 
 
+def _scan_origin(origin: ArrayLike) -> NDArray[np.float64]:
+    """A scan origin as ``(3,) float64``; one clear error unless it is 3 finite numbers."""
+    o = np.asarray(origin, dtype=np.float64).reshape(-1)
+    if o.shape != (3,) or not np.all(np.isfinite(o)):
+        raise MapError(f"scan origin {o.tolist()!r} must be 3 finite numbers")
+    return o
+
+
 class OccupancyGrid:
     """Sparse log-odds grid at resolution ``res`` (metres) with OctoMap's ray semantics.
 
@@ -199,9 +207,7 @@ class OccupancyGrid:
         pts = np.asarray(points)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise MapError(f"scan points must have shape (N, 3), got {pts.shape!r}")
-        o = np.asarray(origin, dtype=np.float64).reshape(-1)
-        if o.shape != (3,) or not np.all(np.isfinite(o)):
-            raise MapError(f"scan origin {o.tolist()!r} must be 3 finite numbers")
+        o = _scan_origin(origin)
         pts32 = pts.astype(np.float32)
         finite = np.isfinite(pts32).all(axis=1)
         if not finite.all():
@@ -221,9 +227,7 @@ class OccupancyGrid:
             raise MapError(f"reach {reach!r} must be a number of metres above the min range")
         if self.scans == 0:
             raise MapError("clear_rays belongs to a scan: call insert_scan first")
-        o = np.asarray(origin, dtype=np.float64).reshape(-1)
-        if o.shape != (3,) or not np.all(np.isfinite(o)):
-            raise MapError(f"scan origin {o.tolist()!r} must be 3 finite numbers")
+        o = _scan_origin(origin)
         d = np.asarray(towards, dtype=np.float64).reshape(-1, 3) - o
         d = d[np.isfinite(d).all(axis=1)]
         n = np.linalg.norm(d, axis=1)
