@@ -352,14 +352,14 @@ class OnlineLoop:
             stop = self.step(r)
             if stop == DONE and self.cfg.planner == "gatsbi" and looks < LOOK_AGAIN:
                 looks += 1
-                if self.look_again(r):
+                if self.look_again():
                     continue
             if stop:
                 return stop
         return f"round cap {self.cfg.round_cap} reached"
 
-    def look_again(self, r: int) -> bool:
-        """Fly to the start mapping on the way (recorded as round ``r``'s flight); False when
+    def look_again(self) -> bool:
+        """Fly to the start mapping on the way (recorded on the last round); False when
         the drone is there already or the budget is used (nothing new to see: stop)."""
         drone = self.drone
         if drone.now >= self.cfg.budget_s:
@@ -372,16 +372,9 @@ class OnlineLoop:
             self.mapper.obstacle_map(self.sm), drone, self.start, self.cfg, self.passed
         )
         self.back_t, self.backtracks = None, 0
-        unfree = unfree_samples(self.sm, np.asarray(drone.p[i0:]), self.cfg)
-        rec.unfree_samples += unfree
-        self.unfree += unfree
-        self.mapper.scan_until(drone)
-        self.sm = self.snapshot()
-        rec.t_end = drone.now
-        rec.note = f"{DONE}: flew to the start to look again" + (f" ({how})" if how else "")
-        _fill_counts(rec, self.sm, self.inspected)
+        note = f"{DONE}: flew to the start to look again" + (f" ({how})" if how else "")
+        self._after_transit(rec, i0, note)
         self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos)))
-        self.say(f"round {r}: {rec.note}")
         return True
 
     def propose(self, r: int) -> Proposal:
@@ -459,14 +452,21 @@ class OnlineLoop:
         drone = self.drone
         i0 = len(drone.t)
         self.back_t = backtrack(drone, self.passed, self.back_t)
-        rec.unfree_samples = unfree_samples(self.sm, np.asarray(drone.p[i0:]), self.cfg)
-        self.unfree += rec.unfree_samples
+        self.rounds.append(rec)
+        self._after_transit(rec, i0, f"backtracked after: {why}")
+
+    def _after_transit(self, rec: RoundRecord, i0: int, note: str) -> None:
+        """Book a flight without photos (a back-off, the look-again flight) that began at
+        sample ``i0`` on round ``rec``: its unfree samples, the sweeps it mapped, the new map."""
+        drone = self.drone
+        unfree = unfree_samples(self.sm, np.asarray(drone.p[i0:]), self.cfg)
+        rec.unfree_samples += unfree
+        self.unfree += unfree
         self.mapper.scan_until(drone)
         self.sm = self.snapshot()
         rec.t_end = drone.now
-        rec.note = f"backtracked after: {why}"
+        rec.note = note
         _fill_counts(rec, self.sm, self.inspected)
-        self.rounds.append(rec)
         self.say(f"round {rec.index}: {rec.note}")
 
     def fly(self, rec: RoundRecord, prop: Proposal) -> None:
