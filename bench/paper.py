@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 # the repository root, not bench/ (whose coverage.py would shadow the coverage package numba imports)
 sys.path[0] = str(Path(__file__).resolve().parents[1])
@@ -87,15 +88,18 @@ def _f(s: dict[str, object], key: str, scale: float = 1.0, fmt: str = ".1f") -> 
 CURVE_MIN = (5.0, 10.0, 20.0)
 
 
-def known_at(d: Path, minutes: tuple[float, ...] = CURVE_MIN) -> str:
+def known_at(d: Path, minutes: tuple[float, ...] = CURVE_MIN, key: str = "env_known") -> str:
     """Environment voxels known (millions) after each of ``minutes`` of flight, from the run's
-    ``report.json`` curve ('-' past the end of the flight)."""
+    ``report.json`` curve ('-' past the end of the flight); ``key="site_known"``: those in the
+    site box (the bridge's box plus the explorer's margin)."""
     try:
         curve = json.loads((d / "report.json").read_text())["curve"]
     except (OSError, KeyError, ValueError):
         return "n/a"
     t = np.array([c["t"] for c in curve], dtype=np.float64)
-    k = np.array([c["env_known"] for c in curve], dtype=np.float64)
+    if any(key not in c for c in curve):
+        return "n/a"
+    k = np.array([c[key] for c in curve], dtype=np.float64)
     out = []
     for m in minutes:
         i = np.searchsorted(t, 60.0 * m, side="right") - 1
@@ -107,6 +111,7 @@ def table(args: argparse.Namespace) -> None:
     head = ["bridge", "planner", "inspected (% inspectable voxels)", "true surface seen (%)"]
     head += ["safe true surface seen (%)", "known voxels (M) at " + " / ".join(
         f"{m:g}" for m in CURVE_MIN) + " min"]  # fmt: skip
+    head += ["known in the site box (M) at the same times"]
     head += ["flight (m)", "flight (min)", "rounds", "replan median / max (s)"]
     head += ["max replan CPU (s)", "wall (min)", "closest (m)", "legs < 1 m", "stop"]
     print(_row(head))
@@ -126,6 +131,7 @@ def table(args: argparse.Namespace) -> None:
                         _f(s, "true_inspectable_surface_fraction", 100),
                         _f(s, "true_safe_surface_seen_fraction", 100),
                         known_at(d),
+                        known_at(d, key="site_known"),
                         _f(s, "flown_m", fmt=".0f"),
                         _f(s, "flight_s", 1 / 60),
                         s["rounds"],
@@ -139,6 +145,49 @@ def table(args: argparse.Namespace) -> None:
                 ),
                 flush=True,
             )
+    keep_up(args)
+
+
+def _curve(d: Path, key: str) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    try:
+        curve = json.loads((d / "report.json").read_text())["curve"]
+    except (OSError, KeyError, ValueError):
+        return None
+    if not curve or any(key not in c for c in curve):
+        return None
+    t = np.array([c["t"] for c in curve], dtype=np.float64)
+    return t, np.array([c[key] for c in curve], dtype=np.float64)
+
+
+def _at(c: tuple[NDArray[np.float64], NDArray[np.float64]], minutes: float) -> float:
+    """The curve's value after ``minutes`` of flight (its last value past the end: a flight that
+    ended keeps what it knew)."""
+    t, k = c
+    i = np.searchsorted(t, 60.0 * minutes, side="right") - 1
+    return float(k[max(i, 0)])
+
+
+def keep_up(args: argparse.Namespace) -> None:
+    """The frontier explorer's known voxels as a share of GATSBI's after the same flight time,
+    in the whole map and in the site box (the paper's exploration curve: does it keep up?)."""
+    head = ["bridge"] + [f"frontier / gatsbi, whole map, {m:g} min" for m in CURVE_MIN]
+    head += [f"in the site box, {m:g} min" for m in CURVE_MIN]
+    rows = []
+    for kind in args.bridges.split(","):
+        ds = [Path(args.out) / tag(kind, p, False, args.rpt) for p in ("gatsbi", "frontier")]
+        cells = [kind]
+        for key in ("env_known", "site_known"):
+            g, f = (_curve(d, key) for d in ds)
+            for m in CURVE_MIN:
+                cells.append("n/a" if g is None or f is None else f"{_at(f, m) / _at(g, m):.2f}")
+        rows.append(cells)
+    if all(set(r[1:]) == {"n/a"} for r in rows):
+        return
+    print()
+    print(_row(head))
+    print(_row(["---"] * len(head)))
+    for r in rows:
+        print(_row(r))
 
 
 def rpt(args: argparse.Namespace) -> None:

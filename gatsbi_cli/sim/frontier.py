@@ -32,6 +32,8 @@ if TYPE_CHECKING:
 
 MIN_CLUSTER = 3
 MAX_GOALS = 24
+#: batches of MAX_GOALS nearest goals tried in one round before the explorer gives up
+MAX_BATCHES = 4
 #: view points farther than this from their cluster's centroid are not used (metres)
 MAX_VIEW_OFFSET = 6.0
 #: the drone within this of its goal reached it (metres)
@@ -73,16 +75,23 @@ def frontier_clusters(
 
 
 def view_points(
-    dense: DenseVoxels, groups: list[NDArray[np.int64]], clearance: float
+    dense: DenseVoxels,
+    groups: list[NDArray[np.int64]],
+    clearance: float,
+    obstacles: DenseVoxels | None = None,
 ) -> NDArray[np.float64]:
-    """One safe view point ``(G, 3)`` per cluster (NaN rows where none lies near enough)."""
+    """One safe view point ``(G, 3)`` per cluster (NaN rows where none lies near enough).
+
+    ``obstacles``: the same box of the map the routes keep their clearance in (every voxel a
+    return fell in occupied); the view points are safe there, so the route stage can use them.
+    """
     from scipy import ndimage
     from scipy.spatial import cKDTree
 
     from gatsbi_cli.sitemap import STATE_FREE
 
     res = dense.res
-    free = dense.state == STATE_FREE
+    free = (obstacles if obstacles is not None else dense).state == STATE_FREE
     padded = np.pad(free, 1, constant_values=False)
     dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1, 1:-1] * res
     # a lower bound on the distance from this voxel's centre to the nearest non-free voxel *cube*
@@ -111,7 +120,8 @@ def propose(st: LoopState) -> Proposal:
     hi = keys_of(st.site_hi[None, :], sm.res)[0]
     dense = sm.dense(lo_key=lo, hi_key=hi)
     front, groups = frontier_clusters(dense)
-    goals = view_points(dense, groups, cfg.clearance_m)
+    obst = None if st.obstacles is sm else st.obstacles.dense(lo_key=lo, hi_key=hi)
+    goals = view_points(dense, groups, cfg.clearance_m, obst)
     goals = goals[np.isfinite(goals[:, 0])]
     here = st.drone.pos
     mem = st.memory
@@ -132,16 +142,35 @@ def propose(st: LoopState) -> Proposal:
     )
     if len(goals) == 0:
         return Proposal(None, "no reachable frontier", plan_s=t1 - t0, note=note)
-    goals = goals[np.argsort(np.linalg.norm(goals - here, axis=1))[:MAX_GOALS]]
-    try:
-        route = point_route(st.obstacles, here, goals, cfg)
-    except RouteError as exc:
+    goals = goals[np.argsort(np.linalg.norm(goals - here, axis=1))]
+    route, last = None, None
+    for batch in range(MAX_BATCHES):
+        near = goals[batch * MAX_GOALS : (batch + 1) * MAX_GOALS]
+        if len(near) == 0:
+            break
+        try:
+            route = point_route(st.obstacles, here, near, cfg)
+            break
+        except RouteError as exc:
+            if str(exc).startswith("the take-off"):  # the drone's own spot is not safe
+                return Proposal(
+                    None,
+                    f"no reachable frontier ({exc})",
+                    plan_s=t1 - t0,
+                    route_s=time.perf_counter() - t1,
+                    retry=True,
+                )
+            # none of these can be reached from here: not goals again; try the next nearest
+            mem.frontier_passed.extend(np.array(g, dtype=np.float64) for g in near)
+            last = exc
+    if route is None:
         return Proposal(
             None,
-            f"no reachable frontier ({exc})",
+            "no reachable frontier" + (f" ({last})" if last is not None else ""),
             plan_s=t1 - t0,
             route_s=time.perf_counter() - t1,
-            retry="take-off" in str(exc),
+            note=note,
+            retry=last is not None,  # the drone may be shut in by new voxels: back off once
         )
     t2 = time.perf_counter()
     goal_v = next((w["vertex"] for w in route.waypoints if w["kind"] == "photo"), None)

@@ -295,6 +295,7 @@ class OnlineLoop:
         self.home = GeoHome(*cfg.home, p_map=(float(r[0]), float(r[1]), float(r[2])), source="sim")
         self.site_lo = b_lo - cfg.site_margin
         self.site_hi = b_hi + cfg.site_margin
+        self.site = (self.site_lo, self.site_hi)
         look = 0.5 * (b_lo + b_hi) - start
         self.drone = Drone(cfg, self.rest, math.atan2(look[1], look[0]))
         self.mapper = Mapper(world, cfg, cfg.start_time)
@@ -338,7 +339,7 @@ class OnlineLoop:
         self.first_keys = bridge_voxel_keys(self.sm)
         self.map_s = time.perf_counter() - t_map - (self.mapper.cast_s - cast0)
         self.map_cpu_s = time.process_time() - cpu0 - (self.mapper.cast_cpu_s - cast_cpu0)
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, 0))
+        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, 0, self.site))
 
     def fly_rounds(self) -> str:
         """Replan and fly until a stop condition; returns the stop reason.
@@ -374,7 +375,7 @@ class OnlineLoop:
         self.back_t, self.backtracks = None, 0
         note = f"{DONE}: flew to the start to look again" + (f" ({how})" if how else "")
         self._after_transit(rec, i0, note)
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos)))
+        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site))
         return True
 
     def propose(self, r: int) -> Proposal:
@@ -507,7 +508,7 @@ class OnlineLoop:
         )
         _fill_counts(rec, self.sm, self.inspected)
         self.rounds.append(rec)
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos)))
+        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site))
         self.say(
             f"round {r}: {rec.photos} photos, +{rec.new_inspected} inspected "
             f"({len(self.inspected)}), {rec.env_known} voxels known, t={drone.now:.0f} s, "
@@ -524,7 +525,7 @@ class OnlineLoop:
         self.mapper.scan_until(drone)
         stop = self.stop + (f"; {note}" if note else "")
         self.sm = self.snapshot()
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos)))
+        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site))
         t_arr, p_arr, yaw_arr, pitch_arr = drone.arrays()
         tc = true_clearance(self.world, p_arr, float(self.ground[2]))
         inspectable = final_inspectable(self.sm, cfg, self.start, self.inspected)
@@ -573,12 +574,23 @@ def _fill_counts(rec: RoundRecord, sm: SiteMap, inspected: NDArray[np.int64]) ->
 
 
 def _curve_point(
-    t: float, sm: SiteMap, inspected: NDArray[np.int64], photos: int
+    t: float,
+    sm: SiteMap,
+    inspected: NDArray[np.int64],
+    photos: int,
+    site: tuple[NDArray[np.float64], NDArray[np.float64]],
 ) -> dict[str, float]:
+    """One point of the paper's curves; ``site_known``: the known voxels whose centre lies in the
+    site box ``site`` (the bridge's box plus ``site_margin``), the region the explorer is given."""
+    from gatsbi_cli.sitemap import centers_of
+
+    c = centers_of(sm.keys, sm.res)
+    in_site = np.all((c >= site[0]) & (c <= site[1]), axis=1)
     return {
         "t": round(float(t), 2),
         "inspected": int(len(inspected)),
         "env_known": int(len(sm.keys)),
+        "site_known": int(in_site.sum()),
         "env_occupied": int(sm.occupied.sum()),
         "photos": photos,
     }

@@ -245,14 +245,22 @@ def plot_curves(result: OnlineResult, out: Path) -> list[str]:
     n = max(1, len(result.inspectable_keys))
     insp = 100.0 * np.minimum(np.array([c["inspected"] for c in result.curve]) / n, 1.0)
     env = np.array([c["env_known"] for c in result.curve])
+    site = np.array([c.get("site_known", 0) for c in result.curve])
     name = result.world_meta.get("kind", "mesh")
     files = []
-    for fname, y, label in (
-        ("inspection.png", insp, "inspected (% of inspectable voxels)"),
-        ("exploration.png", env, "environment voxels discovered"),
+    for fname, ys, label in (
+        ("inspection.png", [(insp, result.config.planner)], "inspected (% of inspectable voxels)"),
+        (
+            "exploration.png",
+            [(env, "whole map"), (site, "in the site box")],
+            "environment voxels discovered",
+        ),
     ):
         fig, ax = plt.subplots(figsize=(6, 3.6), dpi=100)
-        ax.step(t, y, where="post", label=result.config.planner)
+        for y, what in ys:
+            ax.step(t, y, where="post", label=what)
+        if len(ys) > 1:
+            ax.legend(loc="lower right")
         ax.set_xlabel("flight time (min)")
         ax.set_ylabel(label)
         ax.set_title(f"{name}: {result.config.planner}, RPT {result.config.rpt:g} s")

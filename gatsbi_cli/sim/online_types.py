@@ -299,6 +299,7 @@ class OnlineResult:
             "inspectable_voxels": int(len(self.inspectable_keys)),
             "inspected_fraction": round(self.inspected_fraction, 4),
             "env_voxels_known": int(self.curve[-1]["env_known"]) if self.curve else 0,
+            "site_voxels_known": int(self.curve[-1].get("site_known", 0)) if self.curve else 0,
             "min_true_clearance_m": round(self.min_true_clearance_m, 3),
             "legs_below_1m": self.legs_below_1m,
             "map_unfree_samples": self.map_unfree_samples,
