@@ -98,6 +98,7 @@ class RouteSummary(TypedDict, total=False):
     grid_expanded: int
     legs_over_dd: int
     legs_forbidden: int
+    legs_no_path: int  # the online horizon's legs without a path (proved or not)
     legs_no_path_proved: int
     legs_detour_in_route: int
     rrt_iterations: int

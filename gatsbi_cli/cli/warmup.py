@@ -85,7 +85,8 @@ def _octomap_files(gmap: Path, tmp: Path) -> None:
 
 
 def _grid_search(gmap: Path) -> None:
-    """Label the route stage's search graph and search one leg on the map's safe grid."""
+    """Label the route stage's search graph and search one leg on the map's safe grid; the same
+    leg with the floods the online horizon uses."""
     import numpy as np
 
     from gatsbi_cli.motion.grid import CODE_SAFE, build_safe_grid
@@ -106,6 +107,9 @@ def _grid_search(gmap: Path) -> None:
     ends = grid.origin + np.stack(np.unravel_index(part[[0, -1]], grid.shape), axis=1) * grid.h
     clear = np.full(len(grid.d2s), 10.0)
     gp.find(ends[0], ends[1], clear, clear)
+    flood = GridPaths.of(grid)  # the online horizon's floods (gatsbi simulate)
+    flood.flood_first = True
+    flood.find(ends[0], ends[1], clear, clear)
 
 
 def _direct_kernels(large: bool) -> None:

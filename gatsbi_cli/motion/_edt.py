@@ -8,7 +8,11 @@ is an obstacle site when it lies in the closed box of an obstacle voxel.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from gatsbi_cli.numba_layer import prefer_quiet_layer
+
+prefer_quiet_layer()  # before the first parallel call: no TBB warning on stderr
 
 BIG = np.float32(1e20)
 
@@ -78,16 +82,22 @@ def voxel_sq_distance(obst: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def sq_edt_inplace(out: np.ndarray) -> None:
-    """Exact squared Euclidean distance transform of ``out`` (0 at sites, 1e20 elsewhere)."""
+    """Exact squared Euclidean distance transform of ``out`` (0 at sites, 1e20 elsewhere).
+
+    Each pass transforms independent 1-D lines (the z pass per x slab, the y pass per x slab,
+    the x pass per y slab), so the slabs run on all threads; every line's arithmetic is the same
+    as on one thread, so the result is bit-identical at any thread count.
+    """
     mx, my, mz = out.shape
     m = max(mx, max(my, mz))
-    f = np.empty(m, dtype=np.float64)
-    d = np.empty(m, dtype=np.float64)
-    v = np.empty(m, dtype=np.int64)
-    z = np.empty(m + 1, dtype=np.float64)
-    for i in range(mx):
+    blk = 16
+    for i in prange(mx):  # z pass: one x slab per task, its own buffers
+        f = np.empty(m, dtype=np.float64)
+        d = np.empty(m, dtype=np.float64)
+        v = np.empty(m, dtype=np.int64)
+        z = np.empty(m + 1, dtype=np.float64)
         for j in range(my):
             for k in range(mz):
                 f[k] = out[i, j, k]
@@ -95,9 +105,12 @@ def sq_edt_inplace(out: np.ndarray) -> None:
             for k in range(mz):
                 out[i, j, k] = d[k]
     # the y and x passes work on a block of z columns at a time (cache-friendly strides)
-    blk = 16
-    fb = np.empty((m, blk), dtype=np.float64)
-    for i in range(mx):
+    for i in prange(mx):
+        f = np.empty(m, dtype=np.float64)
+        d = np.empty(m, dtype=np.float64)
+        v = np.empty(m, dtype=np.int64)
+        z = np.empty(m + 1, dtype=np.float64)
+        fb = np.empty((m, blk), dtype=np.float64)
         for k0 in range(0, mz, blk):
             kk = min(blk, mz - k0)
             for j in range(my):
@@ -112,7 +125,12 @@ def sq_edt_inplace(out: np.ndarray) -> None:
             for j in range(my):
                 for t in range(kk):
                     out[i, j, k0 + t] = fb[j, t]
-    for j in range(my):
+    for j in prange(my):
+        f = np.empty(m, dtype=np.float64)
+        d = np.empty(m, dtype=np.float64)
+        v = np.empty(m, dtype=np.int64)
+        z = np.empty(m + 1, dtype=np.float64)
+        fb = np.empty((m, blk), dtype=np.float64)
         for k0 in range(0, mz, blk):
             kk = min(blk, mz - k0)
             for i in range(mx):

@@ -255,3 +255,93 @@ def label_graph(
                 queue[tail] = m
                 tail += 1
     return labels
+
+
+@njit(cache=True)
+def flood_meet(
+    code: np.ndarray,
+    d2a: np.ndarray,
+    d2b: np.ndarray,
+    twice_req: np.ndarray,
+    nx: int,
+    ny: int,
+    nz: int,
+    seeds_a: np.ndarray,
+    seeds_b: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+    limit: int,
+) -> int:
+    """Whether the search graph (:func:`label_graph`'s nodes and edges) joins a node of
+    ``seeds_a`` to one of ``seeds_b``, by two breadth-first floods taking turns: 1 when they
+    meet, 0 when one side runs out of nodes first (its components hold no node of the other:
+    proved apart), -1 when ``limit`` nodes were taken off the queues without either (unknown).
+    Seeds whose code is blocked are not part of the graph and are ignored."""
+    n_all = nx * ny * nz
+    mark = np.zeros(n_all, dtype=np.int8)  # 1: reached from a, 2: from b
+    # each node taken pushes at most 26: the queues never outgrow the seeds plus 26 x limit
+    cap = min(n_all, len(seeds_a) + len(seeds_b) + 26 * limit + 1)
+    qa = np.empty(cap, dtype=np.int32)
+    qb = np.empty(cap, dtype=np.int32)
+    ta = 0
+    tb = 0
+    for s in seeds_a:
+        if code[s] != 0 and mark[s] == 0:
+            mark[s] = 1
+            qa[ta] = s
+            ta += 1
+    for s in seeds_b:
+        if code[s] == 0:
+            continue
+        if mark[s] == 1:
+            return 1
+        if mark[s] == 0:
+            mark[s] = 2
+            qb[tb] = s
+            tb += 1
+    if ta == 0 or tb == 0:
+        return 0
+    ha = 0
+    hb = 0
+    nyz = ny * nz
+    taken = 0
+    while True:
+        for side in range(2):
+            if side == 0:
+                if ha >= ta:
+                    return 0
+                n = qa[ha]
+                ha += 1
+                own = 1
+            else:
+                if hb >= tb:
+                    return 0
+                n = qb[hb]
+                hb += 1
+                own = 2
+            taken += 1
+            if taken > limit:
+                return -1
+            i = n // nyz
+            j = (n // nz) % ny
+            k = n % nz
+            for o in range(len(offsets)):
+                ii = i + offsets[o, 0]
+                jj = j + offsets[o, 1]
+                kk = k + offsets[o, 2]
+                if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
+                    continue
+                m = ii * nyz + jj * nz + kk
+                if code[m] == 0 or mark[m] == own:
+                    continue
+                if not _edge_ok(d2a, d2b, twice_req, n, m, lengths[o]):
+                    continue
+                if mark[m] != 0:
+                    return 1
+                mark[m] = own
+                if own == 1:
+                    qa[ta] = m
+                    ta += 1
+                else:
+                    qb[tb] = m
+                    tb += 1

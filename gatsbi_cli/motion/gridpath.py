@@ -52,6 +52,9 @@ SEPARATE = (
 #: A*'s heuristic weight: paths at most this much longer than the graph's shortest (before the
 #: shortcuts pull them tight), for far fewer nodes expanded around obstacles.
 WEIGHT = 2.0
+#: Nodes the two floods of :meth:`GridPaths._flood` may take before the whole graph is labelled
+#: instead (a flood takes nodes at about the labelling pass's rate per node).
+FLOOD_LIMIT = 400_000
 #: How far (node steps, per axis) a leg's end may join the node graph.
 END_REACH = 2
 
@@ -94,6 +97,10 @@ class GridPaths:
     )
     _labels: NDArray[np.int32] | None = field(default=None, init=False, repr=False)
     label_s: float = 0.0
+    #: prove a leg's ends apart (or not) by two floods from them before labelling the whole
+    #: graph: the online horizon asks for a few legs per map, the route stage for many
+    flood_first: bool = False
+    floods: int = 0
 
     def __post_init__(self) -> None:
         self._code = np.frombuffer(self.grid.code, dtype=np.uint8)
@@ -225,6 +232,41 @@ class GridPaths:
             i = good
         return np.asarray(out)
 
+    def _flood(
+        self,
+        a: NDArray[np.float64],
+        clear_a: NDArray[np.float64],
+        b: NDArray[np.float64],
+        clear_b: NDArray[np.float64],
+    ) -> int:
+        """With :attr:`flood_first`: 1 when the graph joins the loose end nodes of ``a`` and
+        ``b`` (those :meth:`parts_near` labels), 0 when it proves them apart, -1 when the floods
+        gave up (:data:`FLOOD_LIMIT` nodes) or were not run: then label the graph."""
+        if not self.flood_first:
+            return -1
+        from gatsbi_cli.motion import _gridpath
+
+        self.floods += 1
+        fa, _ = self.end_nodes(a, clear_a, loose=True)
+        fb, _ = self.end_nodes(b, clear_b, loose=True)
+        nx, ny, nz = self.grid.shape
+        return int(
+            _gridpath.flood_meet(
+                self._code,
+                self._d2[0],
+                self._d2[1],
+                self._twice(),
+                nx,
+                ny,
+                nz,
+                fa.astype(np.int64),
+                fb.astype(np.int64),
+                _gridpath.OFFSETS,
+                _gridpath.LENGTHS,
+                FLOOD_LIMIT,
+            )  # fmt: skip
+        )
+
     # ---- a leg --------------------------------------------------------------------------------
     def find(
         self,
@@ -239,14 +281,19 @@ class GridPaths:
         from gatsbi_cli.motion import _gridpath
 
         t0 = time.perf_counter()
-        lab = self.labels()
-        if not self.parts_near(a, clear_a) & self.parts_near(b, clear_b):
+        joined = self._flood(a, clear_a, b, clear_b) if self._labels is None else -1
+        if joined == 0 or (
+            joined < 0 and not self.parts_near(a, clear_a) & self.parts_near(b, clear_b)
+        ):
             dt = time.perf_counter() - t0
             self.time_s += dt
             return GridLeg(None, math.inf, 0, dt, SEPARATE, proved=True)
         src, src_g = self.end_nodes(a, clear_a)
         dst, dst_g = self.end_nodes(b, clear_b)
-        if not np.intersect1d(lab[src], lab[dst]).size:
+        if (
+            self._labels is not None
+            and not np.intersect1d(self._labels[src], self._labels[dst]).size
+        ):
             dt = time.perf_counter() - t0
             self.time_s += dt
             return GridLeg(None, math.inf, 0, dt, "the leg's ends join the grid only too tightly")

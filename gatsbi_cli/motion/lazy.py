@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from gatsbi_cli.motion.grid import SafeGrid
     from gatsbi_cli.motion.gridpath import GridPaths
     from gatsbi_cli.motion.limits import RouteLimits
-    from gatsbi_cli.motion.reach import LegCheck
+    from gatsbi_cli.motion.reach import LazyLegCheck, LegCheck
 
 #: Why a proved leg has no path.
 NO_PATH = "its ends lie in separate components of the safe grid"
@@ -173,7 +173,10 @@ class LazyLoop:
     reach: NDArray[np.bool_]
     reasons: dict[int, str]
     rrt_range: float
-    leg_check: LegCheck | None = None
+    leg_check: LegCheck | LazyLegCheck | None = None
+    #: the grid search proves a leg's ends apart by flooding from them before it labels its
+    #: whole graph (:attr:`gatsbi_cli.motion.gridpath.GridPaths.flood_first`)
+    grid_flood_first: bool = False
     say: Callable[[str], None] = lambda _m: None
     legs: dict[LegKey, Leg] = field(default_factory=dict)
     overrides: dict[LegKey, int | None] = field(default_factory=dict)
@@ -262,6 +265,7 @@ class LazyLoop:
             from gatsbi_cli.motion.gridpath import GridPaths
 
             self._grid_paths = GridPaths.of(self.safe_grid())
+            self._grid_paths.flood_first = self.grid_flood_first
         return self._grid_paths
 
     def _grid_leg(self, i: int, j: int) -> tuple[NDArray[np.float64] | None, float, str, bool]:

@@ -157,6 +157,27 @@ class LegCheck:
         return bool(self.labels_near(a) & self.labels_near(b))
 
 
+@dataclass
+class LazyLegCheck:
+    """A :class:`LegCheck` labelled when the first blocked leg asks (a labelling pass over the
+    whole grid; most online rounds plan no blocked leg). ``built(seconds)`` is told its cost."""
+
+    make_grid: Callable[[], SafeGrid]
+    built: Callable[[float], None] = lambda _s: None
+    _check: LegCheck | None = None
+
+    @property
+    def check(self) -> LegCheck:
+        if self._check is None:
+            self._check = LegCheck.of(self.make_grid())
+            self.built(self._check.build_s)
+        return self._check
+
+    def may_connect(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
+        """:meth:`LegCheck.may_connect`, labelling on first use."""
+        return self.check.may_connect(a, b)
+
+
 def planning_box(
     sm: SiteMap, points: NDArray[np.float64], margin: float = DEFAULT_MARGIN
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from gatsbi_cli.documents import PlanMeta
     from gatsbi_cli.gtsp import GtspInstance
     from gatsbi_cli.motion.grid import SafeGrid
-    from gatsbi_cli.motion.reach import LegCheck
+    from gatsbi_cli.motion.reach import LazyLegCheck
     from gatsbi_cli.motion.safety import ClearanceField, ClearanceRule, SafetyReport
 
 __all__ = [
@@ -137,22 +137,25 @@ class RouteStage:
         self.grid_s = 0.0
         self.check_s = 0.0
         self._fld: ClearanceField | None = None
-        self._legs: LegCheck | None = None
+        self._legs: LazyLegCheck | None = None
         self._grid: SafeGrid | None = None
 
     # ---- fields --------------------------------------------------------------------------------
     def build_fields(self) -> None:
         """Exact obstacle distances over the planning box; the planner's safe grid and its
-        components (:mod:`gatsbi_cli.motion.reach`)."""
-        from gatsbi_cli.motion.reach import LegCheck
+        components (:mod:`gatsbi_cli.motion.reach`, labelled when a blocked leg first asks)."""
+        from gatsbi_cli.motion.reach import LazyLegCheck
         from gatsbi_cli.motion.safety import ClearanceField
 
         t0 = time.perf_counter()
         lim = self.limits
         self._fld = ClearanceField(self.sm, lim.lo, lim.hi, lim.rule, extra=self.sm.res / 8.0)
         self.grid_s += time.perf_counter() - t0
-        self._legs = LegCheck.of(self.safe_grid())
-        self.grid_s += self._legs.build_s
+        self.safe_grid()
+        self._legs = LazyLegCheck(self.safe_grid, self._add_grid_s)
+
+    def _add_grid_s(self, seconds: float) -> None:
+        self.grid_s += seconds
 
     @property
     def fld(self) -> ClearanceField:
@@ -163,7 +166,7 @@ class RouteStage:
         return self._fld
 
     @property
-    def leg_check(self) -> LegCheck:
+    def leg_check(self) -> LazyLegCheck:
         """Components of the planner's safe grid (built by :meth:`build_fields` on first use)."""
         if self._legs is None:
             self.build_fields()

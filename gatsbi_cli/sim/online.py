@@ -375,7 +375,9 @@ class OnlineLoop:
         self.back_t, self.backtracks = None, 0
         note = f"{DONE}: flew to the start to look again" + (f" ({how})" if how else "")
         self._after_transit(rec, i0, note)
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site))
+        self.curve.append(
+            _curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site)
+        )
         return True
 
     def propose(self, r: int) -> Proposal:
@@ -508,7 +510,9 @@ class OnlineLoop:
         )
         _fill_counts(rec, self.sm, self.inspected)
         self.rounds.append(rec)
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site))
+        self.curve.append(
+            _curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site)
+        )
         self.say(
             f"round {r}: {rec.photos} photos, +{rec.new_inspected} inspected "
             f"({len(self.inspected)}), {rec.env_known} voxels known, t={drone.now:.0f} s, "
@@ -525,7 +529,9 @@ class OnlineLoop:
         self.mapper.scan_until(drone)
         stop = self.stop + (f"; {note}" if note else "")
         self.sm = self.snapshot()
-        self.curve.append(_curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site))
+        self.curve.append(
+            _curve_point(drone.now, self.sm, self.inspected, len(self.photos), self.site)
+        )
         t_arr, p_arr, yaw_arr, pitch_arr = drone.arrays()
         tc = true_clearance(self.world, p_arr, float(self.ground[2]))
         inspectable = final_inspectable(self.sm, cfg, self.start, self.inspected)

@@ -70,10 +70,19 @@ def route_horizon(
     stage = RouteStage(sm, plan, tour, rcfg)
     stage.build_fields()
     loop = stage.lazy_loop(stage.reachability())
+    loop.grid_flood_first = True  # a few blocked legs per map: flood, do not label the graph
     visited = _walk(loop, tour, horizon_s, speed, stop_s)
     if not visited:
         raise RouteError("no viewpoint of the tour can be reached from the drone")
     route = _checked(stage, _waypoints(stage, loop, [start] + visited))
+    ls = loop.stats
+    rs = route.summary
+    rs["legs_straight"], rs["legs_grid"], rs["legs_rrt"] = ls.straight, ls.grid, ls.rrt
+    rs["legs_no_path"], rs["legs_no_path_proved"] = ls.none, ls.proved
+    rs["grid_expanded"] = ls.grid_expanded
+    rs["time_grid_s"] = round(stage.grid_s, 3)  # fields, safe grid, components
+    rs["time_planning_s"] = round(loop.plan_s, 3)
+    rs["time_check_s"] = round(stage.check_s, 3)
     return route, visited
 
 

@@ -129,6 +129,16 @@ def gatsbi_propose(st: LoopState) -> Proposal:
         return out
     out.route_s = time.perf_counter() - t2
     out.route = route
+    rs = route.summary
+    if "legs_no_path" in rs:
+        st.memory.say(
+            f"round {st.round}: route {out.route_s:.1f} s (fields {rs.get('time_grid_s', 0):.1f}, "
+            f"legs {rs.get('time_planning_s', 0):.1f}, check {rs.get('time_check_s', 0):.1f}): "
+            f"{rs.get('legs_straight', 0)} straight, {rs.get('legs_grid', 0)} grid search, "
+            f"{rs.get('legs_rrt', 0)} RRT-Connect, {rs['legs_no_path']} without a path "
+            f"({rs.get('legs_no_path_proved', 0)} proved), {rs.get('grid_expanded', 0)} nodes "
+            "expanded"
+        )
     leg = route_to_leg(route)
     if visited is None:  # the whole tour's waypoints name their plan vertices
         vs = [w.get("vertex") for w in route.waypoints[1 : 1 + len(leg.kinds)]]

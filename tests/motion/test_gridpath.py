@@ -103,6 +103,40 @@ def test_components_agree_with_the_search():
         assert (end >= 0) == (lab[a] == lab[b])
 
 
+@pytest.mark.parametrize("hole", [1, 2, 4])
+def test_floods_from_the_ends_agree_with_the_labelled_graph(hole: int):
+    """The online horizon's floods (no labelling) prove the same legs apart as the labels, and
+    the legs they let through get the same A* path; a flood that gives up falls back to them."""
+    from gatsbi_cli.motion import gridpath
+
+    sm = box_map(walls=holed_wall(hole), shells=[(POCKET, 2)])
+    gp, fld = _search(sm)
+    rng = np.random.default_rng(hole)
+    ends = [S, BEHIND, POCKET, (3.0, 9.0, 4.0)]
+    ends += [tuple(rng.uniform([1.0, 1.0, 1.0], SIZE - 1.0)) for _ in range(6)]
+    pairs = [(a, b) for i, a in enumerate(ends) for b in ends[i + 1 :]]
+    want = [_find(gp, fld, a, b) for a, b in pairs]
+    flooded, _ = _search(sm)
+    flooded.flood_first = True
+    got = [_find(flooded, fld, a, b) for a, b in pairs]
+    assert flooded._labels is None and flooded.floods == len(pairs)
+    for w, g in zip(want, got, strict=True):
+        assert (w.points is None) == (g.points is None)
+        assert w.proved == g.proved
+        if w.points is not None:
+            assert np.array_equal(w.points, g.points)
+    assert any(w.proved for w in want) and any(w.points is not None for w in want)
+    tiny, _ = _search(sm)
+    tiny.flood_first = True
+    old = gridpath.FLOOD_LIMIT
+    try:
+        gridpath.FLOOD_LIMIT = 1  # the floods give up at once: the graph is labelled
+        leg = _find(tiny, fld, S, POCKET)
+    finally:
+        gridpath.FLOOD_LIMIT = old
+    assert leg.proved and tiny._labels is not None
+
+
 def test_a_gap_only_the_state_rule_would_admit_is_refused_without_rrt():
     # a 2-voxel hole at 0.4 m clearance: its centre nodes keep 0.5 m (the planner's node test
     # passes, so the component check of reach.py lets the leg through) but no segment between

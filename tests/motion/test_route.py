@@ -293,6 +293,26 @@ def test_compiled_edt_matches_scipy():
     )
 
 
+def test_compiled_edt_is_the_same_on_one_and_two_threads():
+    """The transform's passes run their slabs on several threads: the same bits as one thread."""
+    import numba
+
+    from gatsbi_cli.motion._edt import node_sq_distance
+
+    rng = np.random.default_rng(11)
+    obst = rng.random((23, 31, 17)) < 0.02
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = node_sq_distance(obst)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = node_sq_distance(obst)
+    finally:
+        numba.set_num_threads(before)
+    assert one.dtype == np.float32 and np.array_equal(one, two)
+    assert one.max() > 4.0  # not trivially all sites
+
+
 def test_unknown_clearance_keeps_viewpoints_near_unknown_space():
     sm = box_map()
     edge = (10.25, 11.75, 4.25)  # 0.25 m from the unknown space beyond y = 12
