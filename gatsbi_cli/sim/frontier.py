@@ -31,6 +31,8 @@ if TYPE_CHECKING:
     from gatsbi_cli.sitemap import DenseVoxels
 
 MIN_CLUSTER = 3
+#: clusters are cut into pieces of at most this extent per axis (metres), one goal each
+CELL_M = 4.0
 MAX_GOALS = 24
 #: batches of MAX_GOALS nearest goals tried in one round before the explorer gives up
 MAX_BATCHES = 4
@@ -70,8 +72,20 @@ def frontier_clusters(
     idx, ids = idx[order], ids[order]
     cuts = np.flatnonzero(np.diff(ids)) + 1
     groups = [g for g in np.split(idx, cuts) if len(g) >= MIN_CLUSTER]
-    groups.sort(key=lambda g: -len(g))
-    return front, groups
+    cell = max(1, int(round(CELL_M / dense.res)))
+    pieces: list[NDArray[np.int64]] = []
+    for g in groups:  # a sheet of frontier across the sky is many goals, not one centroid
+        c = g // cell
+        if np.all(c.max(axis=0) == c.min(axis=0)):
+            pieces.append(g)
+            continue
+        _, inv = np.unique(c, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        order = np.argsort(inv, kind="stable")
+        cut = np.flatnonzero(np.diff(inv[order])) + 1
+        pieces += [p for p in np.split(g[order], cut) if len(p) >= MIN_CLUSTER]
+    pieces.sort(key=lambda g: -len(g))
+    return front, pieces
 
 
 def view_points(
@@ -101,11 +115,15 @@ def view_points(
     if len(safe) == 0 or not groups:
         return out
     tree = cKDTree(dense.centers(safe))
-    cent = np.array([dense.centers(g).mean(axis=0) for g in groups])
-    d, j = tree.query(cent)
+    d, j = tree.query(centroids(dense, groups))
     ok = d <= MAX_VIEW_OFFSET
     out[ok] = dense.centers(safe[j[ok]])
     return out
+
+
+def centroids(dense: DenseVoxels, groups: list[NDArray[np.int64]]) -> NDArray[np.float64]:
+    """The centre ``(G, 3)`` of each cluster's voxels (map frame)."""
+    return np.array([dense.centers(g).mean(axis=0) for g in groups]).reshape(-1, 3)
 
 
 def propose(st: LoopState) -> Proposal:
@@ -122,19 +140,22 @@ def propose(st: LoopState) -> Proposal:
     front, groups = frontier_clusters(dense)
     obst = None if st.obstacles is sm else st.obstacles.dense(lo_key=lo, hi_key=hi)
     goals = view_points(dense, groups, cfg.clearance_m, obst)
-    goals = goals[np.isfinite(goals[:, 0])]
+    looks = centroids(dense, groups)  # each goal's frontier: the drone faces it there
+    keep = np.isfinite(goals[:, 0])
+    goals, looks = goals[keep], looks[keep]
     here = st.drone.pos
     mem = st.memory
     if mem.frontier_goal is not None and np.linalg.norm(here - mem.frontier_goal) <= REACHED:
         mem.frontier_passed.append(mem.frontier_goal)
     mem.frontier_goal = None
-    goals = goals[np.linalg.norm(goals - here, axis=1) > 2.0 * sm.res]
+    keep = np.linalg.norm(goals - here, axis=1) > 2.0 * sm.res
+    goals, looks = goals[keep], looks[keep]
     n_view = len(goals)
     if mem.frontier_passed and len(goals):
         from scipy.spatial import cKDTree
 
         d, _ = cKDTree(np.array(mem.frontier_passed)).query(goals)
-        goals = goals[d > SAME_GOAL]
+        goals, looks = goals[d > SAME_GOAL], looks[d > SAME_GOAL]
     t1 = time.perf_counter()
     note = (
         f"{int(front.sum())} frontier voxels in {len(groups)} clusters, {n_view} view points"
@@ -142,7 +163,8 @@ def propose(st: LoopState) -> Proposal:
     )
     if len(goals) == 0:
         return Proposal(None, "no reachable frontier", plan_s=t1 - t0, note=note)
-    goals = goals[np.argsort(np.linalg.norm(goals - here, axis=1))]
+    order = np.argsort(np.linalg.norm(goals - here, axis=1), kind="stable")
+    goals, looks = goals[order], looks[order]
     route, last = None, None
     for batch in range(MAX_BATCHES):
         near = goals[batch * MAX_GOALS : (batch + 1) * MAX_GOALS]
@@ -178,6 +200,11 @@ def propose(st: LoopState) -> Proposal:
         return Proposal(None, "no reachable frontier", plan_s=t1 - t0, route_s=t2 - t1, note=note)
     leg = route_to_leg(route, upto_vertex=goal_v)
     leg.kinds = ["path"] * (len(leg.kinds) - 1) + ["photo"]
-    leg.yaw[:] = math.nan
-    mem.frontier_goal = np.array(leg.points[-1], dtype=np.float64)
+    leg.yaw[:] = math.nan  # along the way the camera faces the direction of travel
+    end = np.array(leg.points[-1], dtype=np.float64)
+    # at the view point the drone turns to its frontier (the LiDAR's fan sweeps it as it turns)
+    look = looks[int(np.argmin(np.linalg.norm(goals - end, axis=1)))] - end
+    if math.hypot(look[0], look[1]) > 1e-6:
+        leg.yaw[-1] = math.atan2(look[1], look[0])
+    mem.frontier_goal = end
     return Proposal(leg, plan_s=t1 - t0, route_s=t2 - t1, note=note, route=route)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from gatsbi_cli.geo import GeoHome
 from gatsbi_cli.sim import frontier
@@ -54,6 +55,23 @@ def state(sm: SiteMap) -> LoopState:
     )
 
 
+def test_a_frontier_sheet_is_cut_into_pieces_one_goal_each() -> None:
+    """A frontier across a whole wall of the box is many goals (pieces of at most CELL_M per
+    axis), not one centroid in the middle of the sheet."""
+    ax = [np.arange(40), np.arange(40), np.arange(20)]
+    k = np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1).reshape(-1, 3)
+    keep = k[:, 2] <= 17  # z keys 18, 19 unknown: a 20 m x 20 m sheet of frontier at z key 17
+    sm = SiteMap(res=RES, keys=k[keep].astype(np.int32), logodds=np.full(int(keep.sum()), -2.0,
+                 dtype=np.float32))  # fmt: skip
+    dense = sm.dense(lo_key=np.zeros(3, np.int64), hi_key=np.array([39, 39, 19]))
+    front, groups = frontier.frontier_clusters(dense)
+    assert int(front.sum()) == 40 * 40
+    cell = int(round(frontier.CELL_M / RES))
+    assert len(groups) == (40 // cell) ** 2  # 5 x 5 pieces of 8 x 8 voxels
+    assert all(len(g) == cell * cell for g in groups)
+    assert sum(len(g) for g in groups) == 40 * 40
+
+
 def test_frontier_voxels_are_the_free_neighbours_of_the_unknown_voxel() -> None:
     sm = room_map(pocket_open=False)
     dense = sm.dense(lo_key=np.zeros(3, np.int64), hi_key=np.array([39, 39, 19]))
@@ -78,7 +96,12 @@ def test_explorer_flies_to_a_reachable_frontier() -> None:
     assert prop.leg is not None, prop.stop
     goal = prop.leg.points[-1]
     assert np.all((goal > [13.0, 13.0, 3.0]) & (goal < [17.5, 17.5, 7.5]))
-    assert prop.leg.kinds[-1] == "photo" and math.isnan(prop.leg.yaw[-1])
+    assert prop.leg.kinds[-1] == "photo" and np.all(np.isnan(prop.leg.yaw[:-1]))
+    # there it turns to the frontier: the four free 6-neighbours of the unknown voxel at key
+    # (26, 26, 6) (the open pocket has no wall at x key 25)
+    front = (np.array([[25, 26, 6], [27, 26, 6], [26, 27, 6], [26, 26, 7]]) + 0.5) * RES
+    look = front.mean(axis=0) - goal
+    assert prop.leg.yaw[-1] == pytest.approx(math.atan2(look[1], look[0]), abs=1e-9)
 
 
 def test_a_reached_view_point_whose_frontier_stayed_is_no_goal_again() -> None:
