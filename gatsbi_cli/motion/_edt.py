@@ -92,7 +92,6 @@ def sq_edt_inplace(out: np.ndarray) -> None:
     """
     mx, my, mz = out.shape
     m = max(mx, max(my, mz))
-    blk = 16
     for i in prange(mx):  # z pass: one x slab per task, its own buffers
         f = np.empty(m, dtype=np.float64)
         d = np.empty(m, dtype=np.float64)
@@ -106,45 +105,36 @@ def sq_edt_inplace(out: np.ndarray) -> None:
                 out[i, j, k] = d[k]
     # the y and x passes work on a block of z columns at a time (cache-friendly strides)
     for i in prange(mx):
-        f = np.empty(m, dtype=np.float64)
-        d = np.empty(m, dtype=np.float64)
-        v = np.empty(m, dtype=np.int64)
-        z = np.empty(m + 1, dtype=np.float64)
-        fb = np.empty((m, blk), dtype=np.float64)
-        for k0 in range(0, mz, blk):
-            kk = min(blk, mz - k0)
-            for j in range(my):
-                for t in range(kk):
-                    fb[j, t] = out[i, j, k0 + t]
-            for t in range(kk):
-                for j in range(my):
-                    f[j] = fb[j, t]
-                _envelope(f, d, v, z, my)
-                for j in range(my):
-                    fb[j, t] = d[j]
-            for j in range(my):
-                for t in range(kk):
-                    out[i, j, k0 + t] = fb[j, t]
+        _slab_pass(out[i], m)
     for j in prange(my):
-        f = np.empty(m, dtype=np.float64)
-        d = np.empty(m, dtype=np.float64)
-        v = np.empty(m, dtype=np.int64)
-        z = np.empty(m + 1, dtype=np.float64)
-        fb = np.empty((m, blk), dtype=np.float64)
-        for k0 in range(0, mz, blk):
-            kk = min(blk, mz - k0)
-            for i in range(mx):
-                for t in range(kk):
-                    fb[i, t] = out[i, j, k0 + t]
+        _slab_pass(out[:, j, :], m)
+
+
+@njit(cache=True)
+def _slab_pass(slab: np.ndarray, m: int) -> None:
+    """1-D transforms of every column ``slab[:, t]`` of a 2-D view, in place, a block of 16
+    columns at a time (its own buffers: one call per thread)."""
+    n, nz = slab.shape
+    blk = 16
+    f = np.empty(m, dtype=np.float64)
+    d = np.empty(m, dtype=np.float64)
+    v = np.empty(m, dtype=np.int64)
+    z = np.empty(m + 1, dtype=np.float64)
+    fb = np.empty((m, blk), dtype=np.float64)
+    for k0 in range(0, nz, blk):
+        kk = min(blk, nz - k0)
+        for a in range(n):
             for t in range(kk):
-                for i in range(mx):
-                    f[i] = fb[i, t]
-                _envelope(f, d, v, z, mx)
-                for i in range(mx):
-                    fb[i, t] = d[i]
-            for i in range(mx):
-                for t in range(kk):
-                    out[i, j, k0 + t] = fb[i, t]
+                fb[a, t] = slab[a, k0 + t]
+        for t in range(kk):
+            for a in range(n):
+                f[a] = fb[a, t]
+            _envelope(f, d, v, z, n)
+            for a in range(n):
+                fb[a, t] = d[a]
+        for a in range(n):
+            for t in range(kk):
+                slab[a, k0 + t] = fb[a, t]
 
 
 @njit(cache=True)

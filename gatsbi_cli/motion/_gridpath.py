@@ -208,6 +208,19 @@ def astar(
     return best_end, expanded, best_cost
 
 
+@njit(cache=True, inline="always")
+def _neighbour(
+    i: int, j: int, k: int, o: int, offsets: np.ndarray, nx: int, ny: int, nz: int
+) -> int:
+    """Flat index of the node ``offsets[o]`` away from node ``(i, j, k)``; -1 outside the grid."""
+    ii = i + offsets[o, 0]
+    jj = j + offsets[o, 1]
+    kk = k + offsets[o, 2]
+    if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
+        return -1
+    return (ii * ny + jj) * nz + kk
+
+
 @njit(cache=True)
 def label_graph(
     code: np.ndarray,
@@ -241,13 +254,8 @@ def label_graph(
             j = (n // nz) % ny
             k = n % nz
             for o in range(len(offsets)):
-                ii = i + offsets[o, 0]
-                jj = j + offsets[o, 1]
-                kk = k + offsets[o, 2]
-                if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
-                    continue
-                m = ii * nyz + jj * nz + kk
-                if code[m] == 0 or labels[m] != 0:
+                m = _neighbour(i, j, k, o, offsets, nx, ny, nz)
+                if m < 0 or code[m] == 0 or labels[m] != 0:
                     continue
                 if not _edge_ok(d2a, d2b, twice_req, n, m, lengths[o]):
                     continue
@@ -326,13 +334,8 @@ def flood_meet(
             j = (n // nz) % ny
             k = n % nz
             for o in range(len(offsets)):
-                ii = i + offsets[o, 0]
-                jj = j + offsets[o, 1]
-                kk = k + offsets[o, 2]
-                if ii < 0 or jj < 0 or kk < 0 or ii >= nx or jj >= ny or kk >= nz:
-                    continue
-                m = ii * nyz + jj * nz + kk
-                if code[m] == 0 or mark[m] == own:
+                m = _neighbour(i, j, k, o, offsets, nx, ny, nz)
+                if m < 0 or code[m] == 0 or mark[m] == own:
                     continue
                 if not _edge_ok(d2a, d2b, twice_req, n, m, lengths[o]):
                     continue
