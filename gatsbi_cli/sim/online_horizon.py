@@ -39,6 +39,12 @@ MIN_PHOTOS = 3
 #: round ended after 3 failed legs with one photo point, a 12 s round instead of 60 s)
 MAX_FAILED_LEGS = 3
 MAX_FAILED_LEGS_SHORT = 8
+#: A* node expansions the horizon's grid searches may spend in a round (the iron truss's legs
+#: between members took up to 2 M, about 14 s at load 4): past it the horizon ends once it holds
+#: MIN_PHOTOS photo points, and each further leg gets at most the rest, but no less than
+#: MIN_LEG_EXPAND (then RRT-Connect tries it, as for any leg the grid search cannot join)
+ROUND_EXPAND = 400_000
+MIN_LEG_EXPAND = 100_000
 
 
 def photo_stop_s(yaw_rate_deg: float, hold_s: float) -> float:
@@ -104,6 +110,9 @@ def _walk(
             break
         if out and failed >= (MAX_FAILED_LEGS if len(out) >= MIN_PHOTOS else MAX_FAILED_LEGS_SHORT):
             break
+        spent = loop.stats.grid_expanded
+        if spent >= ROUND_EXPAND and len(out) >= MIN_PHOTOS:
+            break
         members = inst.sets[int(inst.set_of[v])]
         alive = members[loop.reach[members]]
         if len(alive) == 0:
@@ -114,6 +123,8 @@ def _walk(
         for w in cands[:3]:
             key = leg_key(cur, w)
             if key not in loop.legs:
+                rest = ROUND_EXPAND - loop.stats.grid_expanded
+                loop.grid_paths().max_expand = max(MIN_LEG_EXPAND, rest)
                 loop.legs[key] = loop.evaluate([key])[0]
                 failed += loop.legs[key].points is None
             leg = loop.legs[key]
