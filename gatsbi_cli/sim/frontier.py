@@ -206,5 +206,6 @@ def propose(st: LoopState) -> Proposal:
     look = looks[int(np.argmin(np.linalg.norm(goals - end, axis=1)))] - end
     if math.hypot(look[0], look[1]) > 1e-6:
         leg.yaw[-1] = math.atan2(look[1], look[0])
+    leg.explore = True
     mem.frontier_goal = end
     return Proposal(leg, plan_s=t1 - t0, route_s=t2 - t1, note=note, route=route)

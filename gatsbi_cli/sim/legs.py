@@ -24,13 +24,17 @@ if TYPE_CHECKING:
 @dataclass
 class Leg:
     """A route to fly: waypoints ``(W, 3)`` from the current position, kinds (``path`` | ``photo``),
-    yaw (rad, NaN = face the travel direction), pitch (deg), target voxel centres (or None)."""
+    yaw (rad, NaN = face the travel direction), pitch (deg), target voxel centres (or None).
+    ``explore``: a frontier explorer's leg (camera level along the direction of travel, a photo
+    every ``photo_interval`` seconds; at its end it turns to the end's yaw, when finite, and
+    shoots once)."""
 
     points: NDArray[np.float64]
     kinds: list[str]
     yaw: NDArray[np.float64]
     pitch: NDArray[np.float64]
     targets: list[NDArray[np.float64] | None]
+    explore: bool = False
 
 
 @dataclass

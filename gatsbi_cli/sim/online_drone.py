@@ -205,10 +205,11 @@ def fly_leg(
     """Fly ``leg`` until its end or until ``t_limit`` is passed at a stop.
 
     GATSBI legs (photo kinds with a yaw) stop at every photo point, turn the camera onto the
-    target, hold and shoot. Frontier legs (no yaw) face the travel direction with the camera
-    level and shoot every ``photo_interval`` seconds.
+    target, hold and shoot. Frontier legs (``leg.explore``, or no yaw) face the travel direction
+    with the camera level and shoot every ``photo_interval`` seconds; at the end of an explorer's
+    leg the drone turns to its yaw (the frontier it flew to), holds and shoots once.
     """
-    frontier_mode = not any(
+    frontier_mode = leg.explore or not any(
         k == "photo" and math.isfinite(y) for k, y in zip(leg.kinds, leg.yaw, strict=False)
     )
     next_shot = [drone.now + cfg.photo_interval]
@@ -247,6 +248,8 @@ def fly_leg(
         )
         record_run(drone, passed, np.array(run), i0, rnd)
         run = []
+        if frontier_mode and last and leg.explore and math.isfinite(float(leg.yaw[i])):
+            is_photo, yaw_goal, pitch_goal = True, float(leg.yaw[i]), 0.0  # face the frontier
         if is_photo:
             drone.turn_to(yaw_goal, pitch_goal)
             drone.hover(cfg.hold_s)

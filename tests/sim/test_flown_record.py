@@ -55,3 +55,28 @@ def test_the_passed_points_replay_a_leg_with_gentle_bends() -> None:
     back = np.array([w["position"] for w in passed[n - 1 :]])
     assert len(back) > 2
     assert polyline_distance(np.asarray(drone.p).reshape(-1, 3)[len(flown) :], back).max() < 0.011
+
+
+def test_an_explorer_leg_faces_its_travel_shoots_on_the_interval_and_turns_to_its_frontier() -> (
+    None
+):
+    """The frontier explorer's leg: camera level along the direction of travel (+x here), a photo
+    every ``photo_interval`` seconds on the way, then a turn to the frontier (+y) and one photo."""
+    import math
+
+    cfg = OnlineConfig(planner="frontier")
+    drone = Drone(cfg, np.array([0.0, 0.0, 10.0]), 0.0)
+    pts = np.array([[5.0, 0.0, 10.0], [15.0, 0.0, 10.0]])
+    yaw = np.array([np.nan, math.pi / 2])
+    leg = Leg(pts, ["path", "photo"], yaw, np.zeros(2), [None, None], explore=True)
+    passed: list[PassedPoint] = [{"position": [0.0, 0.0, 10.0], "kind": "takeoff", "t": 0.0}]
+    photos: list[Photo] = []
+    fly_leg(drone, leg, cfg, photos, passed, 0, t_limit=1e9)
+    on_way, last = photos[:-1], photos[-1]
+    assert len(on_way) >= 4  # 15 m at up to 3 m/s: more than 5 s of flight
+    assert all(abs(p.yaw) < 1e-6 and p.pitch == 0.0 for p in on_way)
+    gaps = np.diff([p.t for p in on_way])
+    assert np.allclose(gaps, cfg.photo_interval, atol=0.06)  # on the 0.05 s sample grid
+    assert last.yaw == np.float64(math.pi / 2) or abs(last.yaw - math.pi / 2) < 1e-6
+    assert np.allclose(last.position, pts[-1], atol=1e-6)
+    assert passed[-1]["kind"] == "photo" and abs(passed[-1]["yaw"] - math.pi / 2) < 1e-6
