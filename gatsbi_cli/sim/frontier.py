@@ -93,11 +93,13 @@ def view_points(
     groups: list[NDArray[np.int64]],
     clearance: float,
     obstacles: DenseVoxels | None = None,
+    cent: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """One safe view point ``(G, 3)`` per cluster (NaN rows where none lies near enough).
 
     ``obstacles``: the same box of the map the routes keep their clearance in (every voxel a
     return fell in occupied); the view points are safe there, so the route stage can use them.
+    ``cent``: the clusters' :func:`centroids`, when the caller has them already.
     """
     from scipy import ndimage
     from scipy.spatial import cKDTree
@@ -115,7 +117,7 @@ def view_points(
     if len(safe) == 0 or not groups:
         return out
     tree = cKDTree(dense.centers(safe))
-    d, j = tree.query(centroids(dense, groups))
+    d, j = tree.query(centroids(dense, groups) if cent is None else cent)
     ok = d <= MAX_VIEW_OFFSET
     out[ok] = dense.centers(safe[j[ok]])
     return out
@@ -139,8 +141,8 @@ def propose(st: LoopState) -> Proposal:
     dense = sm.dense(lo_key=lo, hi_key=hi)
     front, groups = frontier_clusters(dense)
     obst = None if st.obstacles is sm else st.obstacles.dense(lo_key=lo, hi_key=hi)
-    goals = view_points(dense, groups, cfg.clearance_m, obst)
     looks = centroids(dense, groups)  # each goal's frontier: the drone faces it there
+    goals = view_points(dense, groups, cfg.clearance_m, obst, looks)
     keep = np.isfinite(goals[:, 0])
     goals, looks = goals[keep], looks[keep]
     here = st.drone.pos
@@ -165,8 +167,9 @@ def propose(st: LoopState) -> Proposal:
         return Proposal(None, "no reachable frontier", plan_s=t1 - t0, note=note)
     order = np.argsort(np.linalg.norm(goals - here, axis=1), kind="stable")
     goals, looks = goals[order], looks[order]
-    route, last = None, None
+    route, last, first = None, None, 0
     for batch in range(MAX_BATCHES):
+        first = batch * MAX_GOALS
         near = goals[batch * MAX_GOALS : (batch + 1) * MAX_GOALS]
         if len(near) == 0:
             break
@@ -203,7 +206,7 @@ def propose(st: LoopState) -> Proposal:
     leg.yaw[:] = math.nan  # along the way the camera faces the direction of travel
     end = np.array(leg.points[-1], dtype=np.float64)
     # at the view point the drone turns to its frontier (the LiDAR's fan sweeps it as it turns)
-    look = looks[int(np.argmin(np.linalg.norm(goals - end, axis=1)))] - end
+    look = looks[first + int(goal_v) - 1] - end  # vertex v of point_route is near[v - 1]
     if math.hypot(look[0], look[1]) > 1e-6:
         leg.yaw[-1] = math.atan2(look[1], look[0])
     leg.explore = True
