@@ -299,13 +299,15 @@ def test_compiled_edt_is_the_same_on_one_and_two_threads():
 
     from gatsbi_cli.motion._edt import node_sq_distance
 
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here: nothing to compare")
     rng = np.random.default_rng(11)
     obst = rng.random((23, 31, 17)) < 0.02
     before = numba.get_num_threads()
     try:
         numba.set_num_threads(1)
         one = node_sq_distance(obst)
-        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(2)
         two = node_sq_distance(obst)
     finally:
         numba.set_num_threads(before)
