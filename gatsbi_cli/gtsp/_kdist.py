@@ -99,7 +99,7 @@ def _dist_overload(D, i, j):  # type: ignore[no-untyped-def]
     if isinstance(D, types.Array) and isinstance(D.dtype, types.Integer):
 
         def impl_matrix(D, i, j):  # type: ignore[no-untyped-def]
-            return D[i, j]
+            return np.int64(D[i, j])  # int32 matrices too: every sum is int64
 
         return impl_matrix
 

@@ -29,7 +29,8 @@ def _try_gap(prob, vsel, s, a, b, noise, st, bd, ba, bv, near):  # type: ignore[
     for q in range(set_ptr[s], set_ptr[s + 1]):
         v = set_vert[q]
         dd = dist(D, av, v)
-        c = float(dd + dist(D, v, bvv) - dab)
+        # symmetric: the same cost read along row bvv (consecutive vertices of a set)
+        c = float(dd + (dist(D, bvv, v) if sym else dist(D, v, bvv)) - dab)
         if noise > 0.0:
             c += abs(c) * noise * (2.0 * rand01(st) - 1.0)
         if c < bd:
@@ -61,7 +62,7 @@ def _scan_set(prob, work, s, ntour, head, noise, st, out):  # type: ignore[no-un
         for q in range(set_ptr[s], set_ptr[s + 1]):
             v = set_vert[q]
             dd = dist(D, av, v)
-            c = float(dd + dist(D, v, av))
+            c = float(dd + (dd if sym else dist(D, v, av)))
             if noise > 0.0:
                 c *= 1.0 + noise * (2.0 * rand01(st) - 1.0)
             if c < bd:
@@ -195,8 +196,11 @@ def insert_sets(prob, work, nrem, ntour, head, how, noise, st):  # type: ignore[
             for q in range(set_ptr[r], set_ptr[r + 1]):
                 w = set_vert[q]
                 dvw = dist(D, v, w)
-                c1 = float(dist(D, av, w) + dist(D, w, v) - d_av)
-                c2 = float(dvw + dist(D, w, bv_) - d_vb)
+                # symmetric: the same costs read along rows v and bv_
+                dwv = dvw if sym else dist(D, w, v)
+                dwb = dist(D, bv_, w) if sym else dist(D, w, bv_)
+                c1 = float(dist(D, av, w) + dwv - d_av)
+                c2 = float(dvw + dwb - d_vb)
                 if noise > 0.0:
                     c1 += abs(c1) * noise * (2.0 * rand01(st) - 1.0)
                     c2 += abs(c2) * noise * (2.0 * rand01(st) - 1.0)

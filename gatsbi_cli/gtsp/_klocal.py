@@ -54,7 +54,8 @@ def reopt(prob, work):  # type: ignore[no-untyped-def]
                 else:
                     for p in range(set_ptr[prev_s], set_ptr[prev_s + 1]):
                         w = set_vert[p]
-                        c = dp[w] + dist(D, w, v)
+                        # symmetric: the same cost read along row v (one cache line)
+                        c = dp[w] + (dist(D, v, w) if sym else dist(D, w, v))
                         if c < bv:
                             bv = c
                             bp = w
@@ -173,7 +174,7 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
             bc = base
             for a in range(set_ptr[s], set_ptr[s + 1]):
                 v = set_vert[a]
-                c = dist(D, p, v) + dist(D, v, q)
+                c = dist(D, p, v) + (dist(D, q, v) if sym else dist(D, v, q))
                 if c < bc:
                     bc = c
                     bv = v
@@ -271,7 +272,8 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                                 if L == 1:
                                     for a in range(set_ptr[sf], set_ptr[sf + 1]):
                                         v = set_vert[a]
-                                        dl = dist(D, xv, v) + dist(D, v, yv) - dxy
+                                        dvy = dist(D, yv, v) if sym else dist(D, v, yv)
+                                        dl = dist(D, xv, v) + dvy - dxy
                                         delta = dl - rem_gain
                                         if delta < bdelta:
                                             bdelta = delta

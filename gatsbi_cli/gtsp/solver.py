@@ -125,6 +125,21 @@ class Prepared:
     sym: bool
     m: int
     n: int
+    #: the instance's vertex id of each kernel vertex (None: the same ids). A dense matrix is
+    #: renumbered so that every set's vertices are consecutive (its row reads share cache lines)
+    perm: np.ndarray | None = None
+
+    def to_kernel(self, vertices: np.ndarray) -> np.ndarray:
+        """Instance vertex ids to the kernels' ids."""
+        if self.perm is None:
+            return vertices
+        inv = np.empty(self.n, np.int64)
+        inv[self.perm] = np.arange(self.n, dtype=np.int64)
+        return inv[vertices]
+
+    def to_instance(self, vertices: np.ndarray) -> np.ndarray:
+        """The kernels' vertex ids to the instance's."""
+        return vertices if self.perm is None else self.perm[vertices]
 
     @property
     def prob(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -151,6 +166,30 @@ def pack_coords(inst: GtspInstance) -> np.ndarray:
     return xw
 
 
+#: Dense matrices whose costs all fit are held as int32: half the memory traffic of int64 (the
+#: kernels read every cost as int64, so sums are the same)
+INT32_MAX = 2**31 - 1
+
+
+def _narrow(mat: np.ndarray) -> np.ndarray:
+    """``mat`` as int32 when every cost fits, else unchanged (int64)."""
+    if mat.size and (int(mat.max()) > INT32_MAX or int(mat.min()) < -INT32_MAX):
+        return mat
+    return mat.astype(np.int32)
+
+
+def matrix_kind(inst: GtspInstance, dense_max: int = DENSE_MAX) -> str:
+    """Which compiled kernels an instance uses: "matrix" (dense int32), "matrix64" (dense, a
+    cost beyond int32) or "formula" (coordinates above ``dense_max`` vertices, on the fly)."""
+    if inst.matrix is None and inst.n > dense_max:
+        return "formula"
+    big = [abs(c) > INT32_MAX for c in inst.overrides.values()]
+    if inst.matrix is not None:
+        mat = inst.matrix
+        big.append(bool(mat.size) and (int(mat.max()) > INT32_MAX or int(mat.min()) < -INT32_MAX))
+    return "matrix64" if any(big) else "matrix"
+
+
 def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
     """Dense int64 matrix (EXPLICIT, or coordinates up to dense_max vertices) or packed coords."""
     if inst.matrix is not None:
@@ -175,16 +214,25 @@ def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Prepared:
     set_ptr[1:] = np.cumsum([s.size for s in inst.sets])
     set_vert = np.concatenate(inst.sets).astype(np.int64)
     D = _distance_tuple(inst, dense_max)
+    perm = None
+    if D.dtype == np.int64:
+        # vertices renumbered set by set, in their order within the set (the search visits
+        # them in the same order, so a seed gives the same tour), and int32 costs where they
+        # fit: the same search with about a third less time on 1,000-vertex instances
+        perm = set_vert
+        D = _narrow(np.ascontiguousarray(D[np.ix_(perm, perm)]))
+        set_vert = np.arange(inst.n, dtype=np.int64)
     K = NEIGHBOURS
     if inst.m <= 1:
         nbr = np.zeros((inst.m, 0), dtype=np.int64)
-    elif D.dtype == np.int64:
+    elif D.dtype != np.float64:
         nbr = _kernels().set_neighbours_dense(D, set_ptr, set_vert, inst.m, K)
     else:
         nbr = coordinate_neighbours(inst, inst.set_of, K)
     return Prepared(
-        D, set_ptr, set_vert, np.ascontiguousarray(nbr), bool(inst.symmetric), inst.m, inst.n
-    )
+        D, set_ptr, set_vert, np.ascontiguousarray(nbr), bool(inst.symmetric), inst.m, inst.n,
+        perm,
+    )  # fmt: skip
 
 
 def _work(p: Prepared) -> tuple[np.ndarray, ...]:
@@ -211,8 +259,10 @@ def _work(p: Prepared) -> tuple[np.ndarray, ...]:
 def ensure_compiled(kind: str = "matrix") -> float:
     """Compile (or load from numba's cache) the kernels for ``kind`` of distances; return seconds.
 
-    kind: "matrix" (dense matrix, every instance up to DENSE_MAX vertices) or "formula"
-    (coordinates with on-the-fly distances, larger instances). Only the first call costs.
+    kind: "matrix" (dense int32 matrix: every instance up to DENSE_MAX vertices whose costs
+    fit), "matrix64" (a dense matrix with a cost beyond int32; compiled on first use) or
+    "formula" (coordinates with on-the-fly distances, larger instances). Only the first call
+    costs.
     """
     if kind in _COMPILED:
         return 0.0
@@ -223,6 +273,11 @@ def ensure_compiled(kind: str = "matrix") -> float:
     if kind == "formula":
         insts = [GtspInstance("warmup", 12, sets, "EUC_3D", coords=xy)]
         dense_max = 0
+    elif kind == "matrix64":
+        mat = rng.integers(1, 50, (12, 12))
+        mat[0, 1] = 2**40
+        insts = [GtspInstance("warmup", 12, sets, "EXPLICIT", matrix=mat, symmetric=False)]
+        dense_max = DENSE_MAX
     else:
         mat = rng.integers(1, 50, (12, 12))
         insts = [
@@ -273,7 +328,7 @@ def _start_tour(
     so = np.empty(p.n, np.int64)
     for s_ in range(m):
         so[p.set_vert[p.set_ptr[s_] : p.set_ptr[s_ + 1]]] = s_
-    for q, v in enumerate(init):
+    for q, v in enumerate(p.to_kernel(np.asarray(init, np.int64)).tolist()):
         seq0[q] = so[v]
         vsel0[so[v]] = v
     seq, vsel, cost = _kernels().polish(p.prob, seq0, vsel0, work)
@@ -358,7 +413,7 @@ def _search(
     cpu_start = time.process_time()
     stats: dict[str, Any] = {"trials": 0, "runs": 0, "interrupted": False, "stopped_by": "budget"}
     if m == 1:
-        s = p.set_vert[p.set_ptr[0] : p.set_ptr[1]]
+        s = p.to_instance(p.set_vert[p.set_ptr[0] : p.set_ptr[1]])
         return 0, np.zeros(1, np.int64), np.array([int(s[0])], np.int64), stats
     if init is None:  # a warm start keeps the mode's own budget at every size
         cfg = cfg.for_sets(m)
@@ -398,7 +453,7 @@ def _search(
     assert best is not None
     stats["search_s"] = time.perf_counter() - t_start
     stats["cpu_s"] = time.process_time() - cpu_start
-    return best[0], best[1], best[2], stats
+    return best[0], best[1], p.to_instance(best[2]), stats
 
 
 def _tour_from(seq: np.ndarray, vsel: np.ndarray) -> list[int]:
@@ -422,11 +477,13 @@ def cpus_available() -> int:
 
 
 def _job(
-    args: tuple[GtspInstance, str, float | None, int, Sequence[int] | None], conn: Any
+    args: tuple[GtspInstance, Prepared, float, str, float | None, int, Sequence[int] | None, float],
+    conn: Any,
 ) -> None:
-    inst, mode, time_limit, seed, init = args
+    inst, p, prep_s, mode, time_limit, seed, init, budget_scale = args
     try:
-        res = solve(inst, mode=mode, time_limit=time_limit, seed=seed, jobs=1, init_tour=init)
+        t = time.perf_counter()
+        res = _solve_one(inst, p, prep_s, mode, time_limit, seed, init, budget_scale, None, t)
         msg: tuple[str, Any] = ("ok", res)
     except KeyboardInterrupt:
         msg = ("err", "interrupted before any tour")
@@ -496,16 +553,34 @@ def solve(
     asked = jobs
     jobs = min(jobs, cpus_available())
     init = inst.check_tour(init_tour) if init_tour is not None else None
-    kind = "matrix" if inst.matrix is not None or inst.n <= DENSE_MAX else "formula"
-    compile_s = ensure_compiled(kind)
-    if jobs > 1:
-        res = _solve_parallel(inst, mode, time_limit, seed, jobs, init, compile_s)
-        if asked != jobs:
-            res.stats["jobs_capped_from"] = asked
-        return res
+    compile_s = ensure_compiled(matrix_kind(inst))
     t = time.perf_counter()
+    # prepared once: forked searches share the distance matrix (one copy in the CPU's cache)
     p = prepare(inst)
     prep_s = time.perf_counter() - t
+    if jobs > 1:
+        res = _solve_parallel(inst, p, prep_s, mode, time_limit, seed, jobs, init, budget_scale)
+    else:
+        res = _solve_one(inst, p, prep_s, mode, time_limit, seed, init, budget_scale, progress, t)
+    res.stats["compile_s"] = compile_s
+    if asked != jobs:
+        res.stats["jobs_capped_from"] = asked
+    return res
+
+
+def _solve_one(
+    inst: GtspInstance,
+    p: Prepared,
+    prep_s: float,
+    mode: str,
+    time_limit: float | None,
+    seed: int,
+    init: Sequence[int] | None,
+    budget_scale: float,
+    progress: Callable[[int, int], None] | None,
+    t: float,
+) -> SolveResult:
+    """One seeded search on the prepared instance; ``t`` is when the solve started."""
     remaining = None if time_limit is None else max(1e-3, time_limit - prep_s)
     cost, seq, vsel, stats = _search(
         p, MODES[mode], seed, remaining, init, budget_scale, progress=progress
@@ -514,11 +589,7 @@ def solve(
     true_cost = inst.tour_cost(tour)
     if true_cost != cost:
         raise SolverError(f"internal cost mismatch {cost} != {true_cost} (please report)")
-    stats.update(
-        compile_s=compile_s, prepare_s=prep_s, jobs=1, forbidden_edges=_n_forbidden(inst, tour)
-    )
-    if asked != jobs:
-        stats["jobs_capped_from"] = asked
+    stats.update(prepare_s=prep_s, jobs=1, forbidden_edges=_n_forbidden(inst, tour))
     return SolveResult(int(cost), tour, time.perf_counter() - t, seed, mode, stats)
 
 
@@ -531,12 +602,14 @@ def _n_forbidden(inst: GtspInstance, tour: list[int]) -> int:
 
 def _solve_parallel(
     inst: GtspInstance,
+    p: Prepared,
+    prep_s: float,
     mode: str,
     time_limit: float | None,
     seed: int,
     jobs: int,
     init: list[int] | None,
-    compile_s: float,
+    budget_scale: float,
 ) -> SolveResult:
     import multiprocessing as mp
     from multiprocessing.connection import Connection, wait
@@ -551,7 +624,9 @@ def _solve_parallel(
         # The parent closes each writing end before the next fork, so only its worker holds it.
         recv, send = ctx.Pipe(duplex=False)
         pr = ctx.Process(
-            target=_job, args=((inst, mode, time_limit, seed + j, init), send), daemon=True
+            target=_job,
+            args=((inst, p, prep_s, mode, time_limit, seed + j, init, budget_scale), send),
+            daemon=True,
         )
         pr.start()
         send.close()
@@ -606,7 +681,6 @@ def _solve_parallel(
     stats = dict(best.stats)
     stats.update(
         jobs=jobs,
-        compile_s=compile_s,
         costs_by_seed={r.seed: r.cost for r in results},
         trials=sum(int(r.stats.get("trials", 0)) for r in results),
         cpu_s=max(float(r.stats.get("cpu_s", 0.0)) for r in results),
@@ -616,4 +690,6 @@ def _solve_parallel(
         stats["dead_jobs"] = dead
     if stats["interrupted"]:
         stats["stopped_by"] = "interrupt"
-    return SolveResult(best.cost, best.tour, time.perf_counter() - t, best.seed, mode, stats)
+    return SolveResult(
+        best.cost, best.tour, prep_s + time.perf_counter() - t, best.seed, mode, stats
+    )

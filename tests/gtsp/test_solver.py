@@ -307,3 +307,38 @@ def test_default_mode_above_150_sets_keeps_the_trial_budget() -> None:
         big = d.for_sets(m)
         old = d.cold_runs * (d.warm_runs + 1) * _trials_per_run(d, m, 1.0, None)
         assert big.cold_runs * (big.warm_runs + 1) * _trials_per_run(big, m, 1.0, None) == old
+
+
+@pytest.mark.parametrize("kind", ["euc", "asym"])
+def test_renumbered_matrix_gives_the_same_search(kind: str) -> None:
+    """The dense matrix is renumbered set by set and held as int32; a search on it returns,
+    seed for seed, the tour of the same search on the instance's own numbering."""
+    from gatsbi_cli.gtsp.solver import MODES, Prepared, _search, prepare
+
+    inst = random_instance(40 + len(kind), 30, kind)
+    p = prepare(inst)
+    assert p.D.dtype == np.int32 and p.perm is not None
+    assert np.array_equal(p.set_vert, np.arange(inst.n))
+    # every set's vertices are consecutive, in their order within the set
+    assert np.array_equal(p.perm, np.concatenate(inst.sets))
+    d = inst.dense_matrix()
+    assert np.array_equal(p.D, d[np.ix_(p.perm, p.perm)])
+    own = Prepared(
+        d.astype(np.int32), p.set_ptr, np.concatenate(inst.sets), p.nbr, p.sym, p.m, p.n
+    )
+    a = _search(p, MODES["fast"], 5, None, None)
+    b = _search(own, MODES["fast"], 5, None, None)
+    assert a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+    assert inst.tour_cost(a[2][a[1]].tolist()) == a[0]  # instance ids, in set order
+
+
+def test_costs_beyond_int32_keep_an_int64_matrix() -> None:
+    from gatsbi_cli.gtsp.solver import matrix_kind, prepare
+
+    inst = random_instance(7, 12, "asym")
+    assert matrix_kind(inst) == "matrix" and prepare(inst).D.dtype == np.int32
+    mat = inst.matrix.copy()
+    mat[0, 1] = 3 * 2**31
+    big = GtspInstance("big", inst.n, inst.sets, "EXPLICIT", matrix=mat, symmetric=False)
+    assert matrix_kind(big) == "matrix64" and prepare(big).D.dtype == np.int64
+    assert matrix_kind(inst.with_overrides({(0, 1): 2**40})) == "matrix64"
