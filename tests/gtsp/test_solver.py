@@ -323,9 +323,7 @@ def test_renumbered_matrix_gives_the_same_search(kind: str) -> None:
     assert np.array_equal(p.perm, np.concatenate(inst.sets))
     d = inst.dense_matrix()
     assert np.array_equal(p.D, d[np.ix_(p.perm, p.perm)])
-    own = Prepared(
-        d.astype(np.int32), p.set_ptr, np.concatenate(inst.sets), p.nbr, p.sym, p.m, p.n
-    )
+    own = Prepared(d.astype(np.int32), p.set_ptr, np.concatenate(inst.sets), p.nbr, p.sym, p.m, p.n)
     a = _search(p, MODES["fast"], 5, None, None)
     b = _search(own, MODES["fast"], 5, None, None)
     assert a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
