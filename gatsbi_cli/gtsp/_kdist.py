@@ -94,7 +94,7 @@ _formula_jit = njit(cache=True, inline="always")(formula_dist)
 _formula_call = njit(cache=True)(formula_dist)
 
 
-@overload(dist, inline="always", jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
+@overload(dist, jit_options={"cache": True})  # type: ignore[typeddict-unknown-key]
 def _dist_overload(D, i, j):  # type: ignore[no-untyped-def]
     if isinstance(D, types.Array) and isinstance(D.dtype, types.Integer):
 
