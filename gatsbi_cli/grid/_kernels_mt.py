@@ -30,7 +30,7 @@ def integrate_two(
     for t in prange(2):
         st = store0 if t == 0 else store1
         status[t] = integrate_scan(
-            points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, t,
+            points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, np.int64(t),
             st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7],
         )  # fmt: skip
     return status

@@ -116,7 +116,7 @@ def _remove(prob, work, seq, k, how, st):  # type: ignore[no-untyped-def]
     s0 = seq[randint(st, m)]
     removed[0] = s0
     is_rem[s0] = True
-    c = 1
+    c = np.int64(1)  # not a literal (randint compiles once)
     kk = nbr.shape[1]
     while c < k:
         r = removed[randint(st, c)]
@@ -233,7 +233,7 @@ def lns_chunk(prob, tours, state, ntrials, work):  # type: ignore[no-untyped-def
         ntour = insert_sets(prob, work, k, ntour, first if first >= 0 else 0, hi % 4, noise, st)
         _to_array(removed[0], nxt, seq, pos, m)
         cost = tour_cost(prob[0], seq, vsel, m)
-        top = 0
+        top = np.int64(0)  # not a literal: the callees compile once, for int64
         for q in range(k):
             r = removed[q]
             is_rem[r] = False
@@ -262,7 +262,7 @@ def lns_chunk(prob, tours, state, ntrials, work):  # type: ignore[no-untyped-def
             cost = c2
             if not use_ls:
                 break
-            top = 0
+            top = np.int64(0)  # not a literal: the callees compile once, for int64
             for q in range(m):
                 if vsel[q] != tmp[q]:
                     top = _activate(q, active, stack, top)
@@ -362,8 +362,9 @@ def construct(prob, how, st, work):  # type: ignore[no-untyped-def]
     for q in range(m):
         removed[q] = q
         in_tour[q] = False
-    insert_sets(prob, work, m, 0, 0, how, 0.0, st)
-    _to_array(0, nxt, seq, pos, m)
+    zero = np.int64(0)  # not a literal: the callees compile once, for int64
+    insert_sets(prob, work, m, zero, zero, how, 0.0, st)
+    _to_array(zero, nxt, seq, pos, m)
     return polish(prob, seq.copy(), vsel.copy(), work)
 
 
@@ -380,7 +381,7 @@ def polish(prob, seq0, vsel0, work):  # type: ignore[no-untyped-def]
         pos[seq[q]] = q
     cost = tour_cost(D, seq, vsel, m)
     for _rep in range(10):
-        top = 0
+        top = np.int64(0)  # not a literal: the callees compile once, for int64
         for q in range(m):
             top = _activate(seq[q], active, stack, top)
         cost = local_search(prob, work, cost, top, 1000 * m)

@@ -244,8 +244,8 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                         continue
                     inner_r = inner_f if sym else _seg_cost(D, seq, vsel, m, i0, L, True)
                     bdelta = np.int64(0)
-                    bt = -1
-                    brev = False
+                    bt = np.int64(-1)  # typed, not literal: callees compile once
+                    brev = np.bool_(False)
                     bvx = -1
                     for end in range(2):
                         src = sf if end == 0 else sl
