@@ -72,28 +72,45 @@ def _gatsbi(args: list[str]) -> None:
         cli.main(args=["-q", *args], prog_name="gatsbi", standalone_mode=False)
 
 
-def _octomap_files(gmap: Path, tmp: Path) -> None:
+def _octomap_files(sm: Any, tmp: Path) -> None:
     """Write the map as .bt and .ot and parse both with the compiled parsers."""
     from gatsbi_cli.grid.octomap_io import read_tree, write_bt, write_ot
-    from gatsbi_cli.sitemap import SiteMap
 
-    sm = SiteMap.load(gmap)
     for suffix, write in ((".bt", write_bt), (".ot", write_ot)):
         path = tmp / f"site{suffix}"
         write(sm, path)
         read_tree(path, compiled_above=0)
 
 
-def _grid_search(gmap: Path) -> None:
+def box_site(res: float = 0.5) -> Any:
+    """A small known site for the steps that need only a map: a 12 x 10 x 8 m free box with a
+    wall across it, take-off at one end (the arrays' types are those of any loaded map)."""
+    import numpy as np
+
+    from gatsbi_cli.sitemap import SiteMap
+
+    n = (int(12 / res), int(10 / res), int(8 / res))
+    g = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), axis=-1).reshape(-1, 3)
+    c = (g + 0.5) * res
+    wall = (np.abs(c[:, 0] - 6.0) < 0.5) & (c[:, 1] < 7.0)
+    lo = np.where(wall, 2.0, -2.0)
+    return SiteMap(
+        res=res,
+        keys=g.astype(np.int32),
+        logodds=lo.astype(np.float32),
+        takeoff=(2.0, 2.0, 1.0),
+        source="warm-up",
+    )
+
+
+def _grid_search(sm: Any) -> None:
     """Label the route stage's search graph and search one leg on the map's safe grid; the same
     leg with the floods the online horizon uses."""
     import numpy as np
 
     from gatsbi_cli.motion.grid import CODE_SAFE, build_safe_grid
     from gatsbi_cli.motion.gridpath import GridPaths
-    from gatsbi_cli.sitemap import SiteMap
 
-    sm = SiteMap.load(gmap)
     kl, kh = sm.bounds_keys()
     mid = sm.takeoff if sm.takeoff is not None else (kl + kh) * 0.5 * sm.res
     lo = np.asarray(mid, dtype=np.float64) - 4.0
@@ -143,11 +160,25 @@ def _direct_kernels(large: bool) -> None:
         _formula_call(pack_coords(inst), np.int64(0), np.int64(1))
 
 
-def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
-    from gatsbi_cli.gtsp.solver import DENSE_MAX, ensure_compiled
+def _solver(large: bool) -> None:
+    from gatsbi_cli.gtsp.solver import ensure_compiled
+
+    ensure_compiled("matrix")
+    if large:
+        ensure_compiled("formula")
+
+
+def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[tuple[str, Callable[[], object]]]]:
+    """The warm-up steps, in lanes that can run side by side in separate processes (one lane
+    each; with one job, one after the other). The second lane compiles what needs no flight
+    (the solver, OctoMap parsing, the kernels no command reaches, the route grid search on a
+    small made-up site) while the first runs the commands on the flight; the solver compiles
+    under a lock (``ensure_compiled``), so a ``run`` reaching its solve stage first waits for it
+    instead of compiling it twice."""
+    from gatsbi_cli.gtsp.solver import DENSE_MAX
 
     log, out = tmp / "flight.mcap", tmp / "run"
-    steps: list[tuple[str, Callable[[], object]]] = [
+    flight: list[tuple[str, Callable[[], object]]] = [
         ("simulate a short flight", lambda: _gatsbi([*SIM_ARGS, "-o", str(log)])),
         ("run", lambda: _gatsbi(["run", str(log), *BRIDGE, "-o", str(out)])),
         (
@@ -156,13 +187,78 @@ def _steps(tmp: Path, large: bool) -> list[tuple[str, Callable[[], object]]]:
                 ["plan", str(out / "site.gmap"), "--model", "paper", "-o", str(tmp / "p.gtsp")]
             ),
         ),
-        ("OctoMap .bt/.ot", lambda: _octomap_files(out / "site.gmap", tmp)),
-        ("route grid search", lambda: _grid_search(out / "site.gmap")),
     ]
-    if large:
-        steps.append((f"solver above {DENSE_MAX} vertices", lambda: ensure_compiled("formula")))
-    steps.append(("kernels no command above reaches", lambda: _direct_kernels(large)))
-    return steps
+    site = box_site()
+    side: list[tuple[str, Callable[[], object]]] = [
+        (
+            f"solver{f' (and above {DENSE_MAX} vertices)' if large else ''}",
+            lambda: _solver(large),
+        ),
+        ("OctoMap .bt/.ot", lambda: _octomap_files(site, tmp)),
+        ("kernels no command above reaches", lambda: _direct_kernels(large)),
+        ("route grid search", lambda: _grid_search(site)),
+    ]
+    return [flight, side] if jobs > 1 else [flight + side]
+
+
+def _run_lane(steps: list[tuple[str, Callable[[], object]]], prefix: str) -> dict[str, float]:
+    times: dict[str, float] = {}
+    for label, step in steps:
+        t = time.perf_counter()
+        step()
+        times[label] = round(time.perf_counter() - t, 2)
+        note(f"warm-up: {prefix}{label} ({times[label]:.1f} s)")
+    return times
+
+
+def _lane_child(steps: list[tuple[str, Callable[[], object]]], conn: Any) -> None:
+    """One lane in a child process; its step times (or its error) go back through ``conn``."""
+    try:
+        msg: tuple[str, Any] = ("ok", _run_lane(steps, "[2] "))
+    except GatsbiError as exc:
+        msg = ("err", str(exc))
+    except Exception as exc:  # noqa: BLE001 - reported by the parent as one line
+        msg = ("err", f"{type(exc).__name__}: {exc}")
+    with contextlib.suppress(OSError):
+        conn.send(msg)
+        conn.close()
+
+
+def _run_lanes(lanes: list[list[tuple[str, Callable[[], object]]]]) -> dict[str, float]:
+    """The first lane here, the others in child processes; every step's time."""
+    if len(lanes) == 1:
+        return _run_lane(lanes[0], "")
+    import multiprocessing as mp
+    import os
+
+    ctx: Any = mp.get_context("fork" if os.name == "posix" else "spawn")
+    kids = []
+    for lane in lanes[1:]:
+        recv, send = ctx.Pipe(duplex=False)
+        pr = ctx.Process(target=_lane_child, args=(lane, send), daemon=True)
+        pr.start()
+        send.close()
+        kids.append((pr, recv))
+    try:
+        times = _run_lane(lanes[0], "[1] " if kids else "")
+        for pr, recv in kids:
+            try:
+                kind, val = recv.recv()
+            except EOFError:
+                pr.join(5.0)
+                raise GatsbiError(
+                    f"warm-up: a compiling process died (exit status {pr.exitcode}); run "
+                    "`gatsbi warm-up --jobs 1`"
+                ) from None
+            if kind != "ok":
+                raise GatsbiError(f"warm-up: {val}")
+            times.update(val)
+    finally:
+        for pr, _ in kids:
+            pr.join(10.0)
+            if pr.is_alive():
+                pr.terminate()
+    return times
 
 
 def _in_cache(obj: object) -> bool:
@@ -197,20 +293,26 @@ def not_compiled() -> list[str]:
     help="Also compile the solver's kernels for instances above 4000 vertices (bridges of "
     "about 200 m and more at the defaults); several minutes more.",
 )
+@click.option(
+    "--jobs",
+    type=click.IntRange(1, 2),
+    default=2,
+    show_default=True,
+    help="Processes compiling side by side (capped at the CPUs available; about 0.6 GiB "
+    "each). 1: one after the other.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
-def cmd(large: bool, as_json: bool) -> None:
+def cmd(large: bool, jobs: int, as_json: bool) -> None:
     """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
     first real job after installing is as fast as any later one. Runs the commands on a short
     simulated flight in a temporary folder; takes about a minute on two cores, seconds when the
     cache is already filled."""
+    from gatsbi_cli.gtsp.solver import cpus_available
+
     t0 = time.perf_counter()
-    times: dict[str, float] = {}
+    jobs = min(jobs, cpus_available())
     with tempfile.TemporaryDirectory(prefix="gatsbi-warm-up-") as d:
-        for label, step in _steps(Path(d), large):
-            t = time.perf_counter()
-            step()
-            times[label] = round(time.perf_counter() - t, 2)
-            note(f"warm-up: {label} ({times[label]:.1f} s)")
+        times = _run_lanes(_lanes(Path(d), large, jobs))
     left = not_compiled()
     total = time.perf_counter() - t0
     later = [k for k in left if k in LARGE_ONLY and not large]
@@ -222,6 +324,7 @@ def cmd(large: bool, as_json: bool) -> None:
     )
     summary: dict[str, Any] = {
         "time_s": round(total, 2),
+        "jobs": jobs,
         "steps_s": times,
         "not_compiled": left,
         "python": sys.version.split()[0],

@@ -116,7 +116,7 @@ def _remove(prob, work, seq, k, how, st):  # type: ignore[no-untyped-def]
     s0 = seq[randint(st, m)]
     removed[0] = s0
     is_rem[s0] = True
-    c = np.int64(1)  # not a literal (randint compiles once)
+    c = int(1)  # noqa: UP018 - not a literal for numba (randint compiles once)
     kk = nbr.shape[1]
     while c < k:
         r = removed[randint(st, c)]

@@ -245,7 +245,7 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                     inner_r = inner_f if sym else _seg_cost(D, seq, vsel, m, i0, L, True)
                     bdelta = np.int64(0)
                     bt = np.int64(-1)  # typed, not literal: callees compile once
-                    brev = np.bool_(False)
+                    brev = bool(False)  # noqa: UP018 - a bool, not a literal, for numba
                     bvx = -1
                     for end in range(2):
                         src = sf if end == 0 else sl

@@ -23,6 +23,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -267,6 +268,37 @@ def ensure_compiled(kind: str = "matrix") -> float:
     if kind in _COMPILED:
         return 0.0
     t = time.perf_counter()
+    with _compile_lock(kind):
+        _compile(kind)
+    _COMPILED[kind] = time.perf_counter() - t
+    return _COMPILED[kind]
+
+
+@contextlib.contextmanager
+def _compile_lock(kind: str) -> Iterator[None]:
+    """Held while one process compiles (or loads) the solver kernels of ``kind``: a second
+    process starting cold (``gatsbi warm-up``'s lanes, two commands at once) waits and then
+    loads them from numba's cache instead of compiling them too. No lock where the cache
+    folder cannot be written (numba then falls back to its own cache elsewhere)."""
+    try:
+        import fcntl
+
+        from numba.core import config
+
+        folder = Path(getattr(config, "CACHE_DIR", "") or Path(__file__).parent / "__pycache__")
+        folder.mkdir(parents=True, exist_ok=True)
+        fh = open(folder / f"gatsbi-solver-{kind}.lock", "a")  # noqa: SIM115 - held below
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
+    finally:
+        fh.close()  # releases the lock
+
+
+def _compile(kind: str) -> None:
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 100, size=(12, 3))
     sets = [np.arange(k, 12, 4) for k in range(4)]
@@ -290,8 +322,6 @@ def ensure_compiled(kind: str = "matrix") -> float:
             p = prepare(inst, dense_max)
             for init in (None, [int(s[0]) for s in sets]):
                 _search(p, MODES["fast"], 1, None, init, max_trials=70)
-    _COMPILED[kind] = time.perf_counter() - t
-    return _COMPILED[kind]
 
 
 def _scale(p: Prepared, seq: np.ndarray, vsel: np.ndarray) -> float:

@@ -176,7 +176,7 @@ def search_clusters(
     o_lin = np.empty(osize, dtype=np.int64)
     o_f = np.empty(osize, dtype=np.int64)
     o_t = np.empty(osize, dtype=np.int64)
-    n_out = np.int64(0)  # not a literal: _grow compiles once
+    n_out = int(0)  # noqa: UP018 - not a literal for numba: _grow compiles once
     vp = np.empty(3, dtype=np.int64)
     for c in range(n_clusters):
         if face_ptr[6 * c + 6] == face_ptr[6 * c]:
@@ -244,7 +244,7 @@ def farthest_points(pos: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
     """
     m = pos.shape[0]
     out = np.empty(m, dtype=np.int64)
-    n_out = np.int64(0)  # not a literal: _grow compiles once
+    n_out = int(0)  # noqa: UP018 - not a literal for numba: _grow compiles once
     dmin = np.empty(m, dtype=np.float64)
     picked = np.zeros(m, dtype=np.bool_)
     for g in range(starts.shape[0] - 1):

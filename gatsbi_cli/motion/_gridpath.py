@@ -132,7 +132,7 @@ def astar(
     open_, closed = 2 * sid, 2 * sid + 1
     hf = np.empty(1024, dtype=np.float64)
     hn = np.empty(1024, dtype=np.int64)
-    size = np.int64(0)  # not a literal: _push/_pop compile once
+    size = int(0)  # noqa: UP018 - not a literal for numba: _push/_pop compile once
     nyz = ny * nz
     # goal membership: a small sorted table
     gsort = np.argsort(goal)
@@ -248,7 +248,7 @@ def label_graph(
         head, tail = 0, 1
         queue[0] = seed
         while head < tail:
-            n = np.int64(queue[head])  # int64 like every other caller of _edge_ok
+            n = int(queue[head])  # int64 like every other caller of _edge_ok
             head += 1
             i = n // nyz
             j = (n // nz) % ny
@@ -318,13 +318,13 @@ def flood_meet(
             if side == 0:
                 if ha >= ta:
                     return 0
-                n = np.int64(qa[ha])
+                n = int(qa[ha])
                 ha += 1
                 own = 1
             else:
                 if hb >= tb:
                     return 0
-                n = np.int64(qb[hb])
+                n = int(qb[hb])
                 hb += 1
                 own = 2
             taken += 1

@@ -90,3 +90,53 @@ def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
     )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout.splitlines()[-1]) == dict.fromkeys(names, 1)
+
+
+def test_solver_compile_lock_is_held_across_processes(tmp_path: Path) -> None:
+    """While one process compiles the solver kernels (``ensure_compiled``'s lock), another
+    cannot take the same lock: it would wait, then load them from the cache."""
+    import os
+
+    code = (
+        "import fcntl, sys\n"
+        "fh = open(sys.argv[1], 'a')\n"
+        "try:\n"
+        "    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)\n"
+        "    print('free')\n"
+        "except BlockingIOError:\n"
+        "    print('held')\n"
+    )
+    lock = tmp_path / "gatsbi-solver-matrix.lock"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    # numba reads NUMBA_CACHE_DIR when imported: take the lock in a child that sets it
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\n"
+            "from gatsbi_cli.gtsp.solver import _compile_lock\n"
+            "with _compile_lock('matrix'):\n"
+            "    print('in', flush=True)\n"
+            "    time.sleep(30)\n",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "in"
+        assert lock.exists()
+        r = subprocess.run([sys.executable, "-c", code, str(lock)], capture_output=True, text=True)
+        assert r.stdout.strip() == "held"
+    finally:
+        holder.kill()
+        holder.wait()
+    r = subprocess.run([sys.executable, "-c", code, str(lock)], capture_output=True, text=True)
+    assert r.stdout.strip() == "free"
+
+
+def test_warm_up_help_bounds_its_processes() -> None:
+    r = run_gatsbi(["warm-up", "--help"])
+    assert r.returncode == 0 and "--jobs" in r.stdout and "GiB" in r.stdout
+    assert run_gatsbi(["warm-up", "--jobs", "3"]).returncode == 2
