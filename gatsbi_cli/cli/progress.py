@@ -200,5 +200,7 @@ def first_run_note(*stages: str) -> bool:
     missing = [m for m in mods if not kernels_cached(root / m)]
     if not missing or verbosity() < 0:
         return False
-    click.echo("compiling kernels (first run only, ~1 min)", err=True)
+    click.echo(
+        "compiling kernels (first run only, a few minutes; gatsbi warm-up does it once)", err=True
+    )
     return True

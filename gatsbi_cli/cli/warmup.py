@@ -1,6 +1,6 @@
 """``gatsbi warm-up``: compile every numba kernel the commands use, once, into numba's cache.
 
-A fresh install compiles its kernels on first use (about a minute on two cores), so the first
+A fresh install compiles its kernels on first use (two to three minutes of CPU), so the first
 real job pays for it. This command pays it up front: in a temporary folder it simulates a short
 flight past a small bridge and runs the commands on it (``run`` with the covering model, ``plan
 --model paper``, OctoMap ``.bt``/``.ot`` parsing; with ``--large`` also the solver's kernels for
@@ -305,7 +305,7 @@ def not_compiled() -> list[str]:
 def cmd(large: bool, jobs: int, as_json: bool) -> None:
     """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
     first real job after installing is as fast as any later one. Runs the commands on a short
-    simulated flight in a temporary folder; takes about a minute on two cores, seconds when the
+    simulated flight in a temporary folder; takes one and a half to two minutes on two cores, seconds when the
     cache is already filled."""
     from gatsbi_cli.gtsp.solver import cpus_available
 

@@ -85,7 +85,10 @@ def test_first_run_note_once_when_kernels_are_not_cached(
 ) -> None:
     monkeypatch.setattr(P, "kernels_cached", lambda _src: False)
     assert P.first_run_note("plan", "solve")
-    assert capsys.readouterr().err == "compiling kernels (first run only, ~1 min)\n"
+    assert (
+        capsys.readouterr().err
+        == "compiling kernels (first run only, a few minutes; gatsbi warm-up does it once)\n"
+    )
     monkeypatch.setattr(P, "kernels_cached", lambda _src: True)
     assert not P.first_run_note("plan") and capsys.readouterr().err == ""
 
