@@ -2,10 +2,11 @@
 
 A fresh install compiles its kernels on first use (two to three minutes of CPU), so the first
 real job pays for it. This command pays it up front: in a temporary folder it simulates a short
-flight past a small bridge and runs the commands on it (``run`` with the covering model, ``plan
---model paper``, OctoMap ``.bt``/``.ot`` parsing; with ``--large`` also the solver's kernels for
-instances above 4000 vertices, which compile for many minutes), the same
-code paths and argument types as a real job. The few kernels those commands do not reach (the
+flight past a small bridge and runs ``run`` on it (the covering model); beside it, in a second
+process (:func:`_lanes`), the solver's kernels (with ``--large`` also those for instances above
+4000 vertices, which compile for many minutes), OctoMap ``.bt``/``.ot`` parsing, and the route
+grid search and ``plan --model paper`` on a small made-up site: the same code paths and
+argument types as a real job. The few kernels those commands do not reach (the
 two-thread mapper, grid look-ups, the report's scoring, the voxel EDT) are then called once on
 tiny inputs with their callers' argument types. Last it lists the kernels still without a
 compiled version (``not_compiled``) and fails when there is one: every kernel of
@@ -103,6 +104,14 @@ def box_site(res: float = 0.5) -> Any:
     )
 
 
+def _paper_plan(sm: Any, tmp: Path) -> None:
+    """``segment --box`` (the wall is the bridge) and ``plan --model paper`` on the made-up site."""
+    site, seg = tmp / "made-up.gmap", tmp / "made-up-segmented.gmap"
+    sm.save(site)
+    _gatsbi(["segment", str(site), "--box", "5,0,0:7,7,8", "-o", str(seg)])
+    _gatsbi(["plan", str(seg), "--model", "paper", "-o", str(tmp / "paper.gtsp")])
+
+
 def _grid_search(sm: Any) -> None:
     """Label the route stage's search graph and search one leg on the map's safe grid; the same
     leg with the floods the online horizon uses."""
@@ -171,22 +180,16 @@ def _solver(large: bool) -> None:
 def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[tuple[str, Callable[[], object]]]]:
     """The warm-up steps, in lanes that can run side by side in separate processes (one lane
     each; with one job, one after the other). The second lane compiles what needs no flight
-    (the solver, OctoMap parsing, the kernels no command reaches, the route grid search on a
-    small made-up site) while the first runs the commands on the flight; the solver compiles
-    under a lock (``ensure_compiled``), so a ``run`` reaching its solve stage first waits for it
-    instead of compiling it twice."""
+    (the solver, OctoMap parsing, the kernels no command reaches; the route grid search and
+    ``plan --model paper`` on a small made-up site) while the first runs ``run`` on the flight;
+    the solver compiles under a lock (``ensure_compiled``), so a ``run`` reaching its solve
+    stage first waits for it instead of compiling it twice."""
     from gatsbi_cli.gtsp.solver import DENSE_MAX
 
     log, out = tmp / "flight.mcap", tmp / "run"
     flight: list[tuple[str, Callable[[], object]]] = [
         ("simulate a short flight", lambda: _gatsbi([*SIM_ARGS, "-o", str(log)])),
         ("run", lambda: _gatsbi(["run", str(log), *BRIDGE, "-o", str(out)])),
-        (
-            "plan --model paper",
-            lambda: _gatsbi(
-                ["plan", str(out / "site.gmap"), "--model", "paper", "-o", str(tmp / "p.gtsp")]
-            ),
-        ),
     ]
     site = box_site()
     side: list[tuple[str, Callable[[], object]]] = [
@@ -197,6 +200,7 @@ def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[tuple[str, Callable[[
         ("OctoMap .bt/.ot", lambda: _octomap_files(site, tmp)),
         ("kernels no command above reaches", lambda: _direct_kernels(large)),
         ("route grid search", lambda: _grid_search(site)),
+        ("segment --box, plan --model paper", lambda: _paper_plan(site, tmp)),
     ]
     return [flight, side] if jobs > 1 else [flight + side]
 
