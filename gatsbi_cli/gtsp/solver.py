@@ -22,7 +22,7 @@ import signal
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -506,14 +506,21 @@ def cpus_available() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _job(
-    args: tuple[GtspInstance, Prepared, float, str, float | None, int, Sequence[int] | None, float],
-    conn: Any,
-) -> None:
-    inst, p, prep_s, mode, time_limit, seed, init, budget_scale = args
+@dataclass(frozen=True)
+class _Ask:
+    """What one solve asks of its search(es)."""
+
+    mode: str
+    time_limit: float | None
+    seed: int
+    init: Sequence[int] | None
+    budget_scale: float
+
+
+def _job(args: tuple[GtspInstance, Prepared, float, _Ask], conn: Any) -> None:
+    inst, p, prep_s, ask = args
     try:
-        t = time.perf_counter()
-        res = _solve_one(inst, p, prep_s, mode, time_limit, seed, init, budget_scale, None, t)
+        res = _solve_one(inst, p, prep_s, ask, None, time.perf_counter())
         msg: tuple[str, Any] = ("ok", res)
     except KeyboardInterrupt:
         msg = ("err", "interrupted before any tour")
@@ -588,10 +595,11 @@ def solve(
     # prepared once: forked searches share the distance matrix (one copy in the CPU's cache)
     p = prepare(inst)
     prep_s = time.perf_counter() - t
+    ask = _Ask(mode, time_limit, seed, init, budget_scale)
     if jobs > 1:
-        res = _solve_parallel(inst, p, prep_s, mode, time_limit, seed, jobs, init, budget_scale)
+        res = _solve_parallel(inst, p, prep_s, ask, jobs)
     else:
-        res = _solve_one(inst, p, prep_s, mode, time_limit, seed, init, budget_scale, progress, t)
+        res = _solve_one(inst, p, prep_s, ask, progress, t)
     res.stats["compile_s"] = compile_s
     if asked != jobs:
         res.stats["jobs_capped_from"] = asked
@@ -602,18 +610,15 @@ def _solve_one(
     inst: GtspInstance,
     p: Prepared,
     prep_s: float,
-    mode: str,
-    time_limit: float | None,
-    seed: int,
-    init: Sequence[int] | None,
-    budget_scale: float,
+    ask: _Ask,
     progress: Callable[[int, int], None] | None,
     t: float,
 ) -> SolveResult:
     """One seeded search on the prepared instance; ``t`` is when the solve started."""
-    remaining = None if time_limit is None else max(1e-3, time_limit - prep_s)
+    mode, seed = ask.mode, ask.seed
+    remaining = None if ask.time_limit is None else max(1e-3, ask.time_limit - prep_s)
     cost, seq, vsel, stats = _search(
-        p, MODES[mode], seed, remaining, init, budget_scale, progress=progress
+        p, MODES[mode], seed, remaining, ask.init, ask.budget_scale, progress=progress
     )
     tour = _tour_from(seq, vsel)
     true_cost = inst.tour_cost(tour)
@@ -631,15 +636,7 @@ def _n_forbidden(inst: GtspInstance, tour: list[int]) -> int:
 
 
 def _solve_parallel(
-    inst: GtspInstance,
-    p: Prepared,
-    prep_s: float,
-    mode: str,
-    time_limit: float | None,
-    seed: int,
-    jobs: int,
-    init: list[int] | None,
-    budget_scale: float,
+    inst: GtspInstance, p: Prepared, prep_s: float, ask: _Ask, jobs: int
 ) -> SolveResult:
     import multiprocessing as mp
     from multiprocessing.connection import Connection, wait
@@ -655,7 +652,7 @@ def _solve_parallel(
         recv, send = ctx.Pipe(duplex=False)
         pr = ctx.Process(
             target=_job,
-            args=((inst, p, prep_s, mode, time_limit, seed + j, init, budget_scale), send),
+            args=((inst, p, prep_s, replace(ask, seed=ask.seed + j)), send),
             daemon=True,
         )
         pr.start()
@@ -690,8 +687,8 @@ def _solve_parallel(
                     if code is not None and code < 0
                     else f"exit status {code}"
                 )
-                dead.append({"seed": seed + j, "why": why})
-                errors.append(f"the search with seed {seed + j} died ({why}; out of memory?)")
+                dead.append({"seed": ask.seed + j, "why": why})
+                errors.append(f"the search with seed {ask.seed + j} died ({why}; out of memory?)")
                 continue
             finally:
                 c.close()
@@ -721,5 +718,5 @@ def _solve_parallel(
     if stats["interrupted"]:
         stats["stopped_by"] = "interrupt"
     return SolveResult(
-        best.cost, best.tour, prep_s + time.perf_counter() - t, best.seed, mode, stats
+        best.cost, best.tour, prep_s + time.perf_counter() - t, best.seed, ask.mode, stats
     )
