@@ -172,23 +172,27 @@ def pack_coords(inst: GtspInstance) -> np.ndarray:
 INT32_MAX = 2**31 - 1
 
 
+def _fits_int32(costs: np.ndarray) -> bool:
+    """Whether every cost is within +-INT32_MAX."""
+    return not costs.size or int(np.abs(costs).max()) <= INT32_MAX
+
+
 def _narrow(mat: np.ndarray) -> np.ndarray:
     """``mat`` as int32 when every cost fits, else unchanged (int64)."""
-    if mat.size and (int(mat.max()) > INT32_MAX or int(mat.min()) < -INT32_MAX):
-        return mat
-    return mat.astype(np.int32)
+    return mat.astype(np.int32) if _fits_int32(mat) else mat
 
 
 def matrix_kind(inst: GtspInstance, dense_max: int = DENSE_MAX) -> str:
     """Which compiled kernels an instance uses: "matrix" (dense int32), "matrix64" (dense, a
-    cost beyond int32) or "formula" (coordinates above ``dense_max`` vertices, on the fly)."""
+    cost beyond int32) or "formula" (coordinates above ``dense_max`` vertices, on the fly).
+    Coordinate instances are taken to fit int32 (a cost beyond it needs coordinates of 2e9
+    units; its int64 kernels would then compile on first use)."""
     if inst.matrix is None and inst.n > dense_max:
         return "formula"
-    big = [abs(c) > INT32_MAX for c in inst.overrides.values()]
+    costs = [np.fromiter(inst.overrides.values(), np.int64, len(inst.overrides))]
     if inst.matrix is not None:
-        mat = inst.matrix
-        big.append(bool(mat.size) and (int(mat.max()) > INT32_MAX or int(mat.min()) < -INT32_MAX))
-    return "matrix64" if any(big) else "matrix"
+        costs.append(inst.matrix.ravel())
+    return "matrix" if all(_fits_int32(c) for c in costs) else "matrix64"
 
 
 def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
