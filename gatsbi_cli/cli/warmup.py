@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import sys
 import tempfile
 import time
@@ -233,9 +234,8 @@ def _run_lanes(lanes: list[list[tuple[str, Callable[[], object]]]]) -> dict[str,
     if len(lanes) == 1:
         return _run_lane(lanes[0], "")
     import multiprocessing as mp
-    import os
 
-    ctx: Any = mp.get_context("fork" if os.name == "posix" else "spawn")
+    ctx: Any = mp.get_context("fork")  # the lanes' steps are closures: they cannot be pickled
     kids = []
     for lane in lanes[1:]:
         recv, send = ctx.Pipe(duplex=False)
@@ -303,18 +303,19 @@ def not_compiled() -> list[str]:
     default=2,
     show_default=True,
     help="Processes compiling side by side (capped at the CPUs available; about 0.6 GiB "
-    "each). 1: one after the other.",
+    "each; one where processes cannot fork). 1: one after the other.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 def cmd(large: bool, jobs: int, as_json: bool) -> None:
     """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
     first real job after installing is as fast as any later one. Runs the commands on a short
-    simulated flight in a temporary folder; takes one and a half to two minutes on two cores, seconds when the
-    cache is already filled."""
+    simulated flight in a temporary folder; takes one and a half to two minutes on two cores,
+    seconds when the cache is already filled."""
     from gatsbi_cli.gtsp.solver import cpus_available
 
     t0 = time.perf_counter()
-    jobs = min(jobs, cpus_available())
+    # side by side only where processes fork (a spawned process could not be handed the steps)
+    jobs = min(jobs, cpus_available()) if os.name == "posix" else 1
     with tempfile.TemporaryDirectory(prefix="gatsbi-warm-up-") as d:
         times = _run_lanes(_lanes(Path(d), large, jobs))
     left = not_compiled()
