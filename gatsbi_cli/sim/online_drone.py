@@ -248,7 +248,7 @@ def fly_leg(
         )
         record_run(drone, passed, np.array(run), i0, rnd)
         run = []
-        if frontier_mode and last and leg.explore and math.isfinite(float(leg.yaw[i])):
+        if leg.explore and last and math.isfinite(float(leg.yaw[i])):
             is_photo, yaw_goal, pitch_goal = True, float(leg.yaw[i]), 0.0  # face the frontier
         if is_photo:
             drone.turn_to(yaw_goal, pitch_goal)

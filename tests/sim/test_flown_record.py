@@ -77,6 +77,6 @@ def test_an_explorer_leg_faces_its_travel_shoots_on_the_interval_and_turns_to_it
     assert all(abs(p.yaw) < 1e-6 and p.pitch == 0.0 for p in on_way)
     gaps = np.diff([p.t for p in on_way])
     assert np.allclose(gaps, cfg.photo_interval, atol=0.06)  # on the 0.05 s sample grid
-    assert last.yaw == np.float64(math.pi / 2) or abs(last.yaw - math.pi / 2) < 1e-6
+    assert abs(last.yaw - math.pi / 2) < 1e-6
     assert np.allclose(last.position, pts[-1], atol=1e-6)
     assert passed[-1]["kind"] == "photo" and abs(passed[-1]["yaw"] - math.pi / 2) < 1e-6
