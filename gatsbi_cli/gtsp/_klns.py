@@ -21,7 +21,7 @@ from numba import njit
 
 from gatsbi_cli.gtsp._kdist import BIG, dist, rand01, randint, tour_cost
 from gatsbi_cli.gtsp._kinsert import insert_sets
-from gatsbi_cli.gtsp._klocal import _activate, local_search, reopt
+from gatsbi_cli.gtsp._klocal import _activate, _wrap, local_search, reopt
 
 #: Cap on the sets removed per trial, so a trial costs O(MAX_REMOVE^2), not O(m^2), on big m.
 MAX_REMOVE = 80
@@ -88,15 +88,15 @@ def _remove(prob, work, seq, k, how, st):  # type: ignore[no-untyped-def]
     if how == 1 or m <= 3:  # segment
         i = randint(st, m)
         for q in range(k):
-            s = seq[(i + q) % m]
+            s = seq[_wrap(i + q, m)]
             removed[q] = s
             is_rem[s] = True
         return
     if how == 0:  # worst: randomized by u^3 over the sorted removal gains
         for p in range(m):
-            a = vsel[seq[(p - 1) % m]]
+            a = vsel[seq[_wrap(p - 1, m)]]
             v = vsel[seq[p]]
-            b = vsel[seq[(p + 1) % m]]
+            b = vsel[seq[_wrap(p + 1, m)]]
             gains[p] = -float(dist(D, a, v) + dist(D, v, b) - dist(D, a, b))
         order = np.argsort(gains[:m])
         c = 0
@@ -106,7 +106,7 @@ def _remove(prob, work, seq, k, how, st):  # type: ignore[no-untyped-def]
             if idx >= m:
                 idx = m - 1
             while is_rem[seq[order[idx]]]:
-                idx = (idx + 1) % m
+                idx = _wrap(idx + 1, m)
             s = seq[order[idx]]
             removed[c] = s
             is_rem[s] = True

@@ -18,6 +18,16 @@ from gatsbi_cli.gtsp._kdist import BIG, dist
 
 
 @njit(cache=True)
+def _wrap(x, m):  # type: ignore[no-untyped-def]
+    """``x % m`` for x in [-m, 2m): a compare instead of a 64-bit division (hot loops)."""
+    if x >= m:
+        return x - m
+    if x < 0:
+        return x + m
+    return x
+
+
+@njit(cache=True)
 def reopt(prob, work):  # type: ignore[no-untyped-def]
     """Re-choose every set's vertex optimally for the order ``seq``; return the new cost.
 
@@ -43,7 +53,7 @@ def reopt(prob, work):  # type: ignore[no-untyped-def]
         u = set_vert[a]
         prev_s = s0
         for k in range(1, m):
-            s = seq[(p0 + k) % m]
+            s = seq[_wrap(p0 + k, m)]
             for q in range(set_ptr[s], set_ptr[s + 1]):
                 v = set_vert[q]
                 bv = BIG
@@ -78,7 +88,7 @@ def reopt(prob, work):  # type: ignore[no-untyped-def]
                 w = par[w]
             best[0] = u
     for k in range(m):
-        vsel[seq[(p0 + k) % m]] = best[k]
+        vsel[seq[_wrap(p0 + k, m)]] = best[k]
     return best_total
 
 
@@ -97,13 +107,13 @@ def _activate(s, active, stack, top):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def _reverse(seq, pos, m, i, j):  # type: ignore[no-untyped-def]
     """Reverse the cyclic segment of positions i..j (inclusive, going forward)."""
-    ln = (j - i) % m + 1
+    ln = _wrap(j - i, m) + 1
     if 2 * ln > m:  # reversing the complement gives the same cycle (symmetric costs)
-        i, j = (j + 1) % m, (i - 1) % m
+        i, j = _wrap(j + 1, m), _wrap(i - 1, m)
         ln = m - ln
     for k in range(ln // 2):
-        a = (i + k) % m
-        b = (j - k) % m
+        a = _wrap(i + k, m)
+        b = _wrap(j - k, m)
         sa = seq[a]
         sb = seq[b]
         seq[a] = sb
@@ -116,8 +126,8 @@ def _reverse(seq, pos, m, i, j):  # type: ignore[no-untyped-def]
 def _seg_cost(D, seq, vsel, m, i, L, rev):  # type: ignore[no-untyped-def]
     c = np.int64(0)
     for k in range(L - 1):
-        a = vsel[seq[(i + k) % m]]
-        b = vsel[seq[(i + k + 1) % m]]
+        a = vsel[seq[_wrap(i + k, m)]]
+        b = vsel[seq[_wrap(i + k + 1, m)]]
         c += dist(D, b, a) if rev else dist(D, a, b)
     return c
 
@@ -127,11 +137,11 @@ def _move_segment(seq, pos, m, i, L, t_after, rev, tmp):  # type: ignore[no-unty
     """Move the L sets at positions i.. to just after set ``t_after`` (reversed if rev)."""
     seg = tmp[:L].copy()
     for k in range(L):
-        seg[k] = seq[(i + k) % m]
+        seg[k] = seq[_wrap(i + k, m)]
     c = 0
     # the remaining sets in order starting after the segment
     for k in range(m - L):
-        s = seq[(i + L + k) % m]
+        s = seq[_wrap(i + L + k, m)]
         tmp[c] = s
         c += 1
         if s == t_after:
@@ -165,8 +175,8 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
         while improved and moves < max_moves:
             improved = False
             i = pos[s]
-            p = vsel[seq[(i - 1) % m]]
-            q = vsel[seq[(i + 1) % m]]
+            p = vsel[seq[_wrap(i - 1, m)]]
+            q = vsel[seq[_wrap(i + 1, m)]]
             v0 = vsel[s]
             # vertex move
             base = dist(D, p, v0) + dist(D, v0, q)
@@ -182,8 +192,8 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                 vsel[s] = bv
                 cost += bc - base
                 moves += 1
-                top = _activate(seq[(i - 1) % m], active, stack, top)
-                top = _activate(seq[(i + 1) % m], active, stack, top)
+                top = _activate(seq[_wrap(i - 1, m)], active, stack, top)
+                top = _activate(seq[_wrap(i + 1, m)], active, stack, top)
                 improved = True
                 continue
             # 2-opt (symmetric only): s's successor edge / predecessor edge with neighbours' edges
@@ -197,32 +207,32 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                     t = nbr[s, r]
                     j = pos[t]
                     c = vsel[t]
-                    dn = vsel[seq[(j + 1) % m]]
+                    dn = vsel[seq[_wrap(j + 1, m)]]
                     g1 = dist(D, a, c) - dab
-                    if g1 < 0 and j != (i + 1) % m and (j + 1) % m != i:
+                    if g1 < 0 and j != _wrap(i + 1, m) and _wrap(j + 1, m) != i:
                         delta = g1 + dist(D, b, dn) - dist(D, c, dn)
                         if delta < 0:
                             # edges (i,i+1),(j,j+1) -> (a,c),(b,dn): reverse i+1..j
-                            _reverse(seq, pos, m, (i + 1) % m, j)
+                            _reverse(seq, pos, m, _wrap(i + 1, m), j)
                             cost += delta
                             improved = True
                     if not improved:
-                        dp_ = vsel[seq[(j - 1) % m]]
+                        dp_ = vsel[seq[_wrap(j - 1, m)]]
                         g2 = dist(D, c, a) - dpa
-                        if g2 < 0 and j != (i - 1) % m and (j - 1) % m != i:
+                        if g2 < 0 and j != _wrap(i - 1, m) and _wrap(j - 1, m) != i:
                             delta = g2 + dist(D, dp_, pa) - dist(D, dp_, c)
                             if delta < 0:
                                 # edges (i-1,i),(j-1,j) -> (c,a),(dp,pa): reverse j..i-1
-                                _reverse(seq, pos, m, j, (i - 1) % m)
+                                _reverse(seq, pos, m, j, _wrap(i - 1, m))
                                 cost += delta
                                 improved = True
                     if improved:
                         moves += 1
                         top = _activate(t, active, stack, top)
-                        top = _activate(seq[(pos[t] - 1) % m], active, stack, top)
-                        top = _activate(seq[(pos[t] + 1) % m], active, stack, top)
-                        top = _activate(seq[(pos[s] - 1) % m], active, stack, top)
-                        top = _activate(seq[(pos[s] + 1) % m], active, stack, top)
+                        top = _activate(seq[_wrap(pos[t] - 1, m)], active, stack, top)
+                        top = _activate(seq[_wrap(pos[t] + 1, m)], active, stack, top)
+                        top = _activate(seq[_wrap(pos[s] - 1, m)], active, stack, top)
+                        top = _activate(seq[_wrap(pos[s] + 1, m)], active, stack, top)
                         break
                 if improved:
                     continue
@@ -231,11 +241,11 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                 if m - 2 < L:
                     break
                 for side in range(2 if L > 1 else 1):
-                    i0 = pos[s] if side == 0 else (pos[s] - L + 1) % m
+                    i0 = pos[s] if side == 0 else _wrap(pos[s] - L + 1, m)
                     sf = seq[i0]
-                    sl = seq[(i0 + L - 1) % m]
-                    pv = vsel[seq[(i0 - 1) % m]]
-                    nv = vsel[seq[(i0 + L) % m]]
+                    sl = seq[_wrap(i0 + L - 1, m)]
+                    pv = vsel[seq[_wrap(i0 - 1, m)]]
+                    nv = vsel[seq[_wrap(i0 + L, m)]]
                     fv = vsel[sf]
                     lv = vsel[sl]
                     inner_f = _seg_cost(D, seq, vsel, m, i0, L, False)
@@ -247,24 +257,24 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                     bt = np.int64(-1)  # typed, not literal: callees compile once
                     brev = bool(False)  # noqa: UP018 - a bool, not a literal, for numba
                     bvx = -1
-                    for end in range(2):
+                    for end in range(2 if L > 1 else 1):  # L = 1: sf is sl
                         src = sf if end == 0 else sl
                         for r in range(kk):
                             t = nbr[src, r]
                             jt = pos[t]
-                            if (jt - i0) % m < L:
+                            if _wrap(jt - i0, m) < L:
                                 continue
                             for side2 in range(2):
                                 # insert between x -> y in the tour without the segment
                                 if side2 == 0:
                                     x = t
-                                    y = seq[(jt + 1) % m]
-                                    if (jt + 1 - i0) % m < L:
+                                    y = seq[_wrap(jt + 1, m)]
+                                    if _wrap(jt + 1 - i0, m) < L:
                                         continue
                                 else:
                                     y = t
-                                    x = seq[(jt - 1) % m]
-                                    if (jt - 1 - i0) % m < L:
+                                    x = seq[_wrap(jt - 1, m)]
+                                    if _wrap(jt - 1 - i0, m) < L:
                                         continue
                                 xv = vsel[x]
                                 yv = vsel[y]
@@ -294,18 +304,18 @@ def local_search(prob, work, cost, top, max_moves):  # type: ignore[no-untyped-d
                     if bt >= 0:
                         if L == 1:
                             vsel[sf] = bvx
-                        old_p = seq[(i0 - 1) % m]
-                        old_n = seq[(i0 + L) % m]
+                        old_p = seq[_wrap(i0 - 1, m)]
+                        old_n = seq[_wrap(i0 + L, m)]
                         _move_segment(seq, pos, m, i0, L, bt, brev, tmp)
                         cost += bdelta
                         moves += 1
                         top = _activate(old_p, active, stack, top)
                         top = _activate(old_n, active, stack, top)
                         top = _activate(bt, active, stack, top)
-                        top = _activate(seq[(pos[sf] - 1) % m], active, stack, top)
-                        top = _activate(seq[(pos[sf] + 1) % m], active, stack, top)
-                        top = _activate(seq[(pos[sl] - 1) % m], active, stack, top)
-                        top = _activate(seq[(pos[sl] + 1) % m], active, stack, top)
+                        top = _activate(seq[_wrap(pos[sf] - 1, m)], active, stack, top)
+                        top = _activate(seq[_wrap(pos[sf] + 1, m)], active, stack, top)
+                        top = _activate(seq[_wrap(pos[sl] - 1, m)], active, stack, top)
+                        top = _activate(seq[_wrap(pos[sl] + 1, m)], active, stack, top)
                         top = _activate(sf, active, stack, top)
                         top = _activate(sl, active, stack, top)
                         improved = True

@@ -99,7 +99,8 @@ def photo_lists(
                 if inside[t, o]:
                     if n >= pface.shape[0]:
                         grown = np.empty(2 * pface.shape[0], dtype=np.int64)
-                        grown[:n] = pface[:n]
+                        for q in range(n):  # no slice copy: it compiles string code
+                            grown[q] = pface[q]
                         pface = grown
                     pface[n] = face[ptr[i] + t]
                     n += 1

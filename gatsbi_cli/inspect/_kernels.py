@@ -137,7 +137,8 @@ def line_of_sight(
 @njit(cache=True)
 def _grow(a: np.ndarray, n: int) -> np.ndarray:
     b = np.empty(max(2 * a.shape[0], n + 1), dtype=a.dtype)
-    b[: a.shape[0]] = a
+    for q in range(a.shape[0]):  # no slice copy: it compiles string code
+        b[q] = a[q]
     return b
 
 

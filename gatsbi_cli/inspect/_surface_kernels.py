@@ -277,8 +277,10 @@ def visible_from(
                         n_cap *= 2
                         i2 = np.empty(n_cap, dtype=np.int64)
                         d2 = np.empty((n_cap, 3), dtype=np.float64)
-                        i2[:n] = idx[:n]
-                        d2[:n] = dirs[:n]
+                        for q in range(n):  # no slice copy: it compiles string code
+                            i2[q] = idx[q]
+                            for c in range(3):
+                                d2[q, c] = dirs[q, c]
                         idx = i2
                         dirs = d2
                     idx[n] = f
@@ -311,8 +313,12 @@ def visibility_lists(
     face = np.empty(ptr[n_p], dtype=np.int64)
     dirs = np.empty((ptr[n_p], 3), dtype=np.float32)
     for i in range(n_p):
-        face[ptr[i] : ptr[i + 1]] = parts_i[i]
-        dirs[ptr[i] : ptr[i + 1]] = parts_d[i]
+        fi = parts_i[i]
+        di = parts_d[i]
+        for q in range(fi.shape[0]):  # no slice copy: it compiles string code
+            face[ptr[i] + q] = fi[q]
+            for c in range(3):
+                dirs[ptr[i] + q, c] = di[q, c]
     return ptr, face, dirs
 
 
@@ -447,7 +453,9 @@ def free_candidates(
                 continue
             if n >= out.shape[0]:
                 o2 = np.empty((2 * out.shape[0], 3), dtype=np.float64)
-                o2[:n] = out[:n]
+                for q in range(n):  # no slice copy: it compiles string code
+                    for c in range(3):
+                        o2[q, c] = out[q, c]
                 out = o2
             out[n, 0] = x
             out[n, 1] = y

@@ -79,8 +79,9 @@ def _grow(hf: np.ndarray, hn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The heap's arrays at twice the capacity, items kept."""
     hf2 = np.empty(2 * len(hf), dtype=np.float64)
     hn2 = np.empty(2 * len(hn), dtype=np.int64)
-    hf2[: len(hf)] = hf
-    hn2[: len(hn)] = hn
+    for q in range(len(hf)):  # no slice copy: it compiles string code
+        hf2[q] = hf[q]
+        hn2[q] = hn[q]
     return hf2, hn2
 
 

@@ -340,3 +340,13 @@ def test_costs_beyond_int32_keep_an_int64_matrix() -> None:
     big = GtspInstance("big", inst.n, inst.sets, "EXPLICIT", matrix=mat, symmetric=False)
     assert matrix_kind(big) == "matrix64" and prepare(big).D.dtype == np.int64
     assert matrix_kind(inst.with_overrides({(0, 1): 2**40})) == "matrix64"
+
+
+def test_wrap_is_the_modulo_on_its_domain() -> None:
+    """The local search's index wrap (a compare instead of a division) is ``x % m`` for every
+    x in [-m, 2m), the range its callers pass."""
+    from gatsbi_cli.gtsp._klocal import _wrap
+
+    for m in (1, 2, 3, 7, 217):
+        for x in range(-m, 2 * m):
+            assert _wrap(x, m) == x % m, (x, m)
