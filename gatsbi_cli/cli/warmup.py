@@ -1,27 +1,31 @@
 """``gatsbi warm-up``: compile every numba kernel the commands use, once, into numba's cache.
 
-A fresh install compiles its kernels on first use (two to three minutes of CPU), so the first
-real job pays for it. This command pays it up front: in a temporary folder it simulates a short
+A fresh install compiles its kernels on first use (about two minutes of CPU), so the first real
+job pays for it. This command pays it up front: in a temporary folder it simulates a short
 flight past a small bridge and runs ``run`` on it (the covering model); beside it, in a second
 process (:func:`_lanes`), the solver's kernels (with ``--large`` also those for instances above
-4000 vertices, which compile for many minutes), OctoMap ``.bt``/``.ot`` parsing, and the route
-grid search and ``plan --model paper`` on a small made-up site: the same code paths and
-argument types as a real job. The few kernels those commands do not reach (the
-two-thread mapper, grid look-ups, the report's scoring, the voxel EDT) are then called once on
-tiny inputs with their callers' argument types. Last it lists the kernels still without a
-compiled version (``not_compiled``) and fails when there is one: every kernel of
-:data:`KERNEL_MODULES` must be reached (:data:`LARGE_ONLY` only with ``--large``).
+4000 vertices, which compile for many minutes) and the route grid search on a small made-up
+site; then whichever process is free runs the kernels no command reaches (the two-thread
+mapper, grid look-ups, the report's scoring, the voxel EDT, called once on tiny inputs with
+their callers' argument types), ``plan --model paper`` with a run's pictures, and OctoMap
+``.bt``/``.ot`` parsing: the same code paths and argument types as a real job. While the two
+processes run, every kernel compiles under a lock of its own (:func:`_one_compiler`), so no
+kernel is compiled twice. Last it lists the kernels still without a compiled version
+(``not_compiled``) and fails when there is one: every kernel of :data:`KERNEL_MODULES` must be
+reached (:data:`LARGE_ONLY` only with ``--large``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +49,9 @@ SIM_ARGS = [
     "2",
 ]
 BRIDGE = ["--bridge-label-field", "label", "--bridge-label", "1"]
+#: ``run``'s work kept short (the kernels and their argument types are the same): two lazy-loop
+#: re-solves, a 0.5 s solve, no pictures (another step draws them, on the made-up site)
+RUN_ARGS = ["--max-resolves", "2", "--time-limit", "0.5", "--no-pictures"]
 #: Kernel modules (under gatsbi_cli) checked for dispatchers left uncompiled.
 KERNEL_MODULES = (
     "grid._kernels",
@@ -105,12 +112,21 @@ def box_site(res: float = 0.5) -> Any:
     )
 
 
-def _paper_plan(sm: Any, tmp: Path) -> None:
-    """``segment --box`` (the wall is the bridge) and ``plan --model paper`` on the made-up site."""
+def _paper_plan(sm: Any, tmp: Path, pictures: bool = False) -> None:
+    """``segment --box`` (the wall is the bridge) and ``plan --model paper`` on the made-up site;
+    with ``pictures`` a run's top and side pictures of it (matplotlib's first import builds its
+    font cache; the lane running ``run`` leaves its pictures to this step)."""
     site, seg = tmp / "made-up.gmap", tmp / "made-up-segmented.gmap"
     sm.save(site)
     _gatsbi(["segment", str(site), "--box", "5,0,0:7,7,8", "-o", str(seg)])
     _gatsbi(["plan", str(seg), "--model", "paper", "-o", str(tmp / "paper.gtsp")])
+    if pictures:
+        from gatsbi_cli.report import render_pictures
+        from gatsbi_cli.sitemap import SiteMap
+
+        out = tmp / "pictures"
+        out.mkdir(exist_ok=True)
+        render_pictures(out, SiteMap.load(seg), None, None, "warm-up")
 
 
 def _grid_search(sm: Any) -> None:
@@ -178,48 +194,113 @@ def _solver(large: bool) -> None:
         ensure_compiled("formula")
 
 
-def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[tuple[str, Callable[[], object]]]]:
-    """The warm-up steps, in lanes that can run side by side in separate processes (one lane
-    each; with one job, one after the other). The second lane compiles what needs no flight
-    (the solver, OctoMap parsing, the kernels no command reaches; the route grid search and
-    ``plan --model paper`` on a small made-up site) while the first runs ``run`` on the flight;
-    the solver compiles under a lock (``ensure_compiled``), so a ``run`` reaching its solve
-    stage first waits for it instead of compiling it twice."""
+@dataclass(frozen=True)
+class Step:
+    """One warm-up step; a ``shared`` step is in every lane and run by the first lane free for
+    it (it claims the step in the temporary folder)."""
+
+    label: str
+    run: Callable[[], object]
+    shared: bool = False
+
+
+def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[Step]]:
+    """The warm-up steps, in lanes that run side by side in separate processes (one lane each;
+    with one job, one after the other). The first lane runs ``run`` on the short flight; the
+    second compiles what needs no flight, in the order that lets ``run`` find it compiled: the
+    solver (``run`` reaches its solve stage after about 35 s; the solver compiles under a lock,
+    ``ensure_compiled``, so a ``run`` arriving first waits instead of compiling it twice), then
+    the route grid search (``run``'s route stage comes next), then the kernels no command
+    reaches. ``plan --model paper`` and OctoMap parsing go to whichever lane is free first.
+    Within the lanes every kernel compiles under its own lock (:func:`_one_compiler`), so
+    the two never compile the same kernel."""
     from gatsbi_cli.gtsp.solver import DENSE_MAX
 
     log, out = tmp / "flight.mcap", tmp / "run"
-    flight: list[tuple[str, Callable[[], object]]] = [
-        ("simulate a short flight", lambda: _gatsbi([*SIM_ARGS, "-o", str(log)])),
-        ("run", lambda: _gatsbi(["run", str(log), *BRIDGE, "-o", str(out)])),
-    ]
     site = box_site()
-    side: list[tuple[str, Callable[[], object]]] = [
-        (
-            f"solver{f' (and above {DENSE_MAX} vertices)' if large else ''}",
-            lambda: _solver(large),
-        ),
-        ("OctoMap .bt/.ot", lambda: _octomap_files(site, tmp)),
-        ("kernels no command above reaches", lambda: _direct_kernels(large)),
-        ("route grid search", lambda: _grid_search(site)),
-        ("segment --box, plan --model paper", lambda: _paper_plan(site, tmp)),
+    flight = [
+        Step("simulate a short flight", lambda: _gatsbi([*SIM_ARGS, "-o", str(log)])),
+        Step("run", lambda: _gatsbi(["run", str(log), *BRIDGE, *RUN_ARGS, "-o", str(out)])),
     ]
-    return [flight, side] if jobs > 1 else [flight + side]
+    side = [
+        Step(
+            f"solver{f' (and above {DENSE_MAX} vertices)' if large else ''}", lambda: _solver(large)
+        ),
+        Step("route grid search", lambda: _grid_search(site)),
+    ]
+    pool = [
+        Step("kernels no command above reaches", lambda: _direct_kernels(large), shared=True),
+        Step(
+            "segment --box, plan --model paper, pictures",
+            lambda: _paper_plan(site, tmp, pictures=True),
+            shared=True,
+        ),
+        Step("OctoMap .bt/.ot", lambda: _octomap_files(site, tmp), shared=True),
+    ]
+    return [flight + pool, side + pool] if jobs > 1 else [flight + side + pool]
 
 
-def _run_lane(steps: list[tuple[str, Callable[[], object]]], prefix: str) -> dict[str, float]:
+def _claim(tmp: Path, label: str) -> bool:
+    """Whether this process is the first to claim the shared step ``label``."""
+    folder = tmp / "claims"
+    folder.mkdir(exist_ok=True)
+    name = hashlib.sha1(label.encode()).hexdigest()[:16]
+    try:
+        os.close(os.open(folder / name, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def _one_compiler(folder: Path) -> Iterator[None]:
+    """While held, each numba kernel with a disk cache compiles under a lock of its own in
+    ``folder``: a process needing a kernel another one is compiling waits, then loads it from
+    the cache, instead of compiling it too. The locks nest only along calls (a kernel waits for
+    its callees), which never form a cycle. Without ``fcntl``: no locks."""
+    try:
+        import fcntl
+
+        from numba.core.caching import NullCache
+        from numba.core.dispatcher import Dispatcher
+    except ImportError:
+        yield
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    orig = Dispatcher.compile
+
+    def compile_one(self: Any, sig: Any) -> Any:
+        cache = getattr(self, "_cache", None)
+        if cache is None or isinstance(cache, NullCache):
+            return orig(self, sig)
+        name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+        with open(folder / (hashlib.sha1(name.encode()).hexdigest()[:16] + ".lock"), "a") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)  # released when the file closes
+            return orig(self, sig)
+
+    Dispatcher.compile = compile_one  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        Dispatcher.compile = orig  # type: ignore[method-assign]
+
+
+def _run_lane(steps: list[Step], prefix: str, tmp: Path) -> dict[str, float]:
     times: dict[str, float] = {}
-    for label, step in steps:
+    for step in steps:
+        if step.shared and not _claim(tmp, step.label):
+            continue
         t = time.perf_counter()
-        step()
-        times[label] = round(time.perf_counter() - t, 2)
-        note(f"warm-up: {prefix}{label} ({times[label]:.1f} s)")
+        step.run()
+        times[step.label] = round(time.perf_counter() - t, 2)
+        note(f"warm-up: {prefix}{step.label} ({times[step.label]:.1f} s)")
     return times
 
 
-def _lane_child(steps: list[tuple[str, Callable[[], object]]], conn: Any) -> None:
+def _lane_child(steps: list[Step], tmp: Path, conn: Any) -> None:
     """One lane in a child process; its step times (or its error) go back through ``conn``."""
     try:
-        msg: tuple[str, Any] = ("ok", _run_lane(steps, "[2] "))
+        msg: tuple[str, Any] = ("ok", _run_lane(steps, "[2] ", tmp))
     except GatsbiError as exc:
         msg = ("err", str(exc))
     except Exception as exc:  # noqa: BLE001 - reported by the parent as one line
@@ -229,39 +310,40 @@ def _lane_child(steps: list[tuple[str, Callable[[], object]]], conn: Any) -> Non
         conn.close()
 
 
-def _run_lanes(lanes: list[list[tuple[str, Callable[[], object]]]]) -> dict[str, float]:
+def _run_lanes(lanes: list[list[Step]], tmp: Path) -> dict[str, float]:
     """The first lane here, the others in child processes; every step's time."""
     if len(lanes) == 1:
-        return _run_lane(lanes[0], "")
+        return _run_lane(lanes[0], "", tmp)
     import multiprocessing as mp
 
     ctx: Any = mp.get_context("fork")  # the lanes' steps are closures: they cannot be pickled
     kids = []
-    for lane in lanes[1:]:
-        recv, send = ctx.Pipe(duplex=False)
-        pr = ctx.Process(target=_lane_child, args=(lane, send), daemon=True)
-        pr.start()
-        send.close()
-        kids.append((pr, recv))
-    try:
-        times = _run_lane(lanes[0], "[1] " if kids else "")
-        for pr, recv in kids:
-            try:
-                kind, val = recv.recv()
-            except EOFError:
-                pr.join(5.0)
-                raise GatsbiError(
-                    f"warm-up: a compiling process died (exit status {pr.exitcode}); run "
-                    "`gatsbi warm-up --jobs 1`"
-                ) from None
-            if kind != "ok":
-                raise GatsbiError(f"warm-up: {val}")
-            times.update(val)
-    finally:
-        for pr, _ in kids:
-            pr.join(10.0)
-            if pr.is_alive():
-                pr.terminate()
+    with _one_compiler(tmp / "locks"):
+        for lane in lanes[1:]:
+            recv, send = ctx.Pipe(duplex=False)
+            pr = ctx.Process(target=_lane_child, args=(lane, tmp, send), daemon=True)
+            pr.start()
+            send.close()
+            kids.append((pr, recv))
+        try:
+            times = _run_lane(lanes[0], "[1] " if kids else "", tmp)
+            for pr, recv in kids:
+                try:
+                    kind, val = recv.recv()
+                except EOFError:
+                    pr.join(5.0)
+                    raise GatsbiError(
+                        f"warm-up: a compiling process died (exit status {pr.exitcode}); run "
+                        "`gatsbi warm-up --jobs 1`"
+                    ) from None
+                if kind != "ok":
+                    raise GatsbiError(f"warm-up: {val}")
+                times.update(val)
+        finally:
+            for pr, _ in kids:
+                pr.join(10.0)
+                if pr.is_alive():
+                    pr.terminate()
     return times
 
 
@@ -309,15 +391,15 @@ def not_compiled() -> list[str]:
 def cmd(large: bool, jobs: int, as_json: bool) -> None:
     """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
     first real job after installing is as fast as any later one. Runs the commands on a short
-    simulated flight in a temporary folder; takes one and a half to two minutes on two cores,
-    seconds when the cache is already filled."""
+    simulated flight in a temporary folder; takes about a minute on two cores (two to three
+    with --jobs 1), seconds when the cache is already filled."""
     from gatsbi_cli.gtsp.solver import cpus_available
 
     t0 = time.perf_counter()
     # side by side only where processes fork (a spawned process could not be handed the steps)
     jobs = min(jobs, cpus_available()) if os.name == "posix" else 1
     with tempfile.TemporaryDirectory(prefix="gatsbi-warm-up-") as d:
-        times = _run_lanes(_lanes(Path(d), large, jobs))
+        times = _run_lanes(_lanes(Path(d), large, jobs), Path(d))
     left = not_compiled()
     total = time.perf_counter() - t0
     later = [k for k in left if k in LARGE_ONLY and not large]

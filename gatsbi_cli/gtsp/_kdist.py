@@ -144,17 +144,28 @@ def set_neighbours_dense(D, set_ptr, set_vert, m, K):  # type: ignore[no-untyped
                         if d < best:
                             best = d
             sd[a, b] = best
+    # the kk nearest of each row, ties by lower index: a stable sort's first kk, by insertion
+    # into a short sorted list (a sort here compiled numba's mergesort: seconds of a cold start)
     kk = min(K, m - 1)
     nbr = np.empty((m, kk), dtype=np.int64)
+    bd = np.empty(max(kk, 1), dtype=np.int64)
     for a in range(m):
-        order = np.argsort(sd[a], kind="mergesort")
         c = 0
-        for t in order:
-            if t != a:
-                nbr[a, c] = t
+        for b in range(m):
+            if b == a:
+                continue
+            d = sd[a, b]
+            if c == kk and d >= bd[kk - 1]:
+                continue
+            j = c if c < kk else kk - 1
+            while j > 0 and bd[j - 1] > d:
+                bd[j] = bd[j - 1]
+                nbr[a, j] = nbr[a, j - 1]
+                j -= 1
+            bd[j] = d
+            nbr[a, j] = b
+            if c < kk:
                 c += 1
-                if c == kk:
-                    break
     return nbr
 
 

@@ -77,7 +77,13 @@ def node_sq_distance(obst: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def voxel_sq_distance(obst: np.ndarray) -> np.ndarray:
     """Squared distance (voxel units) between voxel centres and the nearest ``obst`` centre."""
-    out = np.where(obst, np.float32(0.0), np.float32(1e20)).astype(np.float32)
+    # a loop, not np.where: its broadcasting compiled seconds of numba's own code on a cold start
+    nx, ny, nz = obst.shape
+    out = np.empty((nx, ny, nz), dtype=np.float32)
+    for a in range(nx):
+        for b in range(ny):
+            for c in range(nz):
+                out[a, b, c] = 0.0 if obst[a, b, c] else 1e20
     sq_edt_inplace(out)
     return out
 

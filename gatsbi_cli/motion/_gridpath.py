@@ -95,6 +95,21 @@ def _edge_ok(d2a: np.ndarray, d2b: np.ndarray, reqs: np.ndarray, n: int, m: int,
 
 
 @njit(cache=True)
+def _first_not_below(a: np.ndarray, x: int) -> int:
+    """The first index of the ascending ``a`` whose value is not below ``x`` (``len(a)`` when
+    none): ``np.searchsorted(a, x)``, whose compiled form cost a second of every cold start."""
+    lo = 0
+    hi = len(a)
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if a[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
 def astar(
     code: np.ndarray,
     d2a: np.ndarray,
@@ -121,8 +136,8 @@ def astar(
     """Shortest path over the node graph from any ``src`` node (start cost ``src_g``, node steps)
     to any ``goal`` node (end cost ``goal_cost``), A* with the straight distance to ``target``
     (node coordinates ``(3,)``) times ``weight`` as heuristic (1: the shortest path; above 1
-    fewer nodes expanded for a path at most ``weight`` times the shortest). Every goal node lies
-    within ``goal_reach`` node steps of ``target``.
+    fewer nodes expanded for a path at most ``weight`` times the shortest). The goal nodes are
+    distinct, sorted ascending, and lie within ``goal_reach`` node steps of ``target``.
 
     ``code`` (N,) uint8 (0 = blocked); ``d2a``, ``d2b`` (N,) float32 squared distances in node
     steps to the two obstacle kinds of the rule (the same array twice for a one-kind rule);
@@ -135,10 +150,10 @@ def astar(
     hn = np.empty(1024, dtype=np.int64)
     size = int(0)  # noqa: UP018 - not a literal for numba: _push/_pop compile once
     nyz = ny * nz
-    # goal membership: a small sorted table
-    gsort = np.argsort(goal)
-    gnodes = goal[gsort]
-    gcost = goal_cost[gsort]
+    # goal membership: a small table, sorted by the caller (a sort here compiled numba's
+    # quicksort for int64 into this kernel: seconds of every cold start)
+    gnodes = goal
+    gcost = goal_cost
     tx, ty, tz = target[0], target[1], target[2]
     for s in range(len(src)):
         n = src[s]
@@ -177,7 +192,7 @@ def astar(
         # reaching a goal node (all lie within goal_reach of the target): its end cost is
         # exact; the search goes on while something in the heap may still be cheaper
         if (i - tx) ** 2 + (j - ty) ** 2 + (k - tz) ** 2 <= goal_reach * goal_reach:
-            pos = np.searchsorted(gnodes, n)
+            pos = _first_not_below(gnodes, n)
             if pos < len(gnodes) and gnodes[pos] == n:
                 c = gn + gcost[pos]
                 if c < best_cost:

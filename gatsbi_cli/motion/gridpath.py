@@ -290,6 +290,8 @@ class GridPaths:
             return GridLeg(None, math.inf, 0, dt, SEPARATE, proved=True)
         src, src_g = self.end_nodes(a, clear_a)
         dst, dst_g = self.end_nodes(b, clear_b)
+        order = np.argsort(dst)  # the kernel's goal table is sorted (the nodes are distinct)
+        dst, dst_g = dst[order], dst_g[order]
         if (
             self._labels is not None
             and not np.intersect1d(self._labels[src], self._labels[dst]).size

@@ -140,3 +140,53 @@ def test_warm_up_help_bounds_its_processes() -> None:
     r = run_gatsbi(["warm-up", "--help"])
     assert r.returncode == 0 and "--jobs" in r.stdout and "GiB" in r.stdout
     assert run_gatsbi(["warm-up", "--jobs", "3"]).returncode == 2
+
+
+def test_lanes_split_every_step_once(tmp_path: Path) -> None:
+    """Two lanes: each fixed step in one lane, each shared step in both (run by the first to
+    claim it); one lane holds them all, in the same order of kinds."""
+    from gatsbi_cli.cli.warmup import _claim, _lanes
+
+    one = _lanes(tmp_path, False, 1)
+    two = _lanes(tmp_path, False, 2)
+    assert len(one) == 1 and len(two) == 2
+    labels = [s.label for s in one[0]]
+    assert len(labels) == len(set(labels)) and "run" in labels
+    fixed = [s.label for lane in two for s in lane if not s.shared]
+    shared = [[s.label for s in lane if s.shared] for lane in two]
+    assert shared[0] == shared[1] and shared[0]
+    assert sorted(fixed + shared[0]) == sorted(labels)
+    assert _claim(tmp_path, "a step") and not _claim(tmp_path, "a step")
+    assert _claim(tmp_path, "another step")
+
+
+def test_one_compiler_locks_each_cached_kernel_and_restores_numba(tmp_path: Path) -> None:
+    """Inside ``_one_compiler`` a cached kernel compiles under a lock file of its own (another
+    process would wait on it, then load the kernel from the cache); numba's own compile is
+    restored after."""
+    code = (
+        "import hashlib, sys\n"
+        "from pathlib import Path\n"
+        "sys.path.insert(0, sys.argv[1])\n"
+        "from numba.core.dispatcher import Dispatcher\n"
+        "from gatsbi_cli.cli.warmup import _one_compiler\n"
+        "orig = Dispatcher.compile\n"
+        "locks = Path(sys.argv[1]) / 'locks'\n"
+        "with _one_compiler(locks):\n"
+        "    import kmod\n"
+        "    assert kmod.twice(21) == 42\n"
+        "    assert Dispatcher.compile is not orig\n"
+        "assert Dispatcher.compile is orig\n"
+        "name = hashlib.sha1(b'kmod.twice').hexdigest()[:16] + '.lock'\n"
+        "print(sorted(p.name for p in locks.iterdir()) == [name])\n"
+    )
+    (tmp_path / "kmod.py").write_text(
+        "from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+    )
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path)],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "True"

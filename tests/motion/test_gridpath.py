@@ -173,3 +173,14 @@ def test_route_gives_up_a_cut_off_viewpoint_before_planning_legs():
     assert s["cut_off_vertices"] == 1 and s["rrt_iterations"] == 0
     assert "another part of the safe grid's search graph" in s["dropped"][0]["reason"]
     assert s["legs_planned"] == 1  # only the clear one, take-off <-> (3, 9, 4)
+
+
+def test_goal_table_search_is_numpys_searchsorted():
+    """The A* goal table's binary search gives ``np.searchsorted``'s left position."""
+    from gatsbi_cli.motion._gridpath import _first_not_below
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 2, 7, 40):
+        a = np.sort(rng.choice(200, size=n, replace=False)).astype(np.int64)
+        for x in (-1, 0, 3, 57, 150, 199, 250):
+            assert _first_not_below(a, x) == int(np.searchsorted(a, x))
