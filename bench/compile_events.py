@@ -27,14 +27,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-MAIN = [
-    "run",
-    "sample_data/box_girder.mcap",
-    "--bridge-label-field",
-    "label",
-    "--bridge-label",
-    "1",
-]
+sys.path.insert(0, str(ROOT / "bench"))
+from readme_main import COMMAND  # noqa: E402 - the README's main command, beside this script
+
+#: the README's main command without its ``-o`` (each measurement gives its own folder)
+MAIN = [a for a in COMMAND if a != "-o"]
 
 #: Runs in the measured process: numba's compile events to the file $GATSBI_COMPILE_EVENTS
 #: (one line per event: pid, kernel, own seconds), then the gatsbi command in argv.
