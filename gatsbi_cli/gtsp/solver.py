@@ -177,21 +177,34 @@ def _fits_int32(costs: np.ndarray) -> bool:
     return not costs.size or int(np.abs(costs).max()) <= INT32_MAX
 
 
-def _narrow(mat: np.ndarray) -> np.ndarray:
-    """``mat`` as int32 when every cost fits, else unchanged (int64)."""
-    return mat.astype(np.int32) if _fits_int32(mat) else mat
+def _formula_bound(inst: GtspInstance) -> int:
+    """An upper bound of every formula cost of a coordinate instance: its coordinates'
+    bounding-box diagonal, rounded up, plus one (ATT: that over sqrt(10); GEO: half the earth's
+    circumference in TSPLIB's kilometres)."""
+    if inst.weight_type == "GEO":
+        return int(6378.388 * math.pi) + 2
+    c = inst.solver_coords()
+    assert c is not None
+    if not len(c):
+        return 0
+    diag = float(np.linalg.norm(c.max(axis=0) - c.min(axis=0)))
+    if inst.weight_type == "ATT":
+        diag /= math.sqrt(10.0)
+    return math.ceil(diag) + 1
 
 
 def matrix_kind(inst: GtspInstance, dense_max: int = DENSE_MAX) -> str:
     """Which compiled kernels an instance uses: "matrix" (dense int32), "matrix64" (dense, a
-    cost beyond int32) or "formula" (coordinates above ``dense_max`` vertices, on the fly).
-    Coordinate instances are taken to fit int32 (a cost beyond it needs coordinates of 2e9
-    units; its int64 kernels would then compile on first use)."""
+    cost that may not fit int32: an EXPLICIT cost or override beyond it, or coordinates whose
+    bounding box is wider than about 2e9 units) or "formula" (coordinates above ``dense_max``
+    vertices, on the fly). :func:`prepare` holds the matrix in the type it names."""
     if inst.matrix is None and inst.n > dense_max:
         return "formula"
     costs = [np.fromiter(inst.overrides.values(), np.int64, len(inst.overrides))]
     if inst.matrix is not None:
         costs.append(inst.matrix.ravel())
+    elif _formula_bound(inst) > INT32_MAX:
+        return "matrix64"
     return "matrix" if all(_fits_int32(c) for c in costs) else "matrix64"
 
 
@@ -225,7 +238,9 @@ def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Prepared:
         # them in the same order, so a seed gives the same tour), and int32 costs where they
         # fit: the same search with about a third less time on 1,000-vertex instances
         perm = set_vert
-        D = _narrow(np.ascontiguousarray(D[np.ix_(perm, perm)]))
+        D = np.ascontiguousarray(D[np.ix_(perm, perm)])
+        if matrix_kind(inst, dense_max) == "matrix":  # the kernels ensure_compiled loaded
+            D = D.astype(np.int32)
         set_vert = np.arange(inst.n, dtype=np.int64)
     K = NEIGHBOURS
     if inst.m <= 1:

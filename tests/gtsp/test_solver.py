@@ -342,6 +342,27 @@ def test_costs_beyond_int32_keep_an_int64_matrix() -> None:
     assert matrix_kind(inst.with_overrides({(0, 1): 2**40})) == "matrix64"
 
 
+def test_coordinates_wider_than_int32_keep_an_int64_matrix() -> None:
+    """A coordinate instance whose costs may pass int32 (a bounding box 3e9 units wide) gets
+    the int64 kernels and matrix, and its tour costs are exact; an ordinary one int32."""
+    from gatsbi_cli.gtsp.solver import _formula_bound, matrix_kind, prepare
+
+    xy = np.array([[0.0, 0.0], [3e9, 0.0], [3e9, 1.0], [0.0, 1.0]])
+    sets = [np.array([0]), np.array([1, 2]), np.array([3])]
+    wide = GtspInstance("wide", 4, sets, "EUC_2D", coords=xy)
+    assert _formula_bound(wide) >= 3e9 and matrix_kind(wide) == "matrix64"
+    p = prepare(wide)
+    assert p.D.dtype == np.int64 and int(p.D.max()) == 3_000_000_000
+    small = GtspInstance("small", 4, sets, "EUC_2D", coords=xy / 1e6)
+    assert matrix_kind(small) == "matrix" and prepare(small).D.dtype == np.int32
+    geo = GtspInstance(
+        "geo", 4, sets, "GEO", coords=np.array([[0, 0], [10, 10], [20, 5], [3, 3.0]])
+    )
+    assert matrix_kind(geo) == "matrix"
+    att = GtspInstance("att", 4, sets, "ATT", coords=xy)
+    assert _formula_bound(att) < _formula_bound(wide) and matrix_kind(att) == "matrix"
+
+
 def test_wrap_is_the_modulo_on_its_domain() -> None:
     """The local search's index wrap (a compare instead of a division) is ``x % m`` for every
     x in [-m, 2m), the range its callers pass."""
