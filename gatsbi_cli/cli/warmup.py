@@ -210,10 +210,10 @@ def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[Step]]:
     second compiles what needs no flight, in the order that lets ``run`` find it compiled: the
     solver (``run`` reaches its solve stage after about 35 s; the solver compiles under a lock,
     ``ensure_compiled``, so a ``run`` arriving first waits instead of compiling it twice), then
-    the route grid search (``run``'s route stage comes next), then the kernels no command
-    reaches. ``plan --model paper`` and OctoMap parsing go to whichever lane is free first.
-    Within the lanes every kernel compiles under its own lock (:func:`_one_compiler`), so
-    the two never compile the same kernel."""
+    the route grid search (``run``'s route stage comes next). The kernels no command reaches,
+    ``plan --model paper`` with a run's pictures and OctoMap parsing go to whichever lane is
+    free first. Within the lanes every kernel compiles under its own lock
+    (:func:`_one_compiler`), so the two never compile the same kernel."""
     from gatsbi_cli.gtsp.solver import DENSE_MAX
 
     log, out = tmp / "flight.mcap", tmp / "run"
