@@ -173,8 +173,8 @@ INT32_MAX = 2**31 - 1
 
 
 def _fits_int32(costs: np.ndarray) -> bool:
-    """Whether every cost is within +-INT32_MAX."""
-    return not costs.size or int(np.abs(costs).max()) <= INT32_MAX
+    """Whether every cost is within +-INT32_MAX (no copy of the matrix)."""
+    return not costs.size or (int(costs.max()) <= INT32_MAX and int(costs.min()) >= -INT32_MAX)
 
 
 def _formula_bound(inst: GtspInstance) -> int:
@@ -223,10 +223,11 @@ def _distance_tuple(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Any:
     return xw
 
 
-def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Prepared:
+def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX, kind: str | None = None) -> Prepared:
     """Distances, set arrays (CSR) and neighbour lists for the kernels.
 
     Coordinate instances with more than ``dense_max`` vertices compute distances on the fly.
+    ``kind``: the instance's :func:`matrix_kind`, when the caller has it already.
     """
     set_ptr = np.zeros(inst.m + 1, dtype=np.int64)
     set_ptr[1:] = np.cumsum([s.size for s in inst.sets])
@@ -239,7 +240,7 @@ def prepare(inst: GtspInstance, dense_max: int = DENSE_MAX) -> Prepared:
         # fit: the same search with about a third less time on 1,000-vertex instances
         perm = set_vert
         D = np.ascontiguousarray(D[np.ix_(perm, perm)])
-        if matrix_kind(inst, dense_max) == "matrix":  # the kernels ensure_compiled loaded
+        if (kind or matrix_kind(inst, dense_max)) == "matrix":  # the kernels compiled for it
             D = D.astype(np.int32)
         set_vert = np.arange(inst.n, dtype=np.int64)
     K = NEIGHBOURS
@@ -609,10 +610,11 @@ def solve(
     asked = jobs
     jobs = min(jobs, cpus_available())
     init = inst.check_tour(init_tour) if init_tour is not None else None
-    compile_s = ensure_compiled(matrix_kind(inst))
+    kind = matrix_kind(inst)
+    compile_s = ensure_compiled(kind)
     t = time.perf_counter()
     # prepared once: forked searches share the distance matrix (one copy in the CPU's cache)
-    p = prepare(inst)
+    p = prepare(inst, kind=kind)
     prep_s = time.perf_counter() - t
     ask = _Ask(mode, time_limit, seed, init, budget_scale)
     if jobs > 1:
