@@ -112,21 +112,20 @@ def box_site(res: float = 0.5) -> Any:
     )
 
 
-def _paper_plan(sm: Any, tmp: Path, pictures: bool = False) -> None:
-    """``segment --box`` (the wall is the bridge) and ``plan --model paper`` on the made-up site;
-    with ``pictures`` a run's top and side pictures of it (matplotlib's first import builds its
-    font cache; the lane running ``run`` leaves its pictures to this step)."""
+def _paper_plan(sm: Any, tmp: Path) -> None:
+    """``segment --box`` (the wall is the bridge) and ``plan --model paper`` on the made-up site,
+    then a run's top and side pictures of it (matplotlib's first import builds its font cache;
+    the lane running ``run`` leaves its pictures to this step)."""
     site, seg = tmp / "made-up.gmap", tmp / "made-up-segmented.gmap"
     sm.save(site)
     _gatsbi(["segment", str(site), "--box", "5,0,0:7,7,8", "-o", str(seg)])
     _gatsbi(["plan", str(seg), "--model", "paper", "-o", str(tmp / "paper.gtsp")])
-    if pictures:
-        from gatsbi_cli.report import render_pictures
-        from gatsbi_cli.sitemap import SiteMap
+    from gatsbi_cli.report import render_pictures
+    from gatsbi_cli.sitemap import SiteMap
 
-        out = tmp / "pictures"
-        out.mkdir(exist_ok=True)
-        render_pictures(out, SiteMap.load(seg), None, None, "warm-up")
+    out = tmp / "pictures"
+    out.mkdir(exist_ok=True)
+    render_pictures(out, SiteMap.load(seg), None, None, "warm-up")
 
 
 def _grid_search(sm: Any) -> None:
@@ -232,7 +231,7 @@ def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[Step]]:
         Step("kernels no command above reaches", lambda: _direct_kernels(large), shared=True),
         Step(
             "segment --box, plan --model paper, pictures",
-            lambda: _paper_plan(site, tmp, pictures=True),
+            lambda: _paper_plan(site, tmp),
             shared=True,
         ),
         Step("OctoMap .bt/.ot", lambda: _octomap_files(site, tmp), shared=True),
@@ -240,13 +239,17 @@ def _lanes(tmp: Path, large: bool, jobs: int) -> list[list[Step]]:
     return [flight + pool, side + pool] if jobs > 1 else [flight + side + pool]
 
 
+def _file_name(text: str) -> str:
+    """A short file name standing for ``text`` (a step's label, a kernel's name)."""
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
 def _claim(tmp: Path, label: str) -> bool:
     """Whether this process is the first to claim the shared step ``label``."""
     folder = tmp / "claims"
     folder.mkdir(exist_ok=True)
-    name = hashlib.sha1(label.encode()).hexdigest()[:16]
     try:
-        os.close(os.open(folder / name, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        os.close(os.open(folder / _file_name(label), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
     except FileExistsError:
         return False
     return True
@@ -274,7 +277,7 @@ def _one_compiler(folder: Path) -> Iterator[None]:
         if cache is None or isinstance(cache, NullCache):
             return orig(self, sig)
         name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
-        with open(folder / (hashlib.sha1(name.encode()).hexdigest()[:16] + ".lock"), "a") as fh:
+        with open(folder / (_file_name(name) + ".lock"), "a") as fh:
             fcntl.flock(fh, fcntl.LOCK_EX)  # released when the file closes
             return orig(self, sig)
 
