@@ -104,13 +104,14 @@ def summary(rows: list[tuple[str, str, float]]) -> dict[str, object]:
         by_pid[pid].append((name, sec))
     procs = []
     for ev in by_pid.values():
-        own = [s for n, s in ev if n.startswith("gatsbi_cli.")]
+        own = [(n, s) for n, s in ev if n.startswith("gatsbi_cli.")]
         procs.append(
             {
                 "events": len(ev),
                 "compile_s": round(sum(s for _, s in ev), 1),
-                "gatsbi_kernels": len(own),
-                "gatsbi_s": round(sum(own), 1),
+                "gatsbi_kernels": len({n for n, _ in own}),
+                "gatsbi_compilations": len(own),  # a kernel compiled for two signatures: two
+                "gatsbi_s": round(sum(s for _, s in own), 1),
             }
         )
     seen: dict[str, set[str]] = collections.defaultdict(set)
@@ -145,7 +146,8 @@ def main() -> None:
                 f"warm-up --jobs {jobs}: {wall:.1f} s wall, {cpu:.1f} CPU-s; "
                 + "; ".join(
                     f"process {i + 1}: {p['gatsbi_kernels']} gatsbi kernels compiled "
-                    f"({p['gatsbi_s']} s), {p['events']} events in all ({p['compile_s']} s)"
+                    f"({p['gatsbi_compilations']} compilations, {p['gatsbi_s']} s), "
+                    f"{p['events']} events in all ({p['compile_s']} s)"
                     for i, p in enumerate(s["processes"])  # type: ignore[attr-defined]
                 )
             )
