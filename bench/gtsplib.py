@@ -179,7 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1, help="gatsbi --jobs")
-    ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
+    ap.add_argument(
+        "--json", type=Path, default=None, help="also write the rows (costs, times, tours) as JSON"
+    )
     a = ap.parse_args(argv)
 
     bk = best_known(a.dir)
@@ -234,6 +236,7 @@ def main(argv: list[str] | None = None) -> int:
                     "gap_pct": round(gap, 4),
                     "time_s": round(secs, 3),
                     "cpu_s_per_job": round(cpu, 3),
+                    "tour": [int(v) for v in tour],  # two runs' JSON compare tour for tour
                 }
                 cpus.setdefault(c, []).append(cpu)
                 cells.append(
