@@ -69,6 +69,10 @@ KERNEL_MODULES = (
     "motion._gridpath",
 )
 
+#: Kernel modules of the grid's numba fallback: compiled only where the C extension
+#: (``grid._cgrid``) was not built or ``GATSBI_GRID_KERNELS=numba`` chooses them.
+GRID_FALLBACK = ("grid._kernels", "grid._kernels_mt")
+
 #: Kernels only ``--large`` compiles (the distance called from the on-the-fly solver kernels).
 LARGE_ONLY = ("gtsp._kdist._formula_call",)
 
@@ -359,14 +363,20 @@ def _in_cache(obj: object) -> bool:
 def not_compiled() -> list[str]:
     """``module.function`` of every kernel of :data:`KERNEL_MODULES` that is not in numba's cache.
 
-    Helpers declared ``inline="always"`` are compiled into their callers and never listed.
+    Helpers declared ``inline="always"`` are compiled into their callers and never listed; the
+    grid's numba fallback (:data:`GRID_FALLBACK`) is listed only when the grid uses it.
     """
     import importlib
 
     from numba.core.registry import CPUDispatcher
 
+    from gatsbi_cli.grid.occupancy import kernel_backend
+
+    skip = GRID_FALLBACK if kernel_backend() == "c" else ()
     left = []
     for mod in KERNEL_MODULES:
+        if mod in skip:
+            continue
         m = importlib.import_module(f"gatsbi_cli.{mod}")
         for name, obj in vars(m).items():
             mine = isinstance(obj, CPUDispatcher) and obj.__module__ == m.__name__
@@ -405,18 +415,27 @@ def cmd(large: bool, jobs: int, as_json: bool) -> None:
         times = _run_lanes(_lanes(Path(d), large, jobs), Path(d))
     left = not_compiled()
     total = time.perf_counter() - t0
+    from gatsbi_cli.grid.occupancy import kernel_backend
+
+    grid = kernel_backend()
     later = [k for k in left if k in LARGE_ONLY and not large]
     missed = [k for k in left if k not in later]
     note(
         f"warm-up: done in {total:.1f} s; kernels without a compiled version: "
         + (", ".join(missed) or "none")
         + (f" (and {', '.join(later)}, compiled by --large)" if later else "")
+        + (
+            ""
+            if grid == "c"
+            else "; the occupancy grid runs on numba (its C extension was not built)"
+        )
     )
     summary: dict[str, Any] = {
         "time_s": round(total, 2),
         "jobs": jobs,
         "steps_s": times,
         "not_compiled": left,
+        "grid_kernels": grid,
         "python": sys.version.split()[0],
     }
     if as_json:

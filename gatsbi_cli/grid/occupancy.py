@@ -9,12 +9,18 @@ nothing free. ``min_range`` (not an OctoMap option) drops points closer than it 
 
 Voxels never observed are unknown and hold NaN inside allocated blocks; blocks never touched
 are not allocated at all, so a 500 m x 500 m x 100 m site at 0.2 m costs only what was seen.
-The numba kernels (``gatsbi_cli.grid._kernels``) are imported on first use.
+
+The kernels are the C extension ``gatsbi_cli.grid._cgrid`` (built at install, no numba needed
+to load it) or, where it was not built, the numba kernels of ``gatsbi_cli.grid._kernels``; both
+give bit-identical maps. ``GATSBI_GRID_KERNELS=numba`` chooses the numba ones. Either is
+imported on first use.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
 from dataclasses import asdict, dataclass
 from types import ModuleType
 
@@ -84,10 +90,45 @@ class SensorModel:
         return asdict(self)
 
 
-def _kernels() -> ModuleType:
-    from gatsbi_cli.grid import _kernels
+_BACKEND: list[ModuleType] = []
 
-    return _kernels
+
+def _kernels() -> ModuleType:
+    """The grid kernels in use: the C extension if it was built (and not overridden by
+    ``GATSBI_GRID_KERNELS=numba``), else the numba kernels."""
+    if not _BACKEND:
+        mod: ModuleType | None = None
+        if os.environ.get("GATSBI_GRID_KERNELS", "").strip().lower() != "numba":
+            try:
+                import gatsbi_cli.grid._cgrid as cgrid
+
+                mod = cgrid
+            except ImportError:
+                mod = None
+        if mod is None:
+            from gatsbi_cli.grid import _kernels as nk
+
+            mod = nk
+        _BACKEND.append(mod)
+    return _BACKEND[0]
+
+
+def kernel_backend() -> str:
+    """``"c"`` or ``"numba"``: which grid kernels this process uses."""
+    return "numba" if _kernels().__name__.endswith("._kernels") else "c"
+
+
+def _compiled_in_c() -> bool:
+    return kernel_backend() == "c"
+
+
+def _count_known(lo: NDArray[np.float32], nb: int) -> NDArray[np.int64]:
+    k = _kernels()
+    if _compiled_in_c():
+        out = np.empty(nb, dtype=np.int64)
+        k.count_known(lo, nb, out)
+        return out
+    return np.asarray(k.count_known(lo, nb))
 
 
 class _Store:
@@ -96,7 +137,9 @@ class _Store:
 
     def __init__(self, cap: int) -> None:
         self.lo = np.empty((cap, BLOCK_VOXELS), dtype=np.float32)
-        self.bits = np.empty((cap, 64), dtype=np.int64)
+        # words 0..63: the voxels updated this scan; 64..127: freed by a ray, not yet updated
+        # (the C kernels defer free updates to the end of a scan; the numba ones use 0..63 only)
+        self.bits = np.empty((cap, 128), dtype=np.int64)
         self.tags = np.empty(cap, dtype=np.int64)
         self.bkeys = np.empty(cap, dtype=np.int64)
         self.htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
@@ -127,7 +170,7 @@ class _Store:
 
     @property
     def nbytes(self) -> int:
-        return self.n_blocks * (BLOCK_VOXELS * 4 + 64 * 8 + 8 + 8) + self.htab.nbytes
+        return self.n_blocks * (BLOCK_VOXELS * 4 + 128 * 8 + 8 + 8) + self.htab.nbytes
 
     @property
     def reserved_bytes(self) -> int:
@@ -242,13 +285,24 @@ class OccupancyGrid:
         if self.threads == 2:
             self._insert_two(pts32, o32, maxrange)
             return
+        self._fill(self._stores[0], -1, pts32, o32, maxrange)
+
+    def _fill(
+        self,
+        st: _Store,
+        part: int,
+        pts32: NDArray[np.float32],
+        o32: NDArray[np.float32],
+        maxrange: float,
+    ) -> None:
+        """One scan into one store (``part`` -1: every block; 0/1: the blocks of that parity),
+        growing the store until the kernel is done."""
         k = _kernels()
-        st = self._stores[0]
         st.resume[:] = 0
         while True:
             status = k.integrate_scan(
                 pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
-                self._cmax, self.scans, -1, st.resume, st.htab, st.bkeys, st.lo, st.bits,
+                self._cmax, self.scans, part, st.resume, st.htab, st.bkeys, st.lo, st.bits,
                 st.tags, st.nb, st.counts,
             )  # fmt: skip
             if status == k.DONE:
@@ -258,9 +312,28 @@ class OccupancyGrid:
     def _insert_two(
         self, pts32: NDArray[np.float32], o32: NDArray[np.float32], maxrange: float
     ) -> None:
+        a, b = self._stores
+        if _compiled_in_c():
+            # the C kernel releases the GIL: one part in a second thread, one here
+            failed: list[BaseException] = []
+
+            def other() -> None:
+                try:
+                    self._fill(b, 1, pts32, o32, maxrange)
+                except BaseException as exc:  # re-raised in the caller's thread
+                    failed.append(exc)
+
+            t = threading.Thread(target=other, name="gatsbi-grid-part1")
+            t.start()
+            try:
+                self._fill(a, 0, pts32, o32, maxrange)
+            finally:
+                t.join()
+            if failed:
+                raise failed[0]
+            return
         from gatsbi_cli.grid import _kernels_mt as mt
 
-        a, b = self._stores
         a.resume[:] = 0
         b.resume[:] = 0
         while True:
@@ -301,7 +374,7 @@ class OccupancyGrid:
         bkeys = np.concatenate([st.bkeys[: st.n_blocks] for st in self._stores])
         part = np.concatenate([np.full(st.n_blocks, i) for i, st in enumerate(self._stores)])
         local = np.concatenate([np.arange(st.n_blocks) for st in self._stores])
-        counts = np.concatenate([k.count_known(st.lo, st.n_blocks) for st in self._stores])
+        counts = np.concatenate([_count_known(st.lo, st.n_blocks) for st in self._stores])
         order = np.argsort(bkeys, kind="stable")
         starts = np.concatenate([[0], np.cumsum(counts[order])]).astype(np.int64)
         n = int(starts[-1])

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 from tests.conftest import ROOT, run_gatsbi
 
@@ -37,17 +40,23 @@ def _cached_kernels() -> set[str]:
     return out
 
 
-def test_empty_cache_lists_every_kernel_and_no_inline_helper(tmp_path: Path) -> None:
+@pytest.mark.parametrize("grid", ["c", "numba"])
+def test_empty_cache_lists_every_kernel_and_no_inline_helper(tmp_path: Path, grid: str) -> None:
     """With an empty NUMBA_CACHE_DIR every cached kernel is reported as not compiled, and the
-    inline="always" helpers (compiled into their callers) never are."""
+    inline="always" helpers (compiled into their callers) never are; the grid's numba kernels
+    only when the grid runs on them (``GATSBI_GRID_KERNELS=numba``), not beside its C kernels."""
+    from gatsbi_cli.cli.warmup import GRID_FALLBACK
+
     code = "import json; from gatsbi_cli.cli.warmup import not_compiled; print(json.dumps(not_compiled()))"
-    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin", "GATSBI_GRID_KERNELS": grid}
     r = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120
     )
     assert r.returncode == 0, r.stderr
-    assert set(json.loads(r.stdout)) == _cached_kernels()
-    assert "grid._kernels.integrate_scan" in _cached_kernels()
+    fallback = {k for k in _cached_kernels() if k.rsplit(".", 1)[0] in GRID_FALLBACK}
+    assert "grid._kernels.integrate_scan" in fallback
+    want = _cached_kernels() if grid == "numba" else _cached_kernels() - fallback
+    assert set(json.loads(r.stdout)) == want
 
 
 def test_every_module_defining_a_kernel_is_checked_by_warm_up() -> None:
@@ -67,7 +76,8 @@ def test_every_module_defining_a_kernel_is_checked_by_warm_up() -> None:
 
 def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
     """The warm-up step for the kernels the commands leave out gives each a compiled version
-    (the five the flight never reaches, ``_formula_call`` with --large)."""
+    (the five the flight never reaches, ``_formula_call`` with --large), here with the grid on
+    its numba fallback (with the C extension, the grid's two are not numba's to compile)."""
     names = [
         "grid._kernels.lookup",
         "grid._kernels_mt.integrate_two",
@@ -85,8 +95,9 @@ def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
         "    return len(getattr(importlib.import_module('gatsbi_cli.' + mod), fn).signatures)\n"
         "print(json.dumps({n: sigs(n) for n in names}))\n"
     )
+    env = dict(os.environ, GATSBI_GRID_KERNELS="numba")
     r = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300
     )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout.splitlines()[-1]) == dict.fromkeys(names, 1)
@@ -95,7 +106,6 @@ def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
 def test_solver_compile_lock_is_held_across_processes(tmp_path: Path) -> None:
     """While one process compiles the solver kernels (``ensure_compiled``'s lock), another
     cannot take the same lock: it would wait, then load them from the cache."""
-    import os
 
     code = (
         "import fcntl, sys\n"

@@ -1,0 +1,585 @@
+/* Occupancy-grid kernels compiled ahead of time (a C extension built at install; the numba
+ * kernels in _kernels.py are the fallback where no C compiler was available).
+ *
+ * The same storage and the same arithmetic as _kernels.py, so both give bit-identical maps
+ * (tests/grid/test_cgrid.py compares them): 16^3-voxel blocks found through an open-addressing
+ * hash table; OctoMap's unsigned keys (floor(x * (1 / res)) + 32768); OctoMap's
+ * computeUpdate/computeRayKeys arithmetic (float32 points, directions and norms; double
+ * tMax/tDelta).
+ *
+ * One difference in how the work is done, not in the result: a ray marks the voxels it frees in
+ * a per-block "pending" bitmask only, and the free update is applied once per voxel when the
+ * scan's rays are all traced. Every voxel is updated at most once per scan either way (occupied
+ * end points first), and an update depends only on the voxel's value before the scan, so the
+ * log-odds are the same; the hot loop no longer reads and writes a float at every step.
+ *
+ * bits (cap, 128) int64 per block: words 0..63 the voxels updated this scan ("done"), words
+ * 64..127 the voxels a ray freed and not yet updated ("pending"). tags (cap,) the scan that
+ * last touched the block; a block is given fresh masks the first time a scan touches it.
+ *
+ * Array arguments come through the buffer protocol (no NumPy headers needed to build); their
+ * types, shapes and contiguity are checked, and the kernels release the GIL, so two threads can
+ * fill the two stores of OccupancyGrid(threads=2) at once.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#define TREE_MAX 32768
+#define KEY_LIMIT 65536
+#define BLOCK_VOXELS 4096
+#define WORDS 64
+#define BITS_ROW 128
+#define DONE 0
+#define NEED_SPACE 1
+
+/* -- buffers ------------------------------------------------------------------------------ */
+typedef struct {
+    Py_buffer v;
+    int held;
+} Buf;
+
+static void release(Buf *b, int n) {
+    for (int i = 0; i < n; i++)
+        if (b[i].held) {
+            PyBuffer_Release(&b[i].v);
+            b[i].held = 0;
+        }
+}
+
+/* kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64; ndim 1 or 2 (cols checked if > 0) */
+static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t cols,
+               int writable) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    b->held = 1;
+    const char *f = b->v.format ? b->v.format : "B";
+    if (*f == '<' || *f == '=' || *f == '@') f++;
+    int ok;
+    switch (kind) {
+    case 'f': ok = (*f == 'f' && b->v.itemsize == 4); break;
+    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
+    case 'i': ok = ((*f == 'i' || *f == 'l') && b->v.itemsize == 4); break;
+    default: ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
+    }
+    if (!ok || f[1] != '\0') {
+        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
+        return -1;
+    }
+    if (b->v.ndim != ndim || (ndim == 2 && cols > 0 && b->v.shape[1] != cols)) {
+        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
+        return -1;
+    }
+    return 0;
+}
+
+static Py_ssize_t rows(Buf *b) { return b->v.ndim ? b->v.shape[0] : 0; }
+
+/* -- the map ------------------------------------------------------------------------------ */
+typedef struct {
+    int32_t *htab;
+    int64_t hmask;
+    int64_t *bkeys;
+    float *lo;
+    int64_t *bits;
+    int64_t *tags;
+    int64_t *nb;
+    int64_t scan;
+} Map;
+
+static inline int64_t hash_of(int64_t packed, int64_t mask) {
+    int64_t bx = packed & 0xFFF, by = (packed >> 12) & 0xFFF, bz = packed >> 24;
+    return ((bx * 73856093) ^ (by * 19349663) ^ (bz * 83492791)) & mask;
+}
+
+/* Index of block (bx, by, bz), created (all NaN) if absent; its masks are fresh this scan. */
+static inline int64_t block_of(Map *m, int64_t bx, int64_t by, int64_t bz) {
+    int64_t packed = bx | (by << 12) | (bz << 24);
+    int64_t h = hash_of(packed, m->hmask);
+    for (;;) {
+        int64_t idx = m->htab[h];
+        if (idx < 0) {
+            idx = m->nb[0];
+            m->nb[0] = idx + 1;
+            m->htab[h] = (int32_t)idx;
+            m->bkeys[idx] = packed;
+            float *row = m->lo + idx * BLOCK_VOXELS;
+            for (int j = 0; j < BLOCK_VOXELS; j++) row[j] = NAN;
+            memset(m->bits + idx * BITS_ROW, 0, BITS_ROW * sizeof(int64_t));
+            m->tags[idx] = m->scan;
+            return idx;
+        }
+        if (m->bkeys[idx] == packed) {
+            if (m->tags[idx] != m->scan) {
+                m->tags[idx] = m->scan;
+                memset(m->bits + idx * BITS_ROW, 0, BITS_ROW * sizeof(int64_t));
+            }
+            return idx;
+        }
+        h = (h + 1) & m->hmask;
+    }
+}
+
+static inline int local_of(int64_t kx, int64_t ky, int64_t kz) {
+    return (int)((kx & 15) | ((ky & 15) << 4) | ((kz & 15) << 8));
+}
+
+/* Apply delta to a voxel unless it was updated this scan (the end points: occupied wins). */
+static inline void update_now(Map *m, int64_t b, int local, float delta, float cmin, float cmax) {
+    int64_t *done = m->bits + b * BITS_ROW;
+    uint64_t bit = (uint64_t)1 << (local & 63);
+    uint64_t x = (uint64_t)done[local >> 6];
+    if (x & bit) return;
+    done[local >> 6] = (int64_t)(x | bit);
+    float *p = m->lo + b * BLOCK_VOXELS + local;
+    float v = *p;
+    float v0 = (v != v) ? 0.0f : v;
+    float nv = v0 + delta;
+    nv = nv < cmin ? cmin : nv;
+    nv = nv > cmax ? cmax : nv;
+    *p = nv;
+}
+
+static inline void mark_free(Map *m, int64_t b, int local) {
+    m->bits[b * BITS_ROW + WORDS + (local >> 6)] |= (int64_t)((uint64_t)1 << (local & 63));
+}
+
+/* The pending free updates of every block this scan touched, each voxel once. */
+static void apply_pending(Map *m, float miss, float cmin, float cmax) {
+    int64_t nb = m->nb[0];
+    for (int64_t b = 0; b < nb; b++) {
+        if (m->tags[b] != m->scan) continue;
+        int64_t *done = m->bits + b * BITS_ROW;
+        int64_t *pend = done + WORDS;
+        float *row = m->lo + b * BLOCK_VOXELS;
+        for (int w = 0; w < WORDS; w++) {
+            uint64_t todo = (uint64_t)pend[w] & ~(uint64_t)done[w];
+            pend[w] = 0;
+            if (!todo) continue;
+            done[w] = (int64_t)((uint64_t)done[w] | todo);
+            while (todo) {
+                int j = __builtin_ctzll(todo);
+                todo &= todo - 1;
+                float *p = row + w * 64 + j;
+                float v = *p;
+                float v0 = (v != v) ? 0.0f : v;
+                float nv = v0 + miss;
+                nv = nv < cmin ? cmin : nv;
+                nv = nv > cmax ? cmax : nv;
+                *p = nv;
+            }
+        }
+    }
+}
+
+static inline int64_t key_of(float c, double inv_res) {
+    return (int64_t)floor(inv_res * (double)c) + TREE_MAX;
+}
+
+static inline int in_range(int64_t k) { return k >= 0 && k < KEY_LIMIT; }
+
+static inline int owned(int64_t bx, int64_t by, int64_t bz, int64_t part) {
+    return part < 0 || ((bx + by + bz) & 1) == part;
+}
+
+/* OctoMap's computeRayKeys(origin, end): the origin voxel and the voxels up to (not including)
+ * the end voxel are marked free (only in the blocks of part). */
+static void ray(Map *m, float ox, float oy, float oz, float ex, float ey, float ez, double res,
+                double inv_res, int64_t part) {
+    int64_t kx = key_of(ox, inv_res), ky = key_of(oy, inv_res), kz = key_of(oz, inv_res);
+    int64_t ekx = key_of(ex, inv_res), eky = key_of(ey, inv_res), ekz = key_of(ez, inv_res);
+    if (!(in_range(kx) && in_range(ky) && in_range(kz))) return;
+    if (!(in_range(ekx) && in_range(eky) && in_range(ekz))) return;
+    if (kx == ekx && ky == eky && kz == ekz) return;
+    int64_t cbx = kx >> 4, cby = ky >> 4, cbz = kz >> 4;
+    int own = owned(cbx, cby, cbz, part);
+    int64_t b = 0;
+    if (own) {
+        b = block_of(m, cbx, cby, cbz);
+        mark_free(m, b, local_of(kx, ky, kz));
+    }
+    float dx = ex - ox, dy = ey - oy, dz = ez - oz;
+    float nsq = (dx * dx + dy * dy) + dz * dz;
+    float length = (float)sqrt((double)nsq);
+    dx = dx / length;
+    dy = dy / length;
+    dz = dz / length;
+    double half = res * 0.5;
+    int sx = dx > 0 ? 1 : (dx < 0 ? -1 : 0);
+    int sy = dy > 0 ? 1 : (dy < 0 ? -1 : 0);
+    int sz = dz > 0 ? 1 : (dz < 0 ? -1 : 0);
+    double tmx = DBL_MAX, tdx = DBL_MAX, tmy = DBL_MAX, tdy = DBL_MAX, tmz = DBL_MAX,
+           tdz = DBL_MAX;
+    if (sx != 0) {
+        double vb = ((double)(kx - TREE_MAX) + 0.5) * res + (double)(float)(sx * half);
+        tmx = (vb - (double)ox) / (double)dx;
+        tdx = res / fabs((double)dx);
+    }
+    if (sy != 0) {
+        double vb = ((double)(ky - TREE_MAX) + 0.5) * res + (double)(float)(sy * half);
+        tmy = (vb - (double)oy) / (double)dy;
+        tdy = res / fabs((double)dy);
+    }
+    if (sz != 0) {
+        double vb = ((double)(kz - TREE_MAX) + 0.5) * res + (double)(float)(sz * half);
+        tmz = (vb - (double)oz) / (double)dz;
+        tdz = res / fabs((double)dz);
+    }
+    double flen = (double)length;
+    uint64_t *pend = (uint64_t *)(m->bits + b * BITS_ROW + WORDS);
+    for (;;) {
+        /* OctoMap: x if tMax.x < tMax.y and tMax.x < tMax.z; else y if tMax.y < tMax.z; else z
+         * (branches, not a branch-free axis pick: measured 1.8x faster, the axis sequence along
+         * a ray is well predicted) */
+        int newblock;
+        if (tmx < tmy) {
+            if (tmx < tmz) {
+                kx += sx;
+                tmx += tdx;
+                newblock = (kx >> 4) != cbx;
+            } else {
+                kz += sz;
+                tmz += tdz;
+                newblock = (kz >> 4) != cbz;
+            }
+        } else {
+            if (tmy < tmz) {
+                ky += sy;
+                tmy += tdy;
+                newblock = (ky >> 4) != cby;
+            } else {
+                kz += sz;
+                tmz += tdz;
+                newblock = (kz >> 4) != cbz;
+            }
+        }
+        if (kx == ekx && ky == eky && kz == ekz) break;
+        double dist = tmy < tmz ? tmy : tmz;
+        dist = tmx < dist ? tmx : dist;
+        if (dist > flen) break;
+        if (newblock) {
+            if (!(in_range(kx) && in_range(ky) && in_range(kz))) break;
+            cbx = kx >> 4;
+            cby = ky >> 4;
+            cbz = kz >> 4;
+            own = owned(cbx, cby, cbz, part);
+            if (own) {
+                b = block_of(m, cbx, cby, cbz);
+                pend = (uint64_t *)(m->bits + b * BITS_ROW + WORDS);
+            }
+        }
+        if (own) {
+            int local = local_of(kx, ky, kz);
+            pend[local >> 6] |= (uint64_t)1 << (local & 63);
+        }
+    }
+}
+
+static inline float norm_of(float dx, float dy, float dz) { return (dx * dx + dy * dy) + dz * dz; }
+
+static PyObject *integrate_scan(PyObject *self, PyObject *args) {
+    PyObject *o[10];
+    double res, maxrange, minrange, hit_d, miss_d, cmin_d, cmax_d;
+    long long scan, part;
+    if (!PyArg_ParseTuple(args, "OOdddddddLLOOOOOOOO", &o[0], &o[1], &res, &maxrange, &minrange,
+                          &hit_d, &miss_d, &cmin_d, &cmax_d, &scan, &part, &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    Buf b[10];
+    memset(b, 0, sizeof(b));
+    if (get(o[0], &b[0], "points", 'f', 2, 3, 0) || get(o[1], &b[1], "origin", 'f', 1, 0, 0) ||
+        get(o[2], &b[2], "resume", 'q', 1, 0, 1) || get(o[3], &b[3], "htab", 'i', 1, 0, 1) ||
+        get(o[4], &b[4], "bkeys", 'q', 1, 0, 1) ||
+        get(o[5], &b[5], "lo", 'f', 2, BLOCK_VOXELS, 1) ||
+        get(o[6], &b[6], "bits", 'q', 2, BITS_ROW, 1) || get(o[7], &b[7], "tags", 'q', 1, 0, 1) ||
+        get(o[8], &b[8], "nb", 'q', 1, 0, 1) || get(o[9], &b[9], "counts", 'q', 1, 0, 1)) {
+        release(b, 10);
+        return NULL;
+    }
+    Py_ssize_t cap = rows(&b[5]);
+    Py_ssize_t hcap = rows(&b[3]);
+    if (rows(&b[1]) != 3 || rows(&b[2]) != 3 || rows(&b[8]) < 1 || rows(&b[9]) != 4 ||
+        rows(&b[6]) != cap || rows(&b[7]) != cap || rows(&b[4]) != cap || hcap < 1 ||
+        (hcap & (hcap - 1)) != 0 || ((int64_t *)b[8].v.buf)[0] > cap) {
+        release(b, 10);
+        PyErr_SetString(PyExc_ValueError, "integrate_scan: inconsistent store arrays");
+        return NULL;
+    }
+    const float *pts = (const float *)b[0].v.buf;
+    const float *origin = (const float *)b[1].v.buf;
+    int64_t *resume = (int64_t *)b[2].v.buf;
+    int64_t *counts = (int64_t *)b[9].v.buf;
+    Py_ssize_t n = rows(&b[0]);
+    Map m = {(int32_t *)b[3].v.buf, (int64_t)hcap - 1, (int64_t *)b[4].v.buf, (float *)b[5].v.buf,
+             (int64_t *)b[6].v.buf, (int64_t *)b[7].v.buf, (int64_t *)b[8].v.buf, (int64_t)scan};
+    float hit = (float)hit_d, miss = (float)miss_d, cmin = (float)cmin_d, cmax = (float)cmax_d;
+    int status = DONE;
+    Py_BEGIN_ALLOW_THREADS;
+    double inv_res = 1.0 / res;
+    float ox = origin[0], oy = origin[1], oz = origin[2];
+    if (resume[0] == 2) goto out;
+    if (resume[0] == 0) {
+        for (Py_ssize_t i = resume[1]; i < n; i++) {
+            float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
+            double nrm = sqrt((double)norm_of(px - ox, py - oy, pz - oz));
+            if (nrm < minrange) continue;
+            if (maxrange >= 0.0 && nrm > maxrange) continue;
+            int64_t kx = key_of(px, inv_res), ky = key_of(py, inv_res), kz = key_of(pz, inv_res);
+            if (!(in_range(kx) && in_range(ky) && in_range(kz))) continue;
+            if (!owned(kx >> 4, ky >> 4, kz >> 4, part)) continue;
+            if (m.nb[0] + 1 > cap || 2 * (m.nb[0] + 1) > hcap) {
+                resume[1] = i;
+                resume[2] = 1;
+                status = NEED_SPACE;
+                goto out;
+            }
+            int64_t blk = block_of(&m, kx >> 4, ky >> 4, kz >> 4);
+            update_now(&m, blk, local_of(kx, ky, kz), hit, cmin, cmax);
+            counts[0] += 1;
+        }
+        resume[0] = 1;
+        resume[1] = 0;
+    }
+    {
+        float fmax = (float)maxrange;
+        for (Py_ssize_t i = resume[1]; i < n; i++) {
+            float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
+            float dx = px - ox, dy = py - oy, dz = pz - oz;
+            double nrm = sqrt((double)norm_of(dx, dy, dz));
+            if (nrm < minrange) {
+                counts[3] += 1;
+                continue;
+            }
+            int clipped = 0;
+            if (maxrange >= 0.0 && nrm > maxrange) {
+                float fl = (float)nrm;
+                px = ox + (dx / fl) * fmax;
+                py = oy + (dy / fl) * fmax;
+                pz = oz + (dz / fl) * fmax;
+                clipped = 1;
+            }
+            int64_t need = llabs((key_of(px, inv_res) >> 4) - (key_of(ox, inv_res) >> 4)) +
+                           llabs((key_of(py, inv_res) >> 4) - (key_of(oy, inv_res) >> 4)) +
+                           llabs((key_of(pz, inv_res) >> 4) - (key_of(oz, inv_res) >> 4)) + 2;
+            if (m.nb[0] + need > cap || 2 * (m.nb[0] + need) > hcap) {
+                resume[1] = i;
+                resume[2] = need;
+                status = NEED_SPACE;
+                goto out;
+            }
+            ray(&m, ox, oy, oz, px, py, pz, res, inv_res, part);
+            counts[1] += 1;
+            counts[2] += clipped;
+        }
+    }
+    apply_pending(&m, miss, cmin, cmax);
+    resume[0] = 2;
+    resume[1] = 0;
+out:
+    Py_END_ALLOW_THREADS;
+    release(b, 10);
+    return PyLong_FromLong(status);
+}
+
+/* rehash(htab, bkeys, nb): fill the empty table htab (all -1) with blocks 0..nb-1. */
+static PyObject *rehash(PyObject *self, PyObject *args) {
+    PyObject *ho, *ko;
+    long long nb;
+    if (!PyArg_ParseTuple(args, "OOL", &ho, &ko, &nb)) return NULL;
+    Buf b[2];
+    memset(b, 0, sizeof(b));
+    if (get(ho, &b[0], "htab", 'i', 1, 0, 1) || get(ko, &b[1], "bkeys", 'q', 1, 0, 0)) {
+        release(b, 2);
+        return NULL;
+    }
+    Py_ssize_t hcap = rows(&b[0]);
+    if (nb < 0 || nb > rows(&b[1]) || nb >= hcap || (hcap & (hcap - 1)) != 0) {
+        release(b, 2);
+        PyErr_SetString(PyExc_ValueError, "rehash: inconsistent arrays");
+        return NULL;
+    }
+    int32_t *htab = (int32_t *)b[0].v.buf;
+    const int64_t *bkeys = (const int64_t *)b[1].v.buf;
+    int64_t mask = (int64_t)hcap - 1;
+    for (long long i = 0; i < nb; i++) {
+        int64_t h = hash_of(bkeys[i], mask);
+        while (htab[h] >= 0) h = (h + 1) & mask;
+        htab[h] = (int32_t)i;
+    }
+    release(b, 2);
+    Py_RETURN_NONE;
+}
+
+/* lookup(keys, htab, bkeys, lo, out): log-odds out (N,) float32 of unsigned keys (N, 3)
+ * int64, NaN where unknown. */
+static PyObject *lookup(PyObject *self, PyObject *args) {
+    PyObject *o[5];
+    if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
+    Buf b[5];
+    memset(b, 0, sizeof(b));
+    if (get(o[0], &b[0], "keys", 'q', 2, 3, 0) || get(o[1], &b[1], "htab", 'i', 1, 0, 0) ||
+        get(o[2], &b[2], "bkeys", 'q', 1, 0, 0) ||
+        get(o[3], &b[3], "lo", 'f', 2, BLOCK_VOXELS, 0) ||
+        get(o[4], &b[4], "out", 'f', 1, 0, 1)) {
+        release(b, 5);
+        return NULL;
+    }
+    Py_ssize_t n = rows(&b[0]), hcap = rows(&b[1]);
+    if (rows(&b[4]) != n || (hcap & (hcap - 1)) != 0 || rows(&b[2]) != rows(&b[3])) {
+        release(b, 5);
+        PyErr_SetString(PyExc_ValueError, "lookup: inconsistent arrays");
+        return NULL;
+    }
+    const int64_t *keys = (const int64_t *)b[0].v.buf;
+    const int32_t *htab = (const int32_t *)b[1].v.buf;
+    const int64_t *bkeys = (const int64_t *)b[2].v.buf;
+    const float *lo = (const float *)b[3].v.buf;
+    float *out = (float *)b[4].v.buf;
+    int64_t mask = (int64_t)hcap - 1;
+    Py_BEGIN_ALLOW_THREADS;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        int64_t kx = keys[3 * i], ky = keys[3 * i + 1], kz = keys[3 * i + 2];
+        out[i] = NAN;
+        if (!(in_range(kx) && in_range(ky) && in_range(kz))) continue;
+        int64_t packed = (kx >> 4) | ((ky >> 4) << 12) | ((kz >> 4) << 24);
+        int64_t h = hash_of(packed, mask);
+        for (;;) {
+            int64_t idx = htab[h];
+            if (idx < 0) break;
+            if (bkeys[idx] == packed) {
+                out[i] = lo[idx * BLOCK_VOXELS + local_of(kx, ky, kz)];
+                break;
+            }
+            h = (h + 1) & mask;
+        }
+    }
+    Py_END_ALLOW_THREADS;
+    release(b, 5);
+    Py_RETURN_NONE;
+}
+
+/* count_known(lo, nb, out): known (non-NaN) voxels of blocks 0..nb-1 into out (nb,) int64. */
+static PyObject *count_known(PyObject *self, PyObject *args) {
+    PyObject *lo_o, *out_o;
+    long long nb;
+    if (!PyArg_ParseTuple(args, "OLO", &lo_o, &nb, &out_o)) return NULL;
+    Buf b[2];
+    memset(b, 0, sizeof(b));
+    if (get(lo_o, &b[0], "lo", 'f', 2, BLOCK_VOXELS, 0) ||
+        get(out_o, &b[1], "out", 'q', 1, 0, 1)) {
+        release(b, 2);
+        return NULL;
+    }
+    if (nb < 0 || nb > rows(&b[0]) || rows(&b[1]) != nb) {
+        release(b, 2);
+        PyErr_SetString(PyExc_ValueError, "count_known: inconsistent arrays");
+        return NULL;
+    }
+    const float *lo = (const float *)b[0].v.buf;
+    int64_t *out = (int64_t *)b[1].v.buf;
+    for (long long i = 0; i < nb; i++) {
+        const float *row = lo + i * BLOCK_VOXELS;
+        int64_t c = 0;
+        for (int j = 0; j < BLOCK_VOXELS; j++) c += (row[j] == row[j]);
+        out[i] = c;
+    }
+    release(b, 2);
+    Py_RETURN_NONE;
+}
+
+/* export_known(lo, bkeys, order, starts, keys_out, vals_out): the known voxels of blocks order
+ * (block order[i] from row starts[i]) as signed keys (K, 3) int32 and log-odds (K,) float32,
+ * voxels in local (z, y, x) order. */
+static PyObject *export_known(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf b[6];
+    memset(b, 0, sizeof(b));
+    if (get(o[0], &b[0], "lo", 'f', 2, BLOCK_VOXELS, 0) ||
+        get(o[1], &b[1], "bkeys", 'q', 1, 0, 0) || get(o[2], &b[2], "order", 'q', 1, 0, 0) ||
+        get(o[3], &b[3], "starts", 'q', 1, 0, 0) ||
+        get(o[4], &b[4], "keys_out", 'i', 2, 3, 1) || get(o[5], &b[5], "vals_out", 'f', 1, 0, 1)) {
+        release(b, 6);
+        return NULL;
+    }
+    Py_ssize_t n = rows(&b[2]), cap = rows(&b[0]), kout = rows(&b[5]);
+    if (rows(&b[3]) != n || rows(&b[1]) != cap || rows(&b[4]) != kout) {
+        release(b, 6);
+        PyErr_SetString(PyExc_ValueError, "export_known: inconsistent arrays");
+        return NULL;
+    }
+    const float *lo = (const float *)b[0].v.buf;
+    const int64_t *bkeys = (const int64_t *)b[1].v.buf;
+    const int64_t *order = (const int64_t *)b[2].v.buf;
+    const int64_t *starts = (const int64_t *)b[3].v.buf;
+    int32_t *keys = (int32_t *)b[4].v.buf;
+    float *vals = (float *)b[5].v.buf;
+    int bad = 0;
+    for (Py_ssize_t i = 0; i < n && !bad; i++) {
+        int64_t blk = order[i];
+        if (blk < 0 || blk >= cap) {
+            bad = 1;
+            break;
+        }
+        int64_t pk = bkeys[blk];
+        int32_t x0 = (int32_t)((pk & 0xFFF) * 16 - TREE_MAX);
+        int32_t y0 = (int32_t)(((pk >> 12) & 0xFFF) * 16 - TREE_MAX);
+        int32_t z0 = (int32_t)((pk >> 24) * 16 - TREE_MAX);
+        int64_t r = starts[i];
+        const float *row = lo + blk * BLOCK_VOXELS;
+        for (int j = 0; j < BLOCK_VOXELS; j++) {
+            float v = row[j];
+            if (v != v) continue;
+            if (r < 0 || r >= kout) {
+                bad = 1;
+                break;
+            }
+            keys[3 * r] = x0 + (j & 15);
+            keys[3 * r + 1] = y0 + ((j >> 4) & 15);
+            keys[3 * r + 2] = z0 + (j >> 8);
+            vals[r] = v;
+            r++;
+        }
+    }
+    release(b, 6);
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "export_known: rows out of range");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"integrate_scan", integrate_scan, METH_VARARGS,
+     "integrate_scan(points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, part,"
+     " resume, htab, bkeys, lo, bits, tags, nb, counts) -> status (0 done, 1 need space)"},
+    {"rehash", rehash, METH_VARARGS, "rehash(htab, bkeys, nb)"},
+    {"lookup", lookup, METH_VARARGS, "lookup(keys, htab, bkeys, lo, out)"},
+    {"count_known", count_known, METH_VARARGS, "count_known(lo, nb, out)"},
+    {"export_known", export_known, METH_VARARGS,
+     "export_known(lo, bkeys, order, starts, keys_out, vals_out)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_cgrid",
+                                    "Occupancy-grid kernels in C (see _cgrid.c).", -1, methods};
+
+PyMODINIT_FUNC PyInit__cgrid(void) {
+    PyObject *mod = PyModule_Create(&module);
+    if (!mod) return NULL;
+    if (PyModule_AddIntConstant(mod, "DONE", DONE) < 0 ||
+        PyModule_AddIntConstant(mod, "NEED_SPACE", NEED_SPACE) < 0 ||
+        PyModule_AddIntConstant(mod, "BITS_ROW", BITS_ROW) < 0) {
+        Py_DECREF(mod);
+        return NULL;
+    }
+    return mod;
+}

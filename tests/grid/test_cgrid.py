@@ -1,0 +1,126 @@
+"""The grid's C kernels (``grid._cgrid``) against its numba kernels: the same maps, bit for bit.
+
+The C extension is built by the README's install; the numba kernels are its fallback, chosen
+here with ``GATSBI_GRID_KERNELS=numba`` in a child process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT, SAMPLE_DATA
+
+#: Child: the same seeded scans into a grid; prints the SHA-256 of its voxels and its counts.
+CHILD = r"""
+import hashlib, json, sys
+import numpy as np
+from gatsbi_cli.grid.occupancy import OccupancyGrid, kernel_backend
+from tests.grid.helpers import random_scans, scene_scans
+
+out = {"backend": kernel_backend()}
+for threads in (1, 2):
+    for res, reach, max_range, min_range in ((0.2, 9.0, 8.0, 0.0), (0.5, 30.0, None, 0.7)):
+        g = OccupancyGrid(res, max_range=max_range, min_range=min_range, threads=threads,
+                          initial_blocks=1)
+        for pts, o in random_scans(11, 6, 3000, reach, res) + scene_scans(5, res)[:4]:
+            g.insert_scan(pts, o)
+        # rays that returned nothing, cleared for 6 m in the last scan
+        g.clear_rays(pts[:500] * 3.0, o, 6.0)
+        k, v = g.to_arrays()
+        probe = np.concatenate([k[::97], k[:50] + 1000]).astype(np.int64)
+        h = hashlib.sha256(k.tobytes() + v.tobytes() + g.logodds_at_keys(probe).tobytes())
+        out[f"{threads}/{res}"] = [h.hexdigest(), g.counts.tolist(), len(v)]
+print(json.dumps(out))
+"""
+
+
+def _child(grid: str) -> dict:
+    env = dict(os.environ, GATSBI_GRID_KERNELS=grid)
+    r = subprocess.run(
+        [sys.executable, "-c", CHILD], capture_output=True, text=True, cwd=ROOT, env=env,
+        timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.splitlines()[-1])
+
+
+def test_the_install_built_the_c_kernels() -> None:
+    from gatsbi_cli.grid.occupancy import kernel_backend
+
+    assert kernel_backend() == "c", "the README's install should build gatsbi_cli.grid._cgrid"
+
+
+def test_c_and_numba_kernels_give_the_same_maps() -> None:
+    """Growth from one block, two threads, min and max range, cleared rays, look-ups: the same
+    voxels, log-odds and counts from both kernels."""
+    c, nb = _child("c"), _child("numba")
+    assert c.pop("backend") == "c" and nb.pop("backend") == "numba"
+    assert c == nb
+    assert c["1/0.2"] == c["2/0.2"] and c["1/0.5"] == c["2/0.5"]  # threads change nothing
+    assert all(n > 20000 for _, _, n in c.values())
+
+
+def test_gmap_of_a_sample_log_is_byte_identical(tmp_path: Path) -> None:
+    """``gatsbi map`` on a committed log writes the same ``.gmap`` with either kernel."""
+    log = Path(SAMPLE_DATA) / "box_girder.mcap"
+    if not log.is_file():
+        pytest.skip("sample_data/box_girder.mcap is missing")
+    digests = []
+    for grid in ("c", "numba"):
+        out = tmp_path / f"{grid}.gmap"
+        r = subprocess.run(
+            [sys.executable, "-m", "gatsbi_cli", "map", str(log), "--res", "0.5", "-o", str(out)],
+            capture_output=True, text=True, cwd=ROOT, timeout=300,
+            env=dict(os.environ, GATSBI_GRID_KERNELS=grid),
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        digests.append(hashlib.sha256(out.read_bytes()).hexdigest())
+    assert digests[0] == digests[1]
+
+
+def test_map_command_loads_no_numba(tmp_path: Path) -> None:
+    """With the C kernels, ``gatsbi map`` never imports numba (its import and first dispatch
+    cost about a second, more than the mapping itself)."""
+    log = Path(SAMPLE_DATA) / "box_girder.mcap"
+    if not log.is_file():
+        pytest.skip("sample_data/box_girder.mcap is missing")
+    code = (
+        "import sys\nfrom gatsbi_cli.cli.main import main\n"
+        "try:\n    main(sys.argv[1:])\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+        "print('numba' in sys.modules, 'scipy' in sys.modules)\n"
+    )
+    args = ["map", str(log), "--res", "0.5", "-o", str(tmp_path / "m.gmap")]
+    r = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-2:] == ["False", "False"]
+
+
+def test_c_kernels_refuse_wrong_arrays() -> None:
+    """A wrong dtype or shape is a TypeError/ValueError, never a read past an array."""
+    from gatsbi_cli.grid import _cgrid
+
+    keys = np.zeros((4, 3), dtype=np.int64)
+    htab = np.full(16, -1, dtype=np.int32)
+    bkeys = np.zeros(2, dtype=np.int64)
+    lo = np.zeros((2, 4096), dtype=np.float32)
+    out = np.zeros(4, dtype=np.float32)
+    _cgrid.lookup(keys, htab, bkeys, lo, out)
+    assert np.isnan(out).all()
+    with pytest.raises(TypeError, match="keys has the wrong element type"):
+        _cgrid.lookup(keys.astype(np.float64), htab, bkeys, lo, out)
+    with pytest.raises(ValueError, match="lo has the wrong shape"):
+        _cgrid.lookup(keys, htab, bkeys, np.zeros((2, 100), dtype=np.float32), out)
+    with pytest.raises(ValueError, match="inconsistent"):
+        _cgrid.lookup(keys, htab, bkeys, lo, np.zeros(3, dtype=np.float32))
+    with pytest.raises(TypeError, match="C-contiguous"):
+        _cgrid.lookup(np.zeros((3, 4), dtype=np.int64)[:, :3], htab, bkeys, lo, out[:3])
