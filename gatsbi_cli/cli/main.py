@@ -9,9 +9,15 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import sys
 import warnings
 from typing import Any
+
+# NumPy's OpenBLAS starts a thread per core when NumPy is imported, and they spin: about 0.1
+# CPU-s of a short command. gatsbi's heavy work is in its own kernels, not in BLAS, so one BLAS
+# thread unless the user chose otherwise (set before anything imports NumPy).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import click
 

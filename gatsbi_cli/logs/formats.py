@@ -27,6 +27,8 @@ if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
     from rosbags.typesys.store import Typestore
 
+    from gatsbi_cli.logs.mcap_chunks import ChunkedMcap
+
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -235,6 +237,110 @@ class RosbagsBackend(Backend):
             self.reader.close()
 
 
+class McapCdrBackend(Backend):
+    """A ``.mcap`` with the ros2 profile, CDR messages and a summary that indexes its chunks and
+    counts its messages (what ``ros2 bag record`` and the ``mcap`` tools write), read without
+    rosbags unless a type needs it.
+
+    Topics, types, counts and times come from the summary; the chunks are read by
+    :class:`~gatsbi_cli.logs.mcap_chunks.ChunkedMcap`; TF, poses, clouds and fixes are decoded by
+    :mod:`gatsbi_cli.logs.cdr_fast`; any other type (or a message those decoders do not
+    recognise) by rosbags with the log's own definitions, opened only then. Other MCAP files are
+    read by :class:`RosbagsBackend`.
+    """
+
+    @staticmethod
+    def usable(summary: Any) -> bool:
+        """Whether ``summary`` indexes every chunk and counts the messages: chunk indexes, and
+        statistics that count as many chunks."""
+        stats = getattr(summary, "statistics", None)
+        n = len(summary.chunk_indexes)
+        return n > 0 and stats is not None and int(stats.chunk_count) == n
+
+    def __init__(self, path: Path, summary: Any) -> None:
+        from gatsbi_cli.logs.cdr_fast import DECODERS
+        from gatsbi_cli.logs.mcap_chunks import ChunkedMcap
+
+        self.format = "mcap (ros2 profile)"
+        self.paths = [path]
+        self.chunked: ChunkedMcap = ChunkedMcap(path, summary)
+        self._rosbags: Any = None
+        stats = summary.statistics
+        counts = stats.channel_message_counts
+        self.topics = {}
+        self._types: dict[int, str] = {}
+        for cid, ch in sorted(summary.channels.items()):
+            schema = summary.schemas.get(ch.schema_id)
+            mt = normalize_type(schema.name) if schema is not None else "?"
+            self._types[cid] = mt
+            defined = schema is not None and bool(schema.data)
+            n = int(counts.get(cid, 0))
+            if ch.topic in self.topics:
+                self.topics[ch.topic].count += n
+            else:
+                self.topics[ch.topic] = TopicInfo(ch.topic, mt, n, mt in DECODERS or defined)
+        undefined = [t for t in self.topics.values() if not t.known]
+        if undefined:  # no definition in the log: rosbags' typestores decide
+            for t in undefined:
+                t.known = self._fallback()._store_for(t.msgtype) is not None
+        if stats.message_count:
+            self.start_ns = int(stats.message_start_time)
+            self.end_ns = int(stats.message_end_time) + 1  # exclusive, as rosbags gives it
+
+    def _fallback(self) -> Any:
+        """rosbags on the same file, for the types :mod:`cdr_fast` does not decode."""
+        if self._rosbags is None:
+            self._rosbags = RosbagsBackend(self.paths, self.format, ros1=False)
+        return self._rosbags
+
+    def messages(
+        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, object]]:
+        from gatsbi_cli.logs.cdr_fast import DECODERS
+        from gatsbi_cli.logs.mcap_chunks import McapChunkError
+
+        ids = self.chunked.channel_ids(topics)
+        if not ids:
+            return
+        for cid in ids:
+            mt = self._types[cid]
+            if mt not in DECODERS:
+                back = self._fallback()
+                if back._store_for(mt) is None:
+                    raise LogError(
+                        f"cannot decode topic {self.chunked.channels[cid]!r}: "
+                        f"{back.unknown_reason(mt)}"
+                    )
+        gen = self.chunked.messages(ids, start_ns, stop_ns)
+        while True:
+            try:
+                cid, t, raw = next(gen)
+            except StopIteration:
+                return
+            except (McapChunkError, OSError, ValueError, struct.error, EOFError) as exc:
+                raise LogError(
+                    f"cannot read {str(self.paths[0])!r}: {type(exc).__name__}: "
+                    f"{_tidy(str(exc))} (corrupt or truncated log?)"
+                ) from None
+            mt = self._types[cid]
+            fast = DECODERS.get(mt)
+            msg = fast(raw) if fast is not None else None
+            if msg is None:
+                try:
+                    msg = self._fallback()._store_for(mt).deserialize_cdr(bytes(raw), mt)
+                except Exception as exc:
+                    raise LogError(
+                        f"cannot decode a {mt} message on {self.chunked.channels[cid]!r} at log "
+                        f"time {t * 1e-9:.3f}: {type(exc).__name__}: {_tidy(str(exc))}"
+                    ) from None
+            yield self.chunked.channels[cid], int(t), msg
+
+    def close(self) -> None:
+        if self._rosbags is not None:
+            self._rosbags.close()
+            self._rosbags = None
+
+
 class _LazyStore:
     """The default typestore handed to ``AnyReader``: it only reads ``fielddefs``, and only
     for a log without embedded definitions, so the store is built then, not on every open."""
@@ -344,8 +450,9 @@ class McapRos1Backend(Backend):
             self._file.close()
 
 
-def _mcap_profile(path: Path) -> tuple[str, set[str], bool]:
-    """(header profile, channel message encodings, has a readable summary) of an mcap file."""
+def _mcap_profile(path: Path) -> tuple[str, set[str], Any]:
+    """(header profile, channel message encodings, the readable summary or None) of an mcap
+    file."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -362,8 +469,8 @@ def _mcap_profile(path: Path) -> tuple[str, set[str], bool]:
             f"cannot open mcap {str(path)!r}: {type(exc).__name__}: {_tidy(str(exc))} (truncated file?)"
         ) from None
     if summary is None:
-        return profile, set(), False
-    return profile, {c.message_encoding for c in summary.channels.values()}, True
+        return profile, set(), None
+    return profile, {c.message_encoding for c in summary.channels.values()}, summary
 
 
 class McapStreamBackend(Backend):
@@ -513,12 +620,14 @@ def _open_db3(path: Path) -> Backend:
 
 def _open_mcap(path: Path) -> Backend:
     _check_file(path, MCAP_MAGIC, "MCAP file")
-    profile, encodings, has_summary = _mcap_profile(path)
-    if not has_summary:
+    profile, encodings, summary = _mcap_profile(path)
+    if summary is None:
         return McapStreamBackend(path, profile)
     if profile == "ros1" or (not profile and encodings == {"ros1"}):
         return McapRos1Backend(path)
     if profile == "ros2" or (not profile and encodings <= {"cdr"}):
+        if encodings == {"cdr"} and McapCdrBackend.usable(summary):
+            return McapCdrBackend(path, summary)
         return RosbagsBackend([path], "mcap (ros2 profile)", ros1=False)
     raise LogError(
         f"mcap {str(path)!r} has profile {profile!r} with message encodings {sorted(encodings)!r}; "

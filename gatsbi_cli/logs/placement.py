@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from gatsbi_cli.errors import LogError
 from gatsbi_cli.logs.messages import PoseSample, PoseTypeMsg, pose_from_msg
 from gatsbi_cli.logs.pointcloud import Cloud, point_times
-from gatsbi_cli.logs.poses import TfBuffer, Track, extrinsic_matrix
+from gatsbi_cli.logs.poses import TfBuffer, Track, extrinsic_matrix, finite3, quat_ok
 
 TF = "/tf"
 TIME_BIN_S = 1e-3  # per-point poses are evaluated on this grid of times
@@ -108,7 +108,7 @@ class PoseTopic:
         self.from_header = self.from_header and fh
         if fh:
             self.offsets.append(s.stamp - log_ns * 1e-9)
-        if not (np.isfinite(s.p).all() and np.isfinite(s.q).all() and np.dot(s.q, s.q) > 1e-12):
+        if not (finite3(s.p) and quat_ok(s.q)):
             self.bad += 1
             return
         self.samples.append(s)

@@ -24,8 +24,18 @@ GAP_FACTOR = 10.0
 
 
 def quat_ok(q: NDArray[np.float64]) -> bool:
-    """A usable quaternion: finite and not (near) zero length."""
-    return bool(np.isfinite(q).all()) and float(np.dot(q, q)) > 1e-12
+    """A usable quaternion: finite and not (near) zero length (plain floats: this runs once
+    per pose message, where NumPy's per-call cost on 4 numbers dominated)."""
+    x, y, z, w = q.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
+        return False
+    return x * x + y * y + z * z + w * w > 1e-12
+
+
+def finite3(p: NDArray[np.float64]) -> bool:
+    """All three numbers of ``p`` finite."""
+    x, y, z = p.tolist()
+    return math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
 
 
 def matrix(p: NDArray[np.float64], R: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -256,7 +266,7 @@ class TfBuffer:
         """Add one parent->child transform (frame names already without a leading '/')."""
         if not s.frame or not s.child or s.frame == s.child:
             return
-        if not quat_ok(s.q) or not np.isfinite(s.p).all():
+        if not quat_ok(s.q) or not finite3(s.p):
             self._bad_quats += 1
             return
         old = self.parent.get(s.child)

@@ -95,17 +95,17 @@ def test_deflated_gmap_of_earlier_versions_still_loads(tmp_path: Path) -> None:
     assert a.meta_json() == b.meta_json()
 
 
-def test_poses_and_tf_in_one_pass_and_no_fallback_typestore() -> None:
-    """Placing the sample log's scans reads TF and the pose topic in one pass, then the clouds;
-    the log defines its own types, so rosbags' fallback typestores are never built (they are
-    on first need: ``fallbacks`` holds ROS2 humble's definitions)."""
+def test_poses_and_tf_in_one_pass_and_no_rosbags() -> None:
+    """Placing the sample log's scans reads TF and the pose topic in one pass, then the clouds,
+    straight from the mcap's chunks: rosbags is never opened (every type the map reads has a
+    direct decoder)."""
     from gatsbi_cli.logs import open_log
-    from gatsbi_cli.logs.formats import RosbagsBackend, _LazyStore
+    from gatsbi_cli.logs.formats import McapCdrBackend
 
     calls: list[list[str]] = []
     with open_log(SAMPLE_DATA / "box_girder.mcap") as src:
         backend = src.backend
-        assert isinstance(backend, RosbagsBackend)
+        assert isinstance(backend, McapCdrBackend)
         read = backend.messages
 
         def spy(topics, *args, **kwargs):  # type: ignore[no-untyped-def]
@@ -114,7 +114,22 @@ def test_poses_and_tf_in_one_pass_and_no_fallback_typestore() -> None:
 
         backend.messages = spy  # type: ignore[method-assign]
         assert sum(1 for _ in src.iter_scans(end=5)) == 5  # 1 Hz clouds in [0, 5) s
+        assert backend._rosbags is None
+    assert calls == [["/pose", "/tf", "/tf_static"], ["/lidar/points"]]
+
+
+def test_rosbags_builds_no_fallback_typestore_for_a_log_with_definitions() -> None:
+    """rosbags on the same log (its reader for other mcaps) never builds its fallback
+    typestores: the log defines its own types (they are built on first need: ``fallbacks``
+    holds ROS2 humble's definitions)."""
+    from gatsbi_cli.logs.formats import RosbagsBackend, _LazyStore
+
+    backend = RosbagsBackend([SAMPLE_DATA / "box_girder.mcap"], "mcap (ros2 profile)", ros1=False)
+    try:
+        n = sum(1 for _ in backend.messages(["/pose", "/tf", "/tf_static"]))
+        assert n > 100
         assert backend._fallbacks is None
         assert "sensor_msgs/msg/PointCloud2" in _LazyStore(backend).fielddefs
         assert backend._fallbacks is not None and len(backend._fallbacks) == 2
-    assert calls == [["/pose", "/tf", "/tf_static"], ["/lidar/points"]]
+    finally:
+        backend.close()
