@@ -171,6 +171,9 @@ def end_to_end(
     cmd += ["--max-range", str(max_range), "-o", str(out), "--json"]
     if cloud_topic:
         cmd += ["--cloud-topic", cloud_topic]
+    # as a user's install runs it: Python's bytecode cache written and used (a shell with
+    # PYTHONDONTWRITEBYTECODE would recompile gatsbi's modules on every run)
+    env = {k: v for k, v in env.items() if k != "PYTHONDONTWRITEBYTECODE"}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env)
@@ -237,6 +240,14 @@ def agreement(a: Path, b: Path) -> dict[str, Any]:
     }
 
 
+def _backend(env: dict[str, str]) -> str:
+    code = "from gatsbi_cli.grid.occupancy import kernel_backend; print(kernel_backend())"
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env
+    )
+    return r.stdout.strip() or "?"
+
+
 def _mb(b: float | None) -> str:
     return f"{b / 1e6:7.1f}MB" if b is not None else "      n/a"
 
@@ -264,8 +275,18 @@ def main() -> None:
         default=1,
         help="2: also run the two-thread variant (OccupancyGrid(threads=2)); compared on wall time.",
     )
+    ap.add_argument(
+        "--configs",
+        default=",".join(f"{r:g}:{m:g}" for r, m in CONFIGS),
+        help="Resolutions and max ranges, RES:RANGE,... [default: %(default)s].",
+    )
     ap.add_argument("--json", action="store_true", help="Also print all figures as JSON.")
     ns = ap.parse_args()
+    try:
+        configs = [tuple(float(x) for x in c.split(":")) for c in ns.configs.split(",")]
+        assert configs and all(len(c) == 2 and c[0] > 0 and c[1] > 0 for c in configs)
+    except (ValueError, AssertionError):
+        sys.exit(f"--configs {ns.configs!r}: expected RES:RANGE,... such as 0.5:40")
     log = ns.log or next(
         iter(
             sorted((ROOT / "sample_data").glob("*.mcap"))
@@ -275,6 +296,7 @@ def main() -> None:
     )
     if log is None or not Path(log).exists():
         sys.exit("no log: pass --log PATH (sample_data/ has none)")
+    log = Path(log).resolve()  # the children run in the checkout
     with tempfile.TemporaryDirectory(prefix="gatsbi-bench-") as tmp:
         t = Path(tmp)
         scans = t / "scans.npz"
@@ -287,7 +309,7 @@ def main() -> None:
         cold = _child(["--compile-worker"], env)["first_call_s"]
         cached = _child(["--compile-worker"], env)["first_call_s"]
         rows = []
-        for res, mr in CONFIGS:
+        for res, mr in configs:
             r = {"res": res, "max_range": mr}
             for kind in ("ours", "octomap", *(("ours2",) if ns.threads == 2 else ())):
                 args = [
@@ -322,7 +344,8 @@ def main() -> None:
                 r["agreement_2t"] = agreement(t / f"ours2-{res}.npz", t / f"octomap-{res}.npz")
             rows.append(r)
     print(
-        f"numba compile: cold {cold:.2f} s, cached {cached:.2f} s (import + first insert, fresh process)"
+        f"grid kernels ({_backend(env)}): import + first insert in a fresh process {cold:.2f} s "
+        f"on an empty numba cache, {cached:.2f} s after"
     )
     hdr = f"{'res':>5} {'range':>5} | {'ours pts/s':>11} {'octomap pts/s':>13} {'ratio':>6} {'wall':>5} | {'ours RSS+':>9} {'oct RSS+':>9} {'mem':>5} | {'ours map':>9} {'oct tree':>9} | {'known':>9} {'state':>7} {'logodds':>7}"
     print(hdr)

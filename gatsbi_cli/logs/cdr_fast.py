@@ -186,9 +186,39 @@ def _ends_here(b: bytes | memoryview, o: int) -> bool:
     return o <= len(b) <= o + 3
 
 
+#: Layouts seen, by payload length: (offset of the doubles, the bytes from the frame name's
+#: length up to the doubles, frame, child). A recording repeats the same frames in every
+#: message, so after the first the names and offsets are reused once those bytes match.
+_TF_LAYOUTS: dict[int, tuple[int, bytes, str, str]] = {}
+_POSE_LAYOUTS: dict[int, tuple[int, bytes, str]] = {}
+_N1_STAMP = struct.Struct("<4xIiI")  # (count, sec, nanosec) after the encapsulation header
+
+
 def tf_message(b: bytes | memoryview) -> TFMessage | None:
     if bytes(b[:2]) not in _LE:
         return None
+    seen = _TF_LAYOUTS.get(len(b))
+    if seen is not None:
+        od, mid, frame, child = seen
+        n, sec, nsec = _N1_STAMP.unpack_from(b, 0)
+        if n == 1 and b[16:od] == mid:
+            x, y, z, qx, qy, qz, qw = _D7.unpack_from(b, od)
+            tr = Transform(Vec3(x, y, z), Quat(qx, qy, qz, qw))
+            return TFMessage([TransformStamped(Header(Time(sec, nsec), frame), child, tr)])
+    msg, end = _tf_message(b)
+    if msg is not None and len(msg.transforms) == 1 and end == len(b):
+        ts = msg.transforms[0]  # its doubles are the last 56 bytes
+        _TF_LAYOUTS[len(b)] = (
+            end - 56,
+            bytes(b[16 : end - 56]),
+            ts.header.frame_id,
+            ts.child_frame_id,
+        )
+    return msg
+
+
+def _tf_message(b: bytes | memoryview) -> tuple[TFMessage | None, int]:
+    """The message and the offset where its standard layout ends."""
     try:
         (n,) = _U32.unpack_from(b, 4)
         o = 8
@@ -203,13 +233,22 @@ def tf_message(b: bytes | memoryview) -> TFMessage | None:
             o += 56
             out.append(TransformStamped(h, child, Transform(Vec3(x, y, z), Quat(qx, qy, qz, qw))))
     except (struct.error, ValueError, UnicodeDecodeError):
-        return None
-    return TFMessage(out) if _ends_here(b, o) else None
+        return None, 0
+    return (TFMessage(out), o) if _ends_here(b, o) else (None, 0)
 
 
 def pose_stamped(b: bytes | memoryview) -> PoseStamped | None:
     if bytes(b[:2]) not in _LE:
         return None
+    seen = _POSE_LAYOUTS.get(len(b))
+    if seen is not None:
+        od, mid, frame = seen
+        if b[12:od] == mid:
+            sec, nsec = _TIME.unpack_from(b, 4)
+            x, y, z, qx, qy, qz, qw = _D7.unpack_from(b, od)
+            return PoseStamped(
+                Header(Time(sec, nsec), frame), Pose(Vec3(x, y, z), Quat(qx, qy, qz, qw))
+            )
     try:
         h, o = _header(b, 4)
         o = _align(o, 8)
@@ -219,6 +258,8 @@ def pose_stamped(b: bytes | memoryview) -> PoseStamped | None:
         return None
     if not _ends_here(b, o):
         return None
+    if o == len(b):
+        _POSE_LAYOUTS[len(b)] = (o - 56, bytes(b[12 : o - 56]), h.frame_id)
     return PoseStamped(h, Pose(Vec3(x, y, z), Quat(qx, qy, qz, qw)))
 
 

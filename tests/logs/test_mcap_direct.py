@@ -189,3 +189,33 @@ def test_a_damaged_chunk_is_one_clear_error(tmp_path: Path) -> None:
     with pytest.raises(LogError, match="corrupt or truncated"):
         list(back.messages(["/tf", "/lidar/points"]))
     back.close()
+
+
+def test_a_remembered_layout_is_used_only_for_the_same_frames() -> None:
+    """Two TF messages and two poses of the same length but other frame names: each decodes
+    its own names and values (the layout remembered from the first does not apply)."""
+    from gatsbi_cli.logs import cdr_fast
+
+    st = _store()
+    T = st.types
+
+    def tf(frame: str, child: str, x: float):  # type: ignore[no-untyped-def]
+        h = T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=5, nanosec=6), frame_id=frame
+        )
+        tr = T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x, 0.0, 0.0),
+            rotation=T["geometry_msgs/msg/Quaternion"](0.0, 0.0, 0.0, 1.0),
+        )
+        ts = T["geometry_msgs/msg/TransformStamped"](header=h, child_frame_id=child, transform=tr)
+        msg = T["tf2_msgs/msg/TFMessage"](transforms=[ts])
+        return bytes(st.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
+
+    a, b = tf("odom", "base", 1.0), tf("map1", "body", 2.0)
+    assert len(a) == len(b)
+    for raw, want in ((a, ("odom", "base", 1.0)), (b, ("map1", "body", 2.0)), (a, None)):
+        got = cdr_fast.tf_message(raw)
+        assert got is not None
+        ts = got.transforms[0]
+        name = (ts.header.frame_id, ts.child_frame_id, ts.transform.translation.x)
+        assert name == (want or ("odom", "base", 1.0))
