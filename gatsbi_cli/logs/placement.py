@@ -236,25 +236,29 @@ def place_cloud(
 
     Per point when the cloud has a usable time field (poses on a 1 ms grid), else per scan.
     """
-    ok, T = place(np.array([stamp]))
+    times = name = None
+    problem = ""
+    if not registered and per_point_time and cloud.xyz.shape[0]:
+        times, name, problem = point_times(cloud, stamp)
+    if times is None:
+        ok, T = place(np.array([stamp]))
+    else:  # the scan stamp and every time bin in one call (each pose is computed on its own)
+        bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
+        uniq, inv = np.unique(bins, return_inverse=True)
+        ok, T = place(np.concatenate([[stamp], times.min() + uniq * TIME_BIN_S]))
     if not ok[0]:
         return None
     origin = T[0, :3, 3].copy()
     if registered:
         return cloud.xyz.copy(), origin
-    times = None
     if per_point_time and cloud.xyz.shape[0]:
-        times, name, problem = point_times(cloud, stamp)
         if problem and problem not in stats.warnings:
             stats.warnings.append(problem)
         stats.per_point_time = stats.per_point_time or name
     if times is None:
         return cloud.xyz @ T[0, :3, :3].T + origin, origin
-    bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
-    uniq, inv = np.unique(bins, return_inverse=True)
-    ok_b, Tb = place(times.min() + uniq * TIME_BIN_S)
-    if not ok_b.all():
+    if not ok[1:].all():
         return None
-    Tp = Tb[inv.reshape(-1)]
+    Tp = T[1:][inv.reshape(-1)]
     stats.deskewed_scans += 1
     return np.einsum("nij,nj->ni", Tp[:, :3, :3], cloud.xyz) + Tp[:, :3, 3], origin
