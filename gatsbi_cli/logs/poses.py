@@ -32,6 +32,14 @@ def quat_ok(q: NDArray[np.float64]) -> bool:
     return x * x + y * y + z * z + w * w > 1e-12
 
 
+def _median(x: NDArray[np.float64]) -> float:
+    """``np.median`` of finite values, the same number, without the ``numpy.ma`` import (25 ms
+    of every short command) its NaN check makes."""
+    n = x.size
+    s = np.partition(x, [(n - 1) // 2, n // 2])
+    return float(s[n // 2]) if n % 2 else float((s[n // 2 - 1] + s[n // 2]) / 2.0)
+
+
 def finite3(p: NDArray[np.float64]) -> bool:
     """All three numbers of ``p`` finite."""
     x, y, z = p.tolist()
@@ -160,7 +168,7 @@ class Track:
         self._slerp: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         # a hole in the poses (a dropout) is not bridged: beyond this gap there is no coverage
         steps = np.diff(self.t)
-        self.max_gap = max(MIN_GAP_S, GAP_FACTOR * float(np.median(steps))) if steps.size else 0.0
+        self.max_gap = max(MIN_GAP_S, GAP_FACTOR * _median(steps)) if steps.size else 0.0
 
     @classmethod
     def from_samples(cls, samples: Sequence[PoseSample]) -> Track:

@@ -133,3 +133,13 @@ def test_rosbags_builds_no_fallback_typestore_for_a_log_with_definitions() -> No
         assert backend._fallbacks is not None and len(backend._fallbacks) == 2
     finally:
         backend.close()
+
+
+def test_track_gap_median_is_numpys() -> None:
+    """The pose-gap median (no ``numpy.ma`` import) is ``np.median``, for odd and even counts."""
+    from gatsbi_cli.logs.poses import _median
+
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 3, 4, 7, 10, 999, 1000):
+        x = np.abs(rng.normal(size=n)) * rng.uniform(1e-3, 10.0)
+        assert _median(x) == float(np.median(x))
