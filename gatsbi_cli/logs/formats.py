@@ -17,65 +17,21 @@ import os
 import re
 import struct
 from collections.abc import Callable, Collection, Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gatsbi_cli.errors import LogError
+from gatsbi_cli.logs.backend import Backend, TopicInfo, normalize_type
+from gatsbi_cli.logs.backend import tidy as _tidy
 
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
     from rosbags.typesys.store import Typestore
 
-    from gatsbi_cli.logs.mcap_chunks import ChunkedMcap
-
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 TFMESSAGE = "tf2_msgs/msg/TFMessage"
-
-
-@dataclass
-class TopicInfo:
-    """One topic: ROS2-style type name (``sensor_msgs/msg/PointCloud2``), count, decodable?"""
-
-    name: str
-    msgtype: str
-    count: int
-    known: bool = True
-
-
-def normalize_type(name: str) -> str:
-    """``sensor_msgs/PointCloud2`` -> ``sensor_msgs/msg/PointCloud2`` (ROS2 spelling)."""
-    parts = name.split("/")
-    if len(parts) == 2:
-        return f"{parts[0]}/msg/{parts[1]}"
-    return name
-
-
-class Backend:
-    """What :class:`~gatsbi_cli.logs.source.LogSource` needs from a format."""
-
-    format: str = ""
-    paths: list[Path]
-    topics: dict[str, TopicInfo]
-    start_ns: int = 0
-    end_ns: int = 0
-    warnings: list[str] = []  # noqa: RUF012 - replaced per instance by backends that warn
-
-    def messages(
-        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[str, int, object]]:
-        """Decoded messages of ``topics`` in log-time order: ``(topic, log_time_ns, msg)``.
-
-        ``msg`` is whatever the format's decoder makes (a rosbags dataclass, a genpy object, a
-        ``mcap_ros2`` dynamic object); its type is the topic's, so a caller that knows the topic
-        type names it with a protocol of :mod:`gatsbi_cli.logs.messages`.
-        """
-        raise NotImplementedError
-
-    def close(self) -> None:
-        """Release files."""
 
 
 def ros1_fallback_store() -> Typestore:
@@ -108,10 +64,6 @@ def _check_file(path: Path, magic: bytes, kind: str) -> None:
         raise LogError(
             f"log {str(path)!r} is not a {kind}: it starts with {head[:16]!r}, expected {magic!r}"
         )
-
-
-def _tidy(msg: str) -> str:
-    return " ".join(str(msg).split())
 
 
 class RosbagsBackend(Backend):
@@ -235,110 +187,6 @@ class RosbagsBackend(Backend):
         """Release the open files."""
         if getattr(self, "reader", None) is not None and self.reader.stack is not None:
             self.reader.close()
-
-
-class McapCdrBackend(Backend):
-    """A ``.mcap`` with the ros2 profile, CDR messages and a summary that indexes its chunks and
-    counts its messages (what ``ros2 bag record`` and the ``mcap`` tools write), read without
-    rosbags unless a type needs it.
-
-    Topics, types, counts and times come from the summary; the chunks are read by
-    :class:`~gatsbi_cli.logs.mcap_chunks.ChunkedMcap`; TF, poses, clouds and fixes are decoded by
-    :mod:`gatsbi_cli.logs.cdr_fast`; any other type (or a message those decoders do not
-    recognise) by rosbags with the log's own definitions, opened only then. Other MCAP files are
-    read by :class:`RosbagsBackend`.
-    """
-
-    @staticmethod
-    def usable(summary: Any) -> bool:
-        """Whether ``summary`` indexes every chunk and counts the messages: chunk indexes, and
-        statistics that count as many chunks."""
-        stats = getattr(summary, "statistics", None)
-        n = len(summary.chunk_indexes)
-        return n > 0 and stats is not None and int(stats.chunk_count) == n
-
-    def __init__(self, path: Path, summary: Any) -> None:
-        from gatsbi_cli.logs.cdr_fast import DECODERS
-        from gatsbi_cli.logs.mcap_chunks import ChunkedMcap
-
-        self.format = "mcap (ros2 profile)"
-        self.paths = [path]
-        self.chunked: ChunkedMcap = ChunkedMcap(path, summary)
-        self._rosbags: Any = None
-        stats = summary.statistics
-        counts = stats.channel_message_counts
-        self.topics = {}
-        self._types: dict[int, str] = {}
-        for cid, ch in sorted(summary.channels.items()):
-            schema = summary.schemas.get(ch.schema_id)
-            mt = normalize_type(schema.name) if schema is not None else "?"
-            self._types[cid] = mt
-            defined = schema is not None and bool(schema.data)
-            n = int(counts.get(cid, 0))
-            if ch.topic in self.topics:
-                self.topics[ch.topic].count += n
-            else:
-                self.topics[ch.topic] = TopicInfo(ch.topic, mt, n, mt in DECODERS or defined)
-        undefined = [t for t in self.topics.values() if not t.known]
-        if undefined:  # no definition in the log: rosbags' typestores decide
-            for t in undefined:
-                t.known = self._fallback()._store_for(t.msgtype) is not None
-        if stats.message_count:
-            self.start_ns = int(stats.message_start_time)
-            self.end_ns = int(stats.message_end_time) + 1  # exclusive, as rosbags gives it
-
-    def _fallback(self) -> Any:
-        """rosbags on the same file, for the types :mod:`cdr_fast` does not decode."""
-        if self._rosbags is None:
-            self._rosbags = RosbagsBackend(self.paths, self.format, ros1=False)
-        return self._rosbags
-
-    def messages(
-        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
-    ) -> Iterator[tuple[str, int, object]]:
-        from gatsbi_cli.logs.cdr_fast import DECODERS
-        from gatsbi_cli.logs.mcap_chunks import McapChunkError
-
-        ids = self.chunked.channel_ids(topics)
-        if not ids:
-            return
-        for cid in ids:
-            mt = self._types[cid]
-            if mt not in DECODERS:
-                back = self._fallback()
-                if back._store_for(mt) is None:
-                    raise LogError(
-                        f"cannot decode topic {self.chunked.channels[cid]!r}: "
-                        f"{back.unknown_reason(mt)}"
-                    )
-        gen = self.chunked.messages(ids, start_ns, stop_ns)
-        while True:
-            try:
-                cid, t, raw = next(gen)
-            except StopIteration:
-                return
-            except (McapChunkError, OSError, ValueError, struct.error, EOFError) as exc:
-                raise LogError(
-                    f"cannot read {str(self.paths[0])!r}: {type(exc).__name__}: "
-                    f"{_tidy(str(exc))} (corrupt or truncated log?)"
-                ) from None
-            mt = self._types[cid]
-            fast = DECODERS.get(mt)
-            msg = fast(raw) if fast is not None else None
-            if msg is None:
-                try:
-                    msg = self._fallback()._store_for(mt).deserialize_cdr(bytes(raw), mt)
-                except Exception as exc:
-                    raise LogError(
-                        f"cannot decode a {mt} message on {self.chunked.channels[cid]!r} at log "
-                        f"time {t * 1e-9:.3f}: {type(exc).__name__}: {_tidy(str(exc))}"
-                    ) from None
-            yield self.chunked.channels[cid], int(t), msg
-
-    def close(self) -> None:
-        if self._rosbags is not None:
-            self._rosbags.close()
-            self._rosbags = None
 
 
 class _LazyStore:
@@ -626,8 +474,13 @@ def _open_mcap(path: Path) -> Backend:
     if profile == "ros1" or (not profile and encodings == {"ros1"}):
         return McapRos1Backend(path)
     if profile == "ros2" or (not profile and encodings <= {"cdr"}):
+        from gatsbi_cli.logs.mcap_chunks import McapCdrBackend
+
         if encodings == {"cdr"} and McapCdrBackend.usable(summary):
-            return McapCdrBackend(path, summary)
+            # rosbags on the same file, for any message type without a direct decoder
+            return McapCdrBackend(
+                path, summary, lambda: RosbagsBackend([path], "mcap (ros2 profile)", ros1=False)
+            )
         return RosbagsBackend([path], "mcap (ros2 profile)", ros1=False)
     raise LogError(
         f"mcap {str(path)!r} has profile {profile!r} with message encodings {sorted(encodings)!r}; "

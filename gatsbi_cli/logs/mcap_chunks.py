@@ -1,5 +1,6 @@
-"""The messages of a chunked MCAP read straight from its chunks, in log-time order (used by
-:class:`gatsbi_cli.logs.formats.McapCdrBackend`).
+"""A chunked ROS2 MCAP read straight from its chunks: :class:`McapCdrBackend`, the reader
+:func:`gatsbi_cli.logs.formats.open_backend` picks for such a file, and :class:`ChunkedMcap`,
+its messages in log-time order.
 
 For an MCAP with a summary (chunk indexes), this reads only the chunks that hold a wanted
 channel inside the time window, decompresses each once (zstd, lz4 or none), walks its records
@@ -17,9 +18,12 @@ from __future__ import annotations
 
 import heapq
 import struct
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 from typing import Any
+
+from gatsbi_cli.errors import LogError
+from gatsbi_cli.logs.backend import Backend, TopicInfo, normalize_type, tidy
 
 #: Decompressed chunks kept between passes over the file, at most this many bytes (the first
 #: chunks of a large log; all of a log up to this size).
@@ -151,3 +155,106 @@ class ChunkedMcap:
                     break
                 t, _o, cid, _z, data = heapq.heappop(heap)
                 yield cid, t, data
+
+
+class McapCdrBackend(Backend):
+    """A ``.mcap`` with the ros2 profile, CDR messages and a summary that indexes its chunks and
+    counts its messages (what ``ros2 bag record`` and the ``mcap`` tools write), read without
+    rosbags unless a type needs it.
+
+    Topics, types, counts and times come from the summary; the chunks are read by
+    :class:`~gatsbi_cli.logs.mcap_chunks.ChunkedMcap`; TF, poses, clouds and fixes are decoded by
+    :mod:`gatsbi_cli.logs.cdr_fast`; any other type (or a message those decoders do not
+    recognise) by rosbags with the log's own definitions, opened only then. Other MCAP files are
+    read by :class:`~gatsbi_cli.logs.formats.RosbagsBackend`.
+    """
+
+    @staticmethod
+    def usable(summary: Any) -> bool:
+        """Whether ``summary`` indexes every chunk and counts the messages: chunk indexes, and
+        statistics that count as many chunks."""
+        stats = getattr(summary, "statistics", None)
+        n = len(summary.chunk_indexes)
+        return n > 0 and stats is not None and int(stats.chunk_count) == n
+
+    def __init__(self, path: Path, summary: Any, fallback: Callable[[], Any]) -> None:
+        from gatsbi_cli.logs.cdr_fast import DECODERS
+
+        self.format = "mcap (ros2 profile)"
+        self.paths = [path]
+        self.chunked = ChunkedMcap(path, summary)
+        self._open_fallback = fallback
+        self._rosbags: Any = None
+        stats = summary.statistics
+        counts = stats.channel_message_counts
+        self.topics = {}
+        self._types: dict[int, str] = {}
+        for cid, ch in sorted(summary.channels.items()):
+            schema = summary.schemas.get(ch.schema_id)
+            mt = normalize_type(schema.name) if schema is not None else "?"
+            self._types[cid] = mt
+            defined = schema is not None and bool(schema.data)
+            n = int(counts.get(cid, 0))
+            if ch.topic in self.topics:
+                self.topics[ch.topic].count += n
+            else:
+                self.topics[ch.topic] = TopicInfo(ch.topic, mt, n, mt in DECODERS or defined)
+        undefined = [t for t in self.topics.values() if not t.known]
+        if undefined:  # no definition in the log: rosbags' typestores decide
+            for t in undefined:
+                t.known = self._fallback()._store_for(t.msgtype) is not None
+        if stats.message_count:
+            self.start_ns = int(stats.message_start_time)
+            self.end_ns = int(stats.message_end_time) + 1  # exclusive, as rosbags gives it
+
+    def _fallback(self) -> Any:
+        """rosbags on the same file, for the types :mod:`cdr_fast` does not decode."""
+        if self._rosbags is None:
+            self._rosbags = self._open_fallback()
+        return self._rosbags
+
+    def messages(
+        self, topics: Collection[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, object]]:
+        from gatsbi_cli.logs.cdr_fast import DECODERS
+
+        ids = self.chunked.channel_ids(topics)
+        if not ids:
+            return
+        for cid in ids:
+            mt = self._types[cid]
+            if mt not in DECODERS:
+                back = self._fallback()
+                if back._store_for(mt) is None:
+                    raise LogError(
+                        f"cannot decode topic {self.chunked.channels[cid]!r}: "
+                        f"{back.unknown_reason(mt)}"
+                    )
+        gen = self.chunked.messages(ids, start_ns, stop_ns)
+        while True:
+            try:
+                cid, t, raw = next(gen)
+            except StopIteration:
+                return
+            except (McapChunkError, OSError, ValueError, struct.error, EOFError) as exc:
+                raise LogError(
+                    f"cannot read {str(self.paths[0])!r}: {type(exc).__name__}: "
+                    f"{tidy(str(exc))} (corrupt or truncated log?)"
+                ) from None
+            mt = self._types[cid]
+            fast = DECODERS.get(mt)
+            msg = fast(raw) if fast is not None else None
+            if msg is None:
+                try:
+                    msg = self._fallback()._store_for(mt).deserialize_cdr(bytes(raw), mt)
+                except Exception as exc:
+                    raise LogError(
+                        f"cannot decode a {mt} message on {self.chunked.channels[cid]!r} at log "
+                        f"time {t * 1e-9:.3f}: {type(exc).__name__}: {tidy(str(exc))}"
+                    ) from None
+            yield self.chunked.channels[cid], int(t), msg
+
+    def close(self) -> None:
+        if self._rosbags is not None:
+            self._rosbags.close()
+            self._rosbags = None

@@ -100,7 +100,7 @@ def test_poses_and_tf_in_one_pass_and_no_rosbags() -> None:
     straight from the mcap's chunks: rosbags is never opened (every type the map reads has a
     direct decoder)."""
     from gatsbi_cli.logs import open_log
-    from gatsbi_cli.logs.formats import McapCdrBackend
+    from gatsbi_cli.logs.mcap_chunks import McapCdrBackend
 
     calls: list[list[str]] = []
     with open_log(SAMPLE_DATA / "box_girder.mcap") as src:

@@ -34,7 +34,8 @@ def _flat(obj: object, depth: int = 0) -> object:
 
 
 def _both(topics: list[str]) -> tuple[list, list]:
-    from gatsbi_cli.logs.formats import McapCdrBackend, RosbagsBackend, _open_mcap
+    from gatsbi_cli.logs.formats import RosbagsBackend, _open_mcap
+    from gatsbi_cli.logs.mcap_chunks import McapCdrBackend
 
     fast = _open_mcap(LOG)
     assert isinstance(fast, McapCdrBackend)
@@ -174,7 +175,8 @@ def test_decoders_refuse_what_they_do_not_recognise() -> None:
 
 def test_a_damaged_chunk_is_one_clear_error(tmp_path: Path) -> None:
     """Bytes of a chunk overwritten: reading says the log is corrupt, in one LogError."""
-    from gatsbi_cli.logs.formats import McapCdrBackend, _open_mcap
+    from gatsbi_cli.logs.formats import _open_mcap
+    from gatsbi_cli.logs.mcap_chunks import McapCdrBackend
 
     bad = tmp_path / "bad.mcap"
     shutil.copy(LOG, bad)
