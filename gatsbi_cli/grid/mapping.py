@@ -214,8 +214,9 @@ def _label_mask(
     return np.isin(lab, np.asarray(list(labels)))
 
 
-#: Bytes one allocated 16^3 block costs: log-odds, scan bits, tag, key, hash slots.
-BLOCK_BYTES = BLOCK_VOXELS * 4 + 64 * 8 + 8 + 8 + 4 * 4
+#: Bytes one allocated 16^3 block costs: log-odds, scan bits (updated and freed masks), tag,
+#: key, hash slots.
+BLOCK_BYTES = BLOCK_VOXELS * 4 + 128 * 8 + 8 + 8 + 4 * 4
 #: Share of the available memory a map may take (the rest: the process, the log reader).
 MEMORY_SHARE = 0.7
 
