@@ -221,3 +221,108 @@ def test_a_remembered_layout_is_used_only_for_the_same_frames() -> None:
         ts = got.transforms[0]
         name = (ts.header.frame_id, ts.child_frame_id, ts.transform.translation.x)
         assert name == (want or ("odom", "base", 1.0))
+
+
+def _write_with_mcap_ros2(path: Path, compression: str, seed: int) -> list[tuple[str, int]]:
+    """A log written by another writer, ``mcap_ros2`` (its own CDR encoder), in small chunks and
+    with log times out of order, so chunks overlap in time; returns (topic, log time) sent."""
+    from mcap.writer import CompressionType
+    from mcap_ros2.writer import Writer
+
+    st = _store()
+    rng = np.random.default_rng(seed)
+    defs = {
+        mt: st.generate_msgdef(mt, ros_version=2)[0]
+        for mt in (
+            "tf2_msgs/msg/TFMessage",
+            "geometry_msgs/msg/PoseStamped",
+            "sensor_msgs/msg/PointCloud2",
+            "sensor_msgs/msg/NavSatFix",
+        )
+    }
+    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
+    sent = []
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=1500, compression=kind[compression])
+        schema = {mt: w.register_msgdef(mt, text) for mt, text in defs.items()}
+        t0 = 1_700_000_000_000_000_000
+        for i in rng.permutation(120):  # distinct times, written out of order
+            t = t0 + int(i) * 10_000_000 + int(rng.integers(0, 1000))
+            stamp = {"sec": int(t // 10**9), "nanosec": int(t % 10**9)}
+            frame = "f" * int(rng.integers(1, 9))
+            q = rng.normal(size=4)
+            k = int(i) % 4
+            if k == 0:
+                topic, mt = "/tf", "tf2_msgs/msg/TFMessage"
+                msg: dict = {"transforms": [{
+                    "header": {"stamp": stamp, "frame_id": frame},
+                    "child_frame_id": "base" + frame,
+                    "transform": {
+                        "translation": dict(zip("xyz", rng.normal(size=3).tolist(), strict=True)),
+                        "rotation": dict(zip("xyzw", q.tolist(), strict=True)),
+                    },
+                }]}  # fmt: skip
+            elif k == 1:
+                topic, mt = "/pose", "geometry_msgs/msg/PoseStamped"
+                msg = {"header": {"stamp": stamp, "frame_id": frame}, "pose": {
+                    "position": dict(zip("xyz", rng.normal(size=3).tolist(), strict=True)),
+                    "orientation": dict(zip("xyzw", q.tolist(), strict=True)),
+                }}  # fmt: skip
+            elif k == 2:
+                topic, mt = "/points", "sensor_msgs/msg/PointCloud2"
+                n = int(rng.integers(1, 40))
+                fields = [
+                    {"name": a, "offset": 4 * j, "datatype": 7, "count": 1}
+                    for j, a in enumerate("xyz")
+                ]
+                msg = {
+                    "header": {"stamp": stamp, "frame_id": frame}, "height": 1, "width": n,
+                    "fields": fields, "is_bigendian": False, "point_step": 12,
+                    "row_step": 12 * n, "data": rng.normal(size=3 * n).astype("<f4").tobytes(),
+                    "is_dense": True,
+                }  # fmt: skip
+            else:
+                topic, mt = "/fix", "sensor_msgs/msg/NavSatFix"
+                msg = {
+                    "header": {"stamp": stamp, "frame_id": frame},
+                    "status": {"status": int(rng.integers(-1, 3)), "service": 1},
+                    "latitude": 40.0 + rng.normal(), "longitude": -80.0 + rng.normal(),
+                    "altitude": 300.0 * rng.random(),
+                    "position_covariance": rng.normal(size=9).tolist(),
+                    "position_covariance_type": 2,
+                }  # fmt: skip
+            w.write_message(topic, schema[mt], msg, log_time=t, publish_time=t)
+            sent.append((topic, t))
+        w.finish()
+    return sent
+
+
+@pytest.mark.parametrize(("compression", "seed"), [("zstd", 0), ("lz4", 1), ("", 2)])
+def test_a_log_from_another_writer_with_overlapping_chunks(
+    tmp_path: Path, compression: str, seed: int
+) -> None:
+    """Written by ``mcap_ros2`` in overlapping chunks: every message comes back once, in log-time
+    order, with the values rosbags decodes from the same file."""
+    from gatsbi_cli.logs.formats import RosbagsBackend, _open_mcap
+    from gatsbi_cli.logs.mcap_chunks import McapCdrBackend
+
+    path = tmp_path / "other.mcap"
+    sent = _write_with_mcap_ros2(path, compression, seed)
+    fast = _open_mcap(path)
+    assert isinstance(fast, McapCdrBackend)
+    starts = sorted((c.message_start_time, c.message_end_time) for c in fast.chunked.chunks)
+    assert len(starts) > 5
+    assert any(b[0] <= a[1] for a, b in zip(starts, starts[1:], strict=False))  # overlapping
+    slow = RosbagsBackend([path], "mcap (ros2 profile)", ros1=False)
+    try:
+        topics = ["/tf", "/pose", "/points", "/fix"]
+        got = list(fast.messages(topics))
+        assert [(t, n) for t, n, _ in got] == sorted(sent, key=lambda x: x[1])
+        ref = {n: m for _, n, m in slow.messages(topics)}
+        assert len(ref) == len(sent)
+        for _, n, m in got:
+            assert _flat(m) == _flat(ref[n])
+        assert fast._rosbags is None  # every type decoded directly
+    finally:
+        fast.close()
+        slow.close()
