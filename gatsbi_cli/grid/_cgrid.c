@@ -308,10 +308,19 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
     Py_ssize_t hcap = rows(&b[3]);
     if (rows(&b[1]) != 3 || rows(&b[2]) != 3 || rows(&b[8]) < 1 || rows(&b[9]) != 4 ||
         rows(&b[6]) != cap || rows(&b[7]) != cap || rows(&b[4]) != cap || hcap < 1 ||
-        (hcap & (hcap - 1)) != 0 || ((int64_t *)b[8].v.buf)[0] > cap) {
+        (hcap & (hcap - 1)) != 0 || cap < 1 || ((int64_t *)b[8].v.buf)[0] < 0 ||
+        ((int64_t *)b[8].v.buf)[0] > cap) {
         release(b, 10);
         PyErr_SetString(PyExc_ValueError, "integrate_scan: inconsistent store arrays");
         return NULL;
+    }
+    {
+        const int64_t *r = (const int64_t *)b[2].v.buf;
+        if (r[0] < 0 || r[0] > 2 || r[1] < 0 || r[1] > rows(&b[0])) {
+            release(b, 10);
+            PyErr_SetString(PyExc_ValueError, "integrate_scan: resume is out of range");
+            return NULL;
+        }
     }
     const float *pts = (const float *)b[0].v.buf;
     const float *origin = (const float *)b[1].v.buf;

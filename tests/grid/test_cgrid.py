@@ -124,3 +124,27 @@ def test_c_kernels_refuse_wrong_arrays() -> None:
         _cgrid.lookup(keys, htab, bkeys, lo, np.zeros(3, dtype=np.float32))
     with pytest.raises(TypeError, match="C-contiguous"):
         _cgrid.lookup(np.zeros((3, 4), dtype=np.int64)[:, :3], htab, bkeys, lo, out[:3])
+
+
+def test_integrate_scan_refuses_a_bad_resume_state() -> None:
+    """A resume index past the points (or a negative one) is a ValueError, not a read outside
+    the points."""
+    from gatsbi_cli.grid import _cgrid
+    from gatsbi_cli.grid.occupancy import _Store
+
+    st = _Store(4)
+    pts = np.zeros((2, 3), dtype=np.float32) + 1.0
+    o = np.zeros(3, dtype=np.float32)
+    for bad in ([0, 3, 0], [0, -1, 0], [5, 0, 0]):
+        st.resume[:] = bad
+        with pytest.raises(ValueError, match="resume is out of range"):
+            _cgrid.integrate_scan(
+                pts, o, 0.5, -1.0, 0.0, 0.85, -0.4, -2.0, 3.5, 1, -1, st.resume, st.htab,
+                st.bkeys, st.lo, st.bits, st.tags, st.nb, st.counts,
+            )  # fmt: skip
+    st.resume[:] = 0
+    assert _cgrid.integrate_scan(
+        pts, o, 0.5, -1.0, 0.0, 0.85, -0.4, -2.0, 3.5, 1, -1, st.resume, st.htab,
+        st.bkeys, st.lo, st.bits, st.tags, st.nb, st.counts,
+    ) == _cgrid.DONE  # fmt: skip
+    assert st.counts[0] == 2 and st.nb[0] >= 1
