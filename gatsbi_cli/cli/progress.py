@@ -192,19 +192,16 @@ def kernels_cached(src: Path) -> bool:
     return False
 
 
-def _grid_in_c() -> bool:
-    from gatsbi_cli.grid.occupancy import kernel_backend
-
-    return kernel_backend() == "c"
-
-
 def first_run_note(*stages: str) -> bool:
     """Say once on stderr (unless --quiet) that numba kernels are compiled when the kernels of any
     of ``stages`` (keys of :data:`STAGE_KERNELS`) are not in numba's cache yet; True if said."""
     root = Path(__file__).resolve().parent.parent
     mods = dict.fromkeys(m for s in stages for m in STAGE_KERNELS.get(s, ()))
-    if "grid/_kernels.py" in mods and _grid_in_c():
-        del mods["grid/_kernels.py"]  # the grid's C kernels need no compiling
+    if "grid/_kernels.py" in mods:
+        from gatsbi_cli.grid.occupancy import kernel_backend
+
+        if kernel_backend() == "c":
+            del mods["grid/_kernels.py"]  # the grid's C kernels need no compiling
     missing = [m for m in mods if not kernels_cached(root / m)]
     if not missing or verbosity() < 0:
         return False

@@ -386,9 +386,8 @@ def lookup(keys, htab, bkeys, lo, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def count_known(lo, nb):  # type: ignore[no-untyped-def]
-    """Known (non-NaN) voxels per block ``(nb,) int64``."""
-    out = np.zeros(nb, dtype=np.int64)
+def count_known(lo, nb, out):  # type: ignore[no-untyped-def]
+    """Known (non-NaN) voxels of blocks ``0..nb-1`` into ``out (nb,) int64``."""
     for b in range(nb):
         c = 0
         for j in range(BLOCK_VOXELS):
@@ -396,7 +395,6 @@ def count_known(lo, nb):  # type: ignore[no-untyped-def]
             if v == v:
                 c += 1
         out[b] = c
-    return out
 
 
 @njit(cache=True)

@@ -25,7 +25,14 @@ from numpy.typing import ArrayLike, NDArray
 from gatsbi_cli.errors import LogError, MapError, UsageError
 from gatsbi_cli.fileio import available_memory, gib
 from gatsbi_cli.geo import GeoHome
-from gatsbi_cli.grid.occupancy import BLOCK, BLOCK_VOXELS, TREE_MAX, OccupancyGrid, SensorModel
+from gatsbi_cli.grid.occupancy import (
+    BLOCK,
+    BLOCK_VOXELS,
+    SCAN_MASK_WORDS,
+    TREE_MAX,
+    OccupancyGrid,
+    SensorModel,
+)
 from gatsbi_cli.sitemap import SiteMap
 
 if TYPE_CHECKING:
@@ -216,7 +223,7 @@ def _label_mask(
 
 #: Bytes one allocated 16^3 block costs: log-odds, scan bits (updated and freed masks), tag,
 #: key, hash slots.
-BLOCK_BYTES = BLOCK_VOXELS * 4 + 128 * 8 + 8 + 8 + 4 * 4
+BLOCK_BYTES = BLOCK_VOXELS * 4 + SCAN_MASK_WORDS * 8 + 8 + 8 + 4 * 4
 #: Share of the available memory a map may take (the rest: the process, the log reader).
 MEMORY_SHARE = 0.7
 

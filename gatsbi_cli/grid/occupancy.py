@@ -118,17 +118,10 @@ def kernel_backend() -> str:
     return "numba" if _kernels().__name__.endswith("._kernels") else "c"
 
 
-def _compiled_in_c() -> bool:
-    return kernel_backend() == "c"
-
-
-def _count_known(lo: NDArray[np.float32], nb: int) -> NDArray[np.int64]:
-    k = _kernels()
-    if _compiled_in_c():
-        out = np.empty(nb, dtype=np.int64)
-        k.count_known(lo, nb, out)
-        return out
-    return np.asarray(k.count_known(lo, nb))
+#: int64 words of scan bits per block: 0..63 the voxels updated this scan, 64..127 those a ray
+#: freed and not yet updated (the C kernels defer free updates to the end of a scan; the numba
+#: ones use words 0..63 only)
+SCAN_MASK_WORDS = 128
 
 
 class _Store:
@@ -137,9 +130,7 @@ class _Store:
 
     def __init__(self, cap: int) -> None:
         self.lo = np.empty((cap, BLOCK_VOXELS), dtype=np.float32)
-        # words 0..63: the voxels updated this scan; 64..127: freed by a ray, not yet updated
-        # (the C kernels defer free updates to the end of a scan; the numba ones use 0..63 only)
-        self.bits = np.empty((cap, 128), dtype=np.int64)
+        self.bits = np.empty((cap, SCAN_MASK_WORDS), dtype=np.int64)
         self.tags = np.empty(cap, dtype=np.int64)
         self.bkeys = np.empty(cap, dtype=np.int64)
         self.htab = np.full(_pow2(4 * cap), -1, dtype=np.int32)
@@ -170,7 +161,7 @@ class _Store:
 
     @property
     def nbytes(self) -> int:
-        return self.n_blocks * (BLOCK_VOXELS * 4 + 128 * 8 + 8 + 8) + self.htab.nbytes
+        return self.n_blocks * (BLOCK_VOXELS * 4 + SCAN_MASK_WORDS * 8 + 8 + 8) + self.htab.nbytes
 
     @property
     def reserved_bytes(self) -> int:
@@ -313,7 +304,7 @@ class OccupancyGrid:
         self, pts32: NDArray[np.float32], o32: NDArray[np.float32], maxrange: float
     ) -> None:
         a, b = self._stores
-        if _compiled_in_c():
+        if kernel_backend() == "c":
             # the C kernel releases the GIL: one part in a second thread, one here
             failed: list[BaseException] = []
 
@@ -374,7 +365,11 @@ class OccupancyGrid:
         bkeys = np.concatenate([st.bkeys[: st.n_blocks] for st in self._stores])
         part = np.concatenate([np.full(st.n_blocks, i) for i, st in enumerate(self._stores)])
         local = np.concatenate([np.arange(st.n_blocks) for st in self._stores])
-        counts = np.concatenate([_count_known(st.lo, st.n_blocks) for st in self._stores])
+        counts = np.zeros(sum(st.n_blocks for st in self._stores), dtype=np.int64)
+        at = 0
+        for st in self._stores:
+            k.count_known(st.lo, st.n_blocks, counts[at : at + st.n_blocks])
+            at += st.n_blocks
         order = np.argsort(bkeys, kind="stable")
         starts = np.concatenate([[0], np.cumsum(counts[order])]).astype(np.int64)
         n = int(starts[-1])

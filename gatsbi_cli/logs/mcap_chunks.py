@@ -138,7 +138,7 @@ class ChunkedMcap:
             and c.message_start_time < hi
             and (not c.message_index_offsets or channel_ids & set(c.message_index_offsets))
         ]
-        heap: list[tuple[int, int, int, int, memoryview]] = []
+        heap: list[tuple[int, int, int, memoryview]] = []  # (time, file order, channel, bytes)
         order = 0
         i = 0
         with open(self.path, "rb") as fh:
@@ -149,11 +149,11 @@ class ChunkedMcap:
                     i += 1
                     for cid, t, a, b in recs:
                         if cid in channel_ids and lo <= t < hi:
-                            heapq.heappush(heap, (t, order, cid, 0, buf[a:b]))
+                            heapq.heappush(heap, (t, order, cid, buf[a:b]))
                             order += 1
                 if not heap:  # the last chunks held nothing wanted
                     break
-                t, _o, cid, _z, data = heapq.heappop(heap)
+                t, _o, cid, data = heapq.heappop(heap)
                 yield cid, t, data
 
 
