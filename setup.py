@@ -1,21 +1,24 @@
-"""The one compiled part: the occupancy grid's C kernels (``gatsbi_cli/grid/_cgrid.c``).
+"""The compiled parts: C kernels built at install (see ``gatsbi_cli/ckernels.py``).
 
-Everything else is declared in ``pyproject.toml``. The extension is optional: where no C
-compiler or Python headers are available, the install still succeeds and the grid runs on its
-numba kernels (``gatsbi warm-up`` says so).
+- ``gatsbi_cli/grid/_cgrid.c``: the occupancy grid;
+- ``gatsbi_cli/motion/_cmotion.c``: the safe grid's distance transform, search and floods;
+- ``gatsbi_cli/inspect/_csurface.c``: the surface model's lines of sight and viewpoint search.
+
+Everything else is declared in ``pyproject.toml``. The extensions are optional: where no C
+compiler or Python headers are available, the install still succeeds and those kernels run on
+their numba twins (``gatsbi warm-up`` says so, and then compiles them).
 """
 
 from setuptools import Extension, setup
 
+#: the numba twins' arithmetic, step for step: no fused multiply-adds, no reassociation (the
+#: results are compared bit for bit with numba's, and the grid's with OctoMap's)
+FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c99"]
+
 setup(
     ext_modules=[
-        Extension(
-            "gatsbi_cli.grid._cgrid",
-            ["gatsbi_cli/grid/_cgrid.c"],
-            # OctoMap's float32/double arithmetic, step for step: no fused multiply-adds, no
-            # reassociation (the maps are compared bit for bit with OctoMap's and numba's)
-            extra_compile_args=["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
-            optional=True,
-        )
+        Extension(f"gatsbi_cli.{name}", [f"gatsbi_cli/{name.replace('.', '/')}.c"],
+                  extra_compile_args=FLAGS, optional=True)
+        for name in ("grid._cgrid", "motion._cmotion", "inspect._csurface")
     ]
-)
+)  # fmt: skip

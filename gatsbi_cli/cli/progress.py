@@ -197,11 +197,10 @@ def first_run_note(*stages: str) -> bool:
     of ``stages`` (keys of :data:`STAGE_KERNELS`) are not in numba's cache yet; True if said."""
     root = Path(__file__).resolve().parent.parent
     mods = dict.fromkeys(m for s in stages for m in STAGE_KERNELS.get(s, ()))
-    if "grid/_kernels.py" in mods:
-        from gatsbi_cli.grid.occupancy import kernel_backend
+    from gatsbi_cli.ckernels import is_twin_unused, numba_twins_unused
 
-        if kernel_backend() == "c":
-            del mods["grid/_kernels.py"]  # the grid's C kernels need no compiling
+    skip = numba_twins_unused()  # kernels whose C twin runs instead: nothing to compile
+    mods = {m: None for m in mods if not is_twin_unused(m[:-3].replace("/", "."), skip)}
     missing = [m for m in mods if not kernels_cached(root / m)]
     if not missing or verbosity() < 0:
         return False

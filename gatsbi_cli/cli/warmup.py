@@ -69,10 +69,6 @@ KERNEL_MODULES = (
     "motion._gridpath",
 )
 
-#: Kernel modules of the grid's numba fallback: compiled only where the C extension
-#: (``grid._cgrid``) was not built or ``GATSBI_GRID_KERNELS=numba`` chooses them.
-GRID_FALLBACK = ("grid._kernels", "grid._kernels_mt")
-
 #: Kernels only ``--large`` compiles (the distance called from the on-the-fly solver kernels).
 LARGE_ONLY = ("gtsp._kdist._formula_call",)
 
@@ -165,14 +161,14 @@ def _direct_kernels(large: bool) -> None:
 
     from gatsbi_cli.grid.occupancy import OccupancyGrid
     from gatsbi_cli.inspect import _surface_kernels as S
-    from gatsbi_cli.motion import _edt
+    from gatsbi_cli.motion import kernels as motion_kernels
 
     pts = np.array([[1.0, 2.0, 3.0], [3.0, 1.0, 0.5]])
     for threads in (1, 2):  # two threads: OccupancyGrid(threads=2), library only
         grid = OccupancyGrid(0.5, max_range=10.0, threads=threads)
         grid.insert_scan(pts, np.zeros(3))
         grid.logodds_at_keys(np.zeros((2, 3), dtype=np.int64))
-    _edt.voxel_sq_distance(np.zeros((3, 3, 3), dtype=bool))
+    motion_kernels.voxel_sq_distance(np.zeros((3, 3, 3), dtype=bool))
     offs = np.ascontiguousarray(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.int64))
     # the argument types mission.score.truth_inspectable passes
     S.free_candidates(
@@ -364,23 +360,25 @@ def not_compiled() -> list[str]:
     """``module.function`` of every kernel of :data:`KERNEL_MODULES` that is not in numba's cache.
 
     Helpers declared ``inline="always"`` are compiled into their callers and never listed; the
-    grid's numba fallback (:data:`GRID_FALLBACK`) is listed only when the grid uses it.
+    numba twins of a C extension in use (:data:`gatsbi_cli.ckernels.TWINS`) are not listed.
     """
     import importlib
 
     from numba.core.registry import CPUDispatcher
 
-    from gatsbi_cli.grid.occupancy import kernel_backend
+    from gatsbi_cli.ckernels import is_twin_unused, numba_twins_unused
 
-    skip = GRID_FALLBACK if kernel_backend() == "c" else ()
+    skip = numba_twins_unused()
     left = []
     for mod in KERNEL_MODULES:
-        if mod in skip:
+        if is_twin_unused(mod, skip):
             continue
         m = importlib.import_module(f"gatsbi_cli.{mod}")
         for name, obj in vars(m).items():
             mine = isinstance(obj, CPUDispatcher) and obj.__module__ == m.__name__
-            if mine and obj.targetoptions.get("inline") != "always" and not _in_cache(obj):
+            if not mine or obj.targetoptions.get("inline") == "always":
+                continue
+            if not is_twin_unused(f"{mod}.{name}", skip) and not _in_cache(obj):
                 left.append(f"{mod}.{name}")
     return left
 
@@ -415,9 +413,10 @@ def cmd(large: bool, jobs: int, as_json: bool) -> None:
         times = _run_lanes(_lanes(Path(d), large, jobs), Path(d))
     left = not_compiled()
     total = time.perf_counter() - t0
-    from gatsbi_cli.grid.occupancy import kernel_backend
+    from gatsbi_cli.ckernels import TWINS, c_extension
 
-    grid = kernel_backend()
+    compiled = {ext: c_extension(ext) is not None for ext in TWINS}
+    numba_ext = [ext for ext, ok in compiled.items() if not ok]
     later = [k for k in left if k in LARGE_ONLY and not large]
     missed = [k for k in left if k not in later]
     note(
@@ -425,9 +424,9 @@ def cmd(large: bool, jobs: int, as_json: bool) -> None:
         + (", ".join(missed) or "none")
         + (f" (and {', '.join(later)}, compiled by --large)" if later else "")
         + (
-            ""
-            if grid == "c"
-            else "; the occupancy grid runs on numba (its C extension was not built)"
+            f"; on numba, not C (extension not built, or GATSBI_KERNELS=numba): {', '.join(numba_ext)}"
+            if numba_ext
+            else ""
         )
     )
     summary: dict[str, Any] = {
@@ -435,7 +434,8 @@ def cmd(large: bool, jobs: int, as_json: bool) -> None:
         "jobs": jobs,
         "steps_s": times,
         "not_compiled": left,
-        "grid_kernels": grid,
+        "grid_kernels": "c" if compiled["grid._cgrid"] else "numba",
+        "c_kernels": compiled,
         "python": sys.version.split()[0],
     }
     if as_json:

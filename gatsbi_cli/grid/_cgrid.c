@@ -1,5 +1,6 @@
 /* Occupancy-grid kernels compiled ahead of time (a C extension built at install; the numba
- * kernels in _kernels.py are the fallback where no C compiler was available).
+ * kernels in _kernels.py are the fallback where no C compiler was available), and the OctoMap
+ * .bt/.ot body parsers (numba twins in _io_kernels.py).
  *
  * The same storage and the same arithmetic as _kernels.py, so both give bit-identical maps
  * (tests/grid/test_cgrid.py compares them): 16^3-voxel blocks found through an open-addressing
@@ -50,7 +51,8 @@ static void release(Buf *b, int n) {
         }
 }
 
-/* kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64; ndim 1 or 2 (cols checked if > 0) */
+/* kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64, 'b' int8, 'B' uint8; ndim 1 or 2
+ * (cols checked if > 0) */
 static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t cols,
                int writable) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
@@ -68,6 +70,8 @@ static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ss
     case 'f': ok = (*f == 'f' && b->v.itemsize == 4); break;
     case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
     case 'i': ok = ((*f == 'i' || *f == 'l') && b->v.itemsize == 4); break;
+    case 'b': ok = (*f == 'b' && b->v.itemsize == 1); break;
+    case 'B': ok = (*f == 'B' && b->v.itemsize == 1); break;
     default: ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
     }
     if (!ok || f[1] != '\0') {
@@ -566,6 +570,123 @@ static PyObject *export_known(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* -- OctoMap .bt / .ot bodies (_io_kernels.py: the same pre-order walk) -------------------- */
+#define TREE_DEPTH 16
+#define STACK_ROWS (TREE_DEPTH * 8 + 8)
+
+typedef struct {
+    int64_t k[3], d;
+} Node;
+
+/* Parse outputs: keys (L, 3) int64, depth (L,) int8, and code (L,) int8 or value (L,) float32. */
+static int parse_args(PyObject *od, PyObject *ok, PyObject *odp, PyObject *ov, char vkind, Buf *b) {
+    if (get(od, &b[0], "data", 'B', 1, 0, 0) < 0 || get(ok, &b[1], "keys", 'q', 2, 3, 1) < 0 ||
+        get(odp, &b[2], "depth", 'b', 1, 0, 1) < 0 || get(ov, &b[3], "values", vkind, 1, 0, 1) < 0)
+        return -1;
+    if (rows(&b[1]) != rows(&b[2]) || rows(&b[2]) != rows(&b[3])) {
+        PyErr_SetString(PyExc_ValueError, "keys, depth and values must have the same length");
+        return -1;
+    }
+    return 0;
+}
+
+/* parse_bt(data, keys, depth, code) -> (status, leaves, inner): 0 done, -1 truncated, -2 a
+ * voxel-level node with children, -3 more leaves than the arrays hold. */
+static PyObject *parse_bt(PyObject *self, PyObject *args) {
+    PyObject *od, *ok, *odp, *oc;
+    if (!PyArg_ParseTuple(args, "OOOO", &od, &ok, &odp, &oc)) return NULL;
+    Buf b[4] = {{0}};
+    if (parse_args(od, ok, odp, oc, 'b', b) < 0) return release(b, 4), NULL;
+    const uint8_t *data = b[0].v.buf;
+    int64_t n = b[0].v.len, cap = rows(&b[2]), *keys = b[1].v.buf;
+    int8_t *depth = b[2].v.buf, *code = b[3].v.buf;
+    int64_t pos = 0, nl = 0, inner = 0, status = 0;
+    Node stack[STACK_ROWS];
+    int sp = 1;
+    memset(&stack[0], 0, sizeof(Node));
+    Py_BEGIN_ALLOW_THREADS
+    while (sp > 0 && status == 0) {
+        Node nd = stack[--sp];
+        if (pos + 2 > n) { status = -1; break; }
+        int64_t word = (int64_t)data[pos] | ((int64_t)data[pos + 1] << 8);
+        pos += 2;
+        inner += 1;
+        int64_t bit = (int64_t)1 << (TREE_DEPTH - 1 - nd.d);
+        for (int i = 7; i >= 0; i--) { /* inner children pushed in reverse: child 0 read first */
+            if (((word >> (2 * i)) & 3) != 3) continue;
+            if (nd.d + 1 >= TREE_DEPTH) { status = -2; break; }
+            stack[sp++] = (Node){{nd.k[0] + (i & 1) * bit, nd.k[1] + ((i >> 1) & 1) * bit,
+                                  nd.k[2] + ((i >> 2) & 1) * bit}, nd.d + 1};
+        }
+        for (int i = 0; i < 8 && status == 0; i++) {
+            int64_t c = (word >> (2 * i)) & 3;
+            if (c != 1 && c != 2) continue;
+            if (nl >= cap) { status = -3; break; }
+            keys[3 * nl] = nd.k[0] + (i & 1) * bit;
+            keys[3 * nl + 1] = nd.k[1] + ((i >> 1) & 1) * bit;
+            keys[3 * nl + 2] = nd.k[2] + ((i >> 2) & 1) * bit;
+            depth[nl] = (int8_t)(nd.d + 1);
+            code[nl] = (int8_t)c;
+            nl += 1;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(b, 4);
+    return Py_BuildValue("LLL", (long long)status, (long long)nl, (long long)inner);
+}
+
+/* parse_ot(data, extra, keys, depth, value) -> (status, leaves, inner), as parse_bt; records
+ * are float32 log-odds, `extra` bytes, a child mask. */
+static PyObject *parse_ot(PyObject *self, PyObject *args) {
+    PyObject *od, *ok, *odp, *ov;
+    Py_ssize_t extra;
+    if (!PyArg_ParseTuple(args, "OnOOO", &od, &extra, &ok, &odp, &ov)) return NULL;
+    if (extra < 0) {
+        PyErr_SetString(PyExc_ValueError, "extra must be >= 0");
+        return NULL;
+    }
+    Buf b[4] = {{0}};
+    if (parse_args(od, ok, odp, ov, 'f', b) < 0) return release(b, 4), NULL;
+    const uint8_t *data = b[0].v.buf;
+    int64_t n = b[0].v.len, cap = rows(&b[2]), *keys = b[1].v.buf, rec = 4 + extra + 1;
+    int8_t *depth = b[2].v.buf;
+    float *value = b[3].v.buf;
+    int64_t pos = 0, nl = 0, inner = 0, status = 0;
+    Node stack[STACK_ROWS];
+    int sp = 1;
+    memset(&stack[0], 0, sizeof(Node));
+    Py_BEGIN_ALLOW_THREADS
+    while (sp > 0) {
+        Node nd = stack[--sp];
+        if (pos + rec > n) { status = -1; break; }
+        float v;
+        memcpy(&v, data + pos, 4);
+        uint8_t mask = data[pos + 4 + extra];
+        pos += rec;
+        if (mask == 0) {
+            if (nd.d == 0) continue;
+            if (nl >= cap) { status = -3; break; }
+            keys[3 * nl] = nd.k[0];
+            keys[3 * nl + 1] = nd.k[1];
+            keys[3 * nl + 2] = nd.k[2];
+            depth[nl] = (int8_t)nd.d;
+            value[nl] = v;
+            nl += 1;
+            continue;
+        }
+        if (nd.d >= TREE_DEPTH) { status = -2; break; }
+        inner += 1;
+        int64_t bit = (int64_t)1 << (TREE_DEPTH - 1 - nd.d);
+        for (int i = 7; i >= 0; i--)
+            if (mask & (1 << i))
+                stack[sp++] = (Node){{nd.k[0] + (i & 1) * bit, nd.k[1] + ((i >> 1) & 1) * bit,
+                                      nd.k[2] + ((i >> 2) & 1) * bit}, nd.d + 1};
+    }
+    Py_END_ALLOW_THREADS
+    release(b, 4);
+    return Py_BuildValue("LLL", (long long)status, (long long)nl, (long long)inner);
+}
+
 static PyMethodDef methods[] = {
     {"integrate_scan", integrate_scan, METH_VARARGS,
      "integrate_scan(points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, part,"
@@ -573,6 +694,10 @@ static PyMethodDef methods[] = {
     {"rehash", rehash, METH_VARARGS, "rehash(htab, bkeys, nb)"},
     {"lookup", lookup, METH_VARARGS, "lookup(keys, htab, bkeys, lo, out)"},
     {"count_known", count_known, METH_VARARGS, "count_known(lo, nb, out)"},
+    {"parse_bt", parse_bt, METH_VARARGS,
+     "parse_bt(data, keys, depth, code) -> (status, leaves, inner)"},
+    {"parse_ot", parse_ot, METH_VARARGS,
+     "parse_ot(data, extra, keys, depth, value) -> (status, leaves, inner)"},
     {"export_known", export_known, METH_VARARGS,
      "export_known(lo, bkeys, order, starts, keys_out, vals_out)"},
     {NULL, NULL, 0, NULL},

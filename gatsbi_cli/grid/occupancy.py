@@ -19,7 +19,6 @@ imported on first use.
 from __future__ import annotations
 
 import math
-import os
 import threading
 from dataclasses import asdict, dataclass
 from types import ModuleType
@@ -95,16 +94,11 @@ _BACKEND: list[ModuleType] = []
 
 def _kernels() -> ModuleType:
     """The grid kernels in use: the C extension if it was built (and not overridden by
-    ``GATSBI_GRID_KERNELS=numba``), else the numba kernels."""
+    ``GATSBI_GRID_KERNELS=numba`` or ``GATSBI_KERNELS=numba``), else the numba kernels."""
     if not _BACKEND:
-        mod: ModuleType | None = None
-        if os.environ.get("GATSBI_GRID_KERNELS", "").strip().lower() != "numba":
-            try:
-                import gatsbi_cli.grid._cgrid as cgrid
+        from gatsbi_cli.ckernels import c_extension
 
-                mod = cgrid
-            except ImportError:
-                mod = None
+        mod = c_extension("grid._cgrid")
         if mod is None:
             from gatsbi_cli.grid import _kernels as nk
 

@@ -242,8 +242,15 @@ def _parse_ot(
 def _parse_compiled(
     data: NDArray[np.uint8], kind: str, extra: int, size: int, path: Path
 ) -> tuple[NDArray[np.int64], NDArray[np.int8], NDArray[np.float32], int]:
-    """The numba parsers (``_io_kernels``) for large bodies: (keys, depth, value or code, inner)."""
-    from gatsbi_cli.grid import _io_kernels as k
+    """The compiled parsers for large bodies (the grid's C extension, else their numba twins in
+    ``_io_kernels``): (keys, depth, value or code, inner)."""
+    from types import ModuleType
+
+    from gatsbi_cli.ckernels import c_extension
+
+    k: ModuleType | None = c_extension("grid._cgrid")
+    if k is None:
+        from gatsbi_cli.grid import _io_kernels as k
 
     keys = np.empty((size, 3), dtype=np.int64)
     depth = np.empty(size, dtype=np.int8)
@@ -270,8 +277,9 @@ def _parse_compiled(
 def read_tree(path: str | os.PathLike[str], compiled_above: int = 1 << 20) -> OctoTree:
     """Read an OctoMap ``.bt`` or ``.ot`` file (kind from its first line) at tree level.
 
-    Bodies larger than ``compiled_above`` bytes are parsed by the numba kernels (about a
-    hundred times faster than the pure-Python walk used for small files)."""
+    Bodies larger than ``compiled_above`` bytes are parsed by compiled kernels (C, or numba
+    where the C extension was not built: about a hundred times faster than the pure-Python walk
+    used for small files)."""
     p = Path(path)
     if not p.is_file():
         raise MapError(f"OctoMap file {str(path)!r} does not exist")

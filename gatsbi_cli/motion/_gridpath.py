@@ -21,18 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-#: The 26 neighbour offsets (and their lengths in node steps).
-OFFSETS = np.array(
-    [
-        (di, dj, dk)
-        for di in (-1, 0, 1)
-        for dj in (-1, 0, 1)
-        for dk in (-1, 0, 1)
-        if (di, dj, dk) != (0, 0, 0)
-    ],
-    dtype=np.int64,
-)
-LENGTHS = np.sqrt((OFFSETS * OFFSETS).sum(axis=1)).astype(np.float64)
+from gatsbi_cli.motion.kernels import LENGTHS, OFFSETS  # noqa: F401 - callers pass them
 
 
 @njit(cache=True)

@@ -6,7 +6,7 @@ distance transform (``scipy.ndimage.distance_transform_edt``) of the node grid, 
 lying in an obstacle voxel box marked, gives the *exact* distance from each node to the obstacle
 voxels (occupied, and unknown by default). Computed once per map (box).
 
-The transform is a compiled exact EDT (:mod:`gatsbi_cli.motion._edt`, same result as
+The transform is a compiled exact EDT (:mod:`gatsbi_cli.motion.kernels`: C, or numba; same result as
 ``scipy.ndimage.distance_transform_edt`` of the node mask, several times faster).
 
 A state ``p`` with nearest node ``q`` is valid when ``dist(q) - |p - q| >= clearance + res/8``:
@@ -136,7 +136,7 @@ def build_safe_grid(
             f"nodes (limit {MAX_NODES}); plan a smaller site or use a coarser map"
         )
     dv = sm.dense(lo_key=lo_key, hi_key=hi_key)
-    from gatsbi_cli.motion import _edt
+    from gatsbi_cli.motion import kernels as K
 
     d2s: list[NDArray[np.float32]] = []
     thresholds: list[float] = []
@@ -144,12 +144,12 @@ def build_safe_grid(
     for kinds, req in rule.parts():
         obst = _kind_mask(dv.state, kinds)
         if obst.any():
-            d2 = _edt.node_sq_distance(obst)
+            d2 = K.node_sq_distance(obst)
         else:
             d2 = np.full(tuple(int(2 * v + 1) for v in n_vox), np.float32(1e20), dtype=np.float32)
         thr = req + res / 8.0
         sure = thr + math.sqrt(3.0) * 0.5 * h + 1e-6
-        c = _edt.node_codes(d2, (thr / h) ** 2, (sure / h) ** 2).reshape(d2.shape)
+        c = K.node_codes(d2, (thr / h) ** 2, (sure / h) ** 2).reshape(d2.shape)
         code = c if code is None else np.minimum(code, c)
         d2s.append(d2)
         thresholds.append(thr)

@@ -4,7 +4,7 @@ RRT-Connect is a sampling planner: on a leg through a narrow gap it may spend it
 budget and find nothing although a path exists, and it cannot tell the two cases apart. The
 grid search here is complete on its graph (the non-blocked nodes of the planner's
 :class:`~gatsbi_cli.motion.grid.SafeGrid`, 26-connected, an edge only where the whole segment
-keeps the clearance: see :mod:`gatsbi_cli.motion._gridpath`), deterministic, and its cost is
+keeps the clearance: see :mod:`gatsbi_cli.motion._gridpath` and its C twin), deterministic, and its cost is
 bounded by a number of node expansions rather than by a wall-clock time.
 
 A leg ``a -> b`` is found in four steps:
@@ -120,13 +120,13 @@ class GridPaths:
     def labels(self) -> NDArray[np.int32]:
         """Components of the search graph ``(N,)`` (0 = blocked), labelled on first use."""
         if self._labels is None:
-            from gatsbi_cli.motion import _gridpath
+            from gatsbi_cli.motion import kernels as K
 
             t0 = time.perf_counter()
             nx, ny, nz = self.grid.shape
-            self._labels = _gridpath.label_graph(
+            self._labels = K.label_graph(
                 self._code, self._d2[0], self._d2[1], self._twice(), nx, ny, nz,
-                _gridpath.OFFSETS, _gridpath.LENGTHS,
+                K.OFFSETS, K.LENGTHS,
             )  # fmt: skip
             self.label_s = time.perf_counter() - t0
         return self._labels
@@ -244,14 +244,14 @@ class GridPaths:
         gave up (:data:`FLOOD_LIMIT` nodes) or were not run: then label the graph."""
         if not self.flood_first:
             return -1
-        from gatsbi_cli.motion import _gridpath
+        from gatsbi_cli.motion import kernels as K
 
         self.floods += 1
         fa, _ = self.end_nodes(a, clear_a, loose=True)
         fb, _ = self.end_nodes(b, clear_b, loose=True)
         nx, ny, nz = self.grid.shape
         return int(
-            _gridpath.flood_meet(
+            K.flood_meet(
                 self._code,
                 self._d2[0],
                 self._d2[1],
@@ -261,8 +261,8 @@ class GridPaths:
                 nz,
                 fa.astype(np.int64),
                 fb.astype(np.int64),
-                _gridpath.OFFSETS,
-                _gridpath.LENGTHS,
+                K.OFFSETS,
+                K.LENGTHS,
                 FLOOD_LIMIT,
             )  # fmt: skip
         )
@@ -278,7 +278,7 @@ class GridPaths:
         """The shortest node path from ``a (3,)`` to ``b (3,)`` (exact clearances ``clear_a``,
         ``clear_b`` ``(K,)`` per obstacle kind), pulled tight; points None when there is none
         within :attr:`max_expand` expansions."""
-        from gatsbi_cli.motion import _gridpath
+        from gatsbi_cli.motion import kernels as K
 
         t0 = time.perf_counter()
         joined = self._flood(a, clear_a, b, clear_b) if self._labels is None else -1
@@ -307,7 +307,7 @@ class GridPaths:
         nx, ny, nz = self.grid.shape
         twice = self._twice()
         target = (b - self.grid.origin) / self.grid.h
-        end, expanded, _cost = _gridpath.astar(
+        end, expanded, _cost = K.astar(
             self._code,
             self._d2[0],
             self._d2[1],
@@ -325,8 +325,8 @@ class GridPaths:
             stamp,
             self.searches,
             self.max_expand,
-            _gridpath.OFFSETS,
-            _gridpath.LENGTHS,
+            K.OFFSETS,
+            K.LENGTHS,
             self.weight,
             END_REACH * math.sqrt(3.0) + 1e-6,
         )

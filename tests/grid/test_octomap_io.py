@@ -183,3 +183,55 @@ def test_compiled_parser_agrees_with_python(geb: Path, tmp_path: Path, kind: str
     cut.write_bytes(raw[: len(raw) * 2 // 3])
     with pytest.raises(MapError, match="truncated"):
         octomap_io.read_tree(cut, compiled_above=0)
+
+
+@pytest.mark.parametrize("kind", ["bt", "ot"])
+def test_c_parser_matches_numba_on_damaged_bodies(geb: Path, tmp_path: Path, kind: str) -> None:
+    """The grid's C parsers and their numba twins (``_io_kernels``): the same status, leaves,
+    inner-node count and arrays on the real file, cut short at many points and with bytes
+    flipped at random (truncations, voxel-level children, more leaves than the header's size)."""
+    from gatsbi_cli.grid import _io_kernels
+    from gatsbi_cli.grid._cgrid import parse_bt, parse_ot
+
+    src = geb
+    if kind == "ot":
+        src = tmp_path / "geb.ot"
+        octomap_io.write_ot(SiteMap.load(geb), src)
+    raw = src.read_bytes()
+    _k, _t, _r, size, pos = octomap_io._read_header(raw, src)
+    body = np.frombuffer(raw[pos:], dtype=np.uint8)
+    rng = np.random.default_rng(8)
+    bodies = [body] + [body[: int(n)] for n in rng.integers(0, len(body), 6)]
+    for _ in range(6):
+        b = body.copy()
+        b[rng.integers(0, len(b), 40)] = rng.integers(0, 256, 40)
+        bodies.append(b)
+    statuses = set()
+    for b in bodies:
+        for cap in (size, size // 3):
+            got = []
+            for fn in (
+                (parse_bt, _io_kernels.parse_bt)
+                if kind == "bt"
+                else (parse_ot, _io_kernels.parse_ot)
+            ):
+                keys = np.zeros((cap, 3), dtype=np.int64)
+                depth = np.zeros(cap, dtype=np.int8)
+                vals = np.zeros(cap, dtype=np.int8 if kind == "bt" else np.float32)
+                args = (b, keys, depth, vals) if kind == "bt" else (b, 0, keys, depth, vals)
+                got.append((tuple(int(x) for x in fn(*args)), keys, depth, vals))
+            (sa, *arr_a), (sb, *arr_b) = got
+            assert sa == sb
+            assert all(np.array_equal(x, y) for x, y in zip(arr_a, arr_b, strict=True))
+            statuses.add(sa[0])
+    assert {0, -1, -3} <= statuses
+
+
+def test_c_parser_refuses_bad_arrays() -> None:
+    from gatsbi_cli.grid._cgrid import parse_bt
+
+    keys = np.zeros((4, 3), dtype=np.int64)
+    with pytest.raises(TypeError, match="element type"):
+        parse_bt(np.zeros(4, np.uint8), keys, np.zeros(4, np.int16), np.zeros(4, np.int8))
+    with pytest.raises(ValueError, match="same length"):
+        parse_bt(np.zeros(4, np.uint8), keys, np.zeros(3, np.int8), np.zeros(4, np.int8))

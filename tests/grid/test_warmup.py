@@ -40,22 +40,24 @@ def _cached_kernels() -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("grid", ["c", "numba"])
-def test_empty_cache_lists_every_kernel_and_no_inline_helper(tmp_path: Path, grid: str) -> None:
+@pytest.mark.parametrize("kernels", ["c", "numba"])
+def test_empty_cache_lists_every_kernel_and_no_inline_helper(tmp_path: Path, kernels: str) -> None:
     """With an empty NUMBA_CACHE_DIR every cached kernel is reported as not compiled, and the
-    inline="always" helpers (compiled into their callers) never are; the grid's numba kernels
-    only when the grid runs on them (``GATSBI_GRID_KERNELS=numba``), not beside its C kernels."""
-    from gatsbi_cli.cli.warmup import GRID_FALLBACK
+    inline="always" helpers (compiled into their callers) never are; the numba twins of the C
+    extensions only when they run (``GATSBI_KERNELS=numba``), not beside their C kernels."""
+    from gatsbi_cli.ckernels import TWINS, is_twin_unused
 
     code = "import json; from gatsbi_cli.cli.warmup import not_compiled; print(json.dumps(not_compiled()))"
-    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin", "GATSBI_GRID_KERNELS": grid}
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin", "GATSBI_KERNELS": kernels}
     r = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120
     )
     assert r.returncode == 0, r.stderr
-    fallback = {k for k in _cached_kernels() if k.rsplit(".", 1)[0] in GRID_FALLBACK}
-    assert "grid._kernels.integrate_scan" in fallback
-    want = _cached_kernels() if grid == "numba" else _cached_kernels() - fallback
+    twins = [t for ts in TWINS.values() for t in ts]
+    fallback = {k for k in _cached_kernels() if is_twin_unused(k, twins)}
+    assert {"grid._kernels.integrate_scan", "motion._gridpath.astar"} <= fallback
+    assert "inspect._surface_kernels.smooth_normals" not in fallback  # numba only
+    want = _cached_kernels() if kernels == "numba" else _cached_kernels() - fallback
     assert set(json.loads(r.stdout)) == want
 
 
@@ -76,8 +78,8 @@ def test_every_module_defining_a_kernel_is_checked_by_warm_up() -> None:
 
 def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
     """The warm-up step for the kernels the commands leave out gives each a compiled version
-    (the five the flight never reaches, ``_formula_call`` with --large), here with the grid on
-    its numba fallback (with the C extension, the grid's two are not numba's to compile)."""
+    (the five the flight never reaches, ``_formula_call`` with --large), here with the kernels on the
+    numba twins of the C extensions (with them, these are not numba's to compile)."""
     names = [
         "grid._kernels.lookup",
         "grid._kernels_mt.integrate_two",
@@ -95,7 +97,7 @@ def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
         "    return len(getattr(importlib.import_module('gatsbi_cli.' + mod), fn).signatures)\n"
         "print(json.dumps({n: sigs(n) for n in names}))\n"
     )
-    env = dict(os.environ, GATSBI_GRID_KERNELS="numba")
+    env = dict(os.environ, GATSBI_KERNELS="numba")
     r = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300
     )
