@@ -248,9 +248,12 @@ def _parse_compiled(
 
     from gatsbi_cli.ckernels import c_extension
 
-    k: ModuleType | None = c_extension("grid._cgrid")
-    if k is None:
-        from gatsbi_cli.grid import _io_kernels as k
+    found = c_extension("grid._cgrid")
+    if found is None:
+        from gatsbi_cli.grid import _io_kernels
+
+        found = _io_kernels
+    k: ModuleType = found
 
     keys = np.empty((size, 3), dtype=np.int64)
     depth = np.empty(size, dtype=np.int8)

@@ -1,4 +1,5 @@
-"""Compiled kernels of the viewpoint search (numba, cached on disk; imported lazily).
+"""Compiled kernels of the viewpoint search (numba, cached on disk; imported lazily): the twins
+of the C extension ``_cview.c``, used where it was not built (see ``view_kernels``).
 
 Grids are the dense ``state`` arrays of :class:`gatsbi_cli.sitemap.DenseVoxels`
 (-1 unknown, 0 free, 1 occupied); indices are local to that box.
@@ -9,14 +10,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Viewpoint stages (what a candidate voxel passed), see candidates.py for their meaning.
-VP_NOT_FREE = 0
-VP_ALTITUDE = 1
-VP_KEEP_OUT = 2
-VP_CLEARANCE = 3
-VP_SEALED = 4
-VP_OK = 5
-VP_VISIBLE = 6
+from gatsbi_cli.inspect.view_kernels import (  # noqa: F401 - the stages, shared with the C twin
+    VP_ALTITUDE,
+    VP_CLEARANCE,
+    VP_KEEP_OUT,
+    VP_NOT_FREE,
+    VP_OK,
+    VP_SEALED,
+    VP_VISIBLE,
+)
 
 _NORMALS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64

@@ -173,7 +173,7 @@ def viewpoint_stage(
 ) -> NDArray[np.int8]:
     """Stage every voxel of ``dv`` passes as a viewpoint (0 not known free .. 5 all tests; the
     take-off test, 4, is :func:`find_candidates`')."""
-    from gatsbi_cli.inspect import _kernels as K
+    from gatsbi_cli.inspect import view_kernels as K
 
     res = dv.res
     nx, ny, nz = dv.shape
@@ -243,7 +243,7 @@ def bridge_clusters(
 
 def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
     """Every cluster's viewpoints (after thinning) and the reason for clusters without any."""
-    from gatsbi_cli.inspect import _kernels as K
+    from gatsbi_cli.inspect import view_kernels as K
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -366,7 +366,7 @@ def find_candidates(sm: SiteMap, cfg: ViewConfig) -> Candidates:
 def _cluster_reasons(
     has: NDArray[np.bool_],
     exposed_any: NDArray[np.bool_],
-    reach: NDArray[np.int64],
+    reach: NDArray[np.int8],
     tables: list[OffsetTable],
     args: tuple[Any, ...],
 ) -> list[str]:
@@ -403,7 +403,7 @@ def _seen_with_full_gimbal(
 ) -> NDArray[np.bool_]:
     """Which ``lost`` clusters a camera free to pitch -90..90 would see through a face of
     direction ``d`` (4 top, 5 underside) that the configured gimbal range rules out entirely."""
-    from gatsbi_cli.inspect import _kernels as K
+    from gatsbi_cli.inspect import view_kernels as K
 
     n_clusters = len(lost)
     out = np.zeros(n_clusters, dtype=bool)
