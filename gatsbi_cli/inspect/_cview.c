@@ -274,9 +274,11 @@ static PyObject *search_clusters(PyObject *self, PyObject *args) {
     if (oom) {
         PyErr_NoMemory();
     } else {
-        res = Py_BuildValue("(y#y#y#y#)", (char *)o.cl, (Py_ssize_t)(o.n * 8), (char *)o.lin,
-                            (Py_ssize_t)(o.n * 8), (char *)o.f, (Py_ssize_t)(o.n * 8), (char *)o.t,
-                            (Py_ssize_t)(o.n * 8));
+        static const char none[1] = {0}; /* no viewpoint: empty bytes, not None */
+        Py_ssize_t len = (Py_ssize_t)(o.n * 8);
+        res = Py_BuildValue("(y#y#y#y#)", o.n ? (char *)o.cl : none, len,
+                            o.n ? (char *)o.lin : none, len, o.n ? (char *)o.f : none, len,
+                            o.n ? (char *)o.t : none, len);
     }
     free(o.cl), free(o.lin), free(o.f), free(o.t);
     return res;

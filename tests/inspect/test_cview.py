@@ -128,3 +128,15 @@ def test_bad_arrays_are_refused() -> None:
         )  # fmt: skip
     with pytest.raises(ValueError, match="starts"):
         C.farthest_points(np.zeros((4, 3)), np.array([0, 5], np.int64), 2, np.zeros(4, np.int64))
+
+
+def test_no_visible_viewpoint_gives_empty_arrays() -> None:
+    shape = (4, 4, 4)
+    args = (
+        np.zeros(shape, np.int8), np.zeros(64, bool), np.full(shape, 5, np.int8),
+        np.array([[1, 1, 1]], np.int64), np.array([0, 1, 1, 1, 1, 1, 1], np.int64),
+        np.array([[2, 0, 0]], np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64),
+    )  # fmt: skip
+    cl, lin, face, row, reach, n_vis, n_los = V.search_clusters(*args)
+    assert all(a.dtype == np.int64 and a.shape == (0,) for a in (cl, lin, face, row))
+    assert reach.tolist() == [5] and n_vis.tolist() == [0] and n_los.tolist() == [1]
