@@ -22,6 +22,7 @@ TWINS: dict[str, tuple[str, ...]] = {
     "grid._cgrid": ("grid._kernels", "grid._kernels_mt", "grid._io_kernels"),
     "motion._cmotion": ("motion._edt", "motion._gridpath"),
     "inspect._cview": ("inspect._kernels",),
+    "inspect._ccover": ("inspect._cover_kernels",),
     "inspect._csurface": (
         "inspect._surface_kernels._first",
         "inspect._surface_kernels.segment_clear",
