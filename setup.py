@@ -4,6 +4,7 @@
 - ``gatsbi_cli/motion/_cmotion.c``: the safe grid's distance transform, search and floods;
 - ``gatsbi_cli/inspect/_cview.c``: the viewpoint search of ``plan --model paper``;
 - ``gatsbi_cli/inspect/_ccover.c``: the covering model's set cover;
+- ``gatsbi_cli/inspect/_cnormals.c``: the surface model's face normals;
 - ``gatsbi_cli/inspect/_csurface.c``: the surface model's lines of sight and viewpoint search.
 
 Everything else is declared in ``pyproject.toml``. The extensions are optional: where no C
@@ -22,6 +23,6 @@ setup(
         Extension(f"gatsbi_cli.{name}", [f"gatsbi_cli/{name.replace('.', '/')}.c"],
                   extra_compile_args=FLAGS, optional=True)
         for name in ("grid._cgrid", "motion._cmotion", "inspect._cview", "inspect._ccover",
-                     "inspect._csurface")
+                     "inspect._cnormals", "inspect._csurface")
     ]
 )  # fmt: skip

@@ -23,6 +23,7 @@ TWINS: dict[str, tuple[str, ...]] = {
     "motion._cmotion": ("motion._edt", "motion._gridpath"),
     "inspect._cview": ("inspect._kernels",),
     "inspect._ccover": ("inspect._cover_kernels",),
+    "inspect._cnormals": ("inspect._surface_kernels.smooth_normals",),
     "inspect._csurface": (
         "inspect._surface_kernels._first",
         "inspect._surface_kernels.segment_clear",
