@@ -16,12 +16,12 @@ from setuptools import Extension, setup
 
 #: the numba twins' arithmetic, step for step: no fused multiply-adds, no reassociation (the
 #: results are compared bit for bit with numba's, and the grid's with OctoMap's)
-FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c99"]
+FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-pthread"]
 
 setup(
     ext_modules=[
         Extension(f"gatsbi_cli.{name}", [f"gatsbi_cli/{name.replace('.', '/')}.c"],
-                  extra_compile_args=FLAGS, optional=True)
+                  extra_compile_args=FLAGS, extra_link_args=["-pthread"], optional=True)
         for name in ("grid._cgrid", "motion._cmotion", "inspect._cview", "inspect._ccover",
                      "inspect._cnormals", "inspect._csurface")
     ]

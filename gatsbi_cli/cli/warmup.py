@@ -160,7 +160,7 @@ def _direct_kernels(large: bool) -> None:
     import numpy as np
 
     from gatsbi_cli.grid.occupancy import OccupancyGrid
-    from gatsbi_cli.inspect import _surface_kernels as S
+    from gatsbi_cli.inspect._surface_c import sight_kernels
     from gatsbi_cli.motion import kernels as motion_kernels
 
     pts = np.array([[1.0, 2.0, 3.0], [3.0, 1.0, 0.5]])
@@ -171,7 +171,7 @@ def _direct_kernels(large: bool) -> None:
     motion_kernels.voxel_sq_distance(np.zeros((3, 3, 3), dtype=bool))
     offs = np.ascontiguousarray(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.int64))
     # the argument types mission.score.truth_inspectable passes
-    S.free_candidates(
+    sight_kernels().free_candidates(
         np.ones((6, 6, 6), dtype=bool), np.zeros(3), 0.5, pts, np.array([[0.0, 0.0, 1.0]] * 2),
         offs, np.zeros(2, dtype=np.int64), 0.5, 2.0, 0.5, 8,
     )  # fmt: skip

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from gatsbi_cli.inspect.view_kernels import (  # noqa: F401 - the stages, shared with the C twin
+from gatsbi_cli.inspect.kernel_constants import (  # noqa: F401 - the stages, shared with the C twin
     VP_ALTITUDE,
     VP_CLEARANCE,
     VP_KEEP_OUT,

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from gatsbi_cli.inspect.kernel_constants import PLANAR_RATIO  # shared with the C twin
 from gatsbi_cli.numba_layer import prefer_quiet_layer
 
 prefer_quiet_layer()  # before the first parallel call: no TBB warning on stderr
@@ -22,9 +23,6 @@ NORMALS = np.array(
 )
 #: the start of a line of sight is moved this far (voxel units) off the face, into free space
 START_EPS = 1e-6
-#: a neighbourhood of face centres is a plane when its smallest principal variance is below
-#: this share of the middle one
-PLANAR_RATIO = 0.15
 #: voxels from the start of a line of sight that may be unknown (the surface can lie inside a
 #: voxel the LiDAR never resolved; further out, only known free space is clear)
 GRACE = 2
@@ -209,7 +207,7 @@ def segment_clear(
 class SightFaces(NamedTuple):
     """What a visibility test looks through and at, in the voxel units of the box.
 
-    ``passable (nx, ny, nz) bool``; per face ``fc (F, 3)`` centres, ``fdir (F,)`` axis index into
+    ``passable (nx, ny, nz) int8`` (as :func:`segment_clear` reads it); per face ``fc (F, 3)`` centres, ``fdir (F,)`` axis index into
     :data:`NORMALS`, ``nrm (F, 3)`` surface normals; the faces bucketed in cubic cells of
     ``cell_size`` voxels: ``cell_ptr`` CSR over the cells of ``cell_shape (3,)`` (C order) into
     ``cell_faces``.

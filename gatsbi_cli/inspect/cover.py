@@ -150,8 +150,9 @@ class _Lists:
         self.dirs = np.zeros((0, 3), dtype=np.float32)
 
     def add(self, surf: Surface, pos_v: NDArray[np.float64], lim: Limits) -> None:
-        from gatsbi_cli.inspect import _surface_kernels as K
+        from gatsbi_cli.inspect._surface_c import sight_kernels
 
+        K = sight_kernels()
         if len(pos_v) == 0:
             return
         assert surf.cell_ptr is not None and surf.cell_faces is not None
@@ -198,9 +199,10 @@ def candidate_positions(
 ) -> tuple[_Lists, int, int, int]:
     """Visibility lists of the lattice positions and of the fill-in spots; lattice stride
     (voxels), lattice and fill-in position counts."""
-    from gatsbi_cli.inspect import _surface_kernels as K
+    from gatsbi_cli.inspect._surface_c import sight_kernels
     from gatsbi_cli.inspect.surface import sphere_offsets
 
+    K = sight_kernels()
     stride = max(1, int(round(step_m / lim.res)))
     lat = lattice_positions(spot_ok, surf.grid.origin_key, stride)
     while len(lat) > MAX_LATTICE_POSITIONS:
@@ -233,7 +235,7 @@ def choose_photos(
 ) -> _Choice:  # fmt: skip
     """Greedy set cover of ``weight`` by (position, orientation) photos, each adding at least
     ``min_gain`` m^2, redundant ones dropped."""
-    from gatsbi_cli.inspect import _cover_kernels as C
+    from gatsbi_cli.inspect import cover_kernels as C
 
     th, tv = lim.tans
     covered = np.asarray(weight <= 0)
@@ -279,7 +281,7 @@ def add_alternatives(
     within ``radius_v`` voxels that see :data:`ALT_SHARE` of the area only it covers."""
     from scipy.spatial import cKDTree
 
-    from gatsbi_cli.inspect import _cover_kernels as C
+    from gatsbi_cli.inspect import cover_kernels as C
 
     cnt = np.zeros(len(weight), dtype=np.int64)
     for j in ch.photo:
@@ -357,9 +359,9 @@ def plan_cover(sm: SiteMap, cfg: ViewConfig, name: str, lattice: float | None = 
         A band too narrow for the map's resolution, nothing left that earlier flights did not
         photograph, no photo that sees an exposed bridge face, or no start in free space.
     """
-    from gatsbi_cli.inspect._kernels import VP_OK
     from gatsbi_cli.inspect.candidates import altitude_reference, start_position, viewpoint_stage
     from gatsbi_cli.inspect.plan import Plan
+    from gatsbi_cli.inspect.view_kernels import VP_OK
 
     t0 = time.perf_counter()
     timings: dict[str, float] = {}

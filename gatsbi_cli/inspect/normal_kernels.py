@@ -11,10 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.ckernels import c_extension
-
-#: a neighbourhood of face centres is a plane when its smallest principal variance is below
-#: this share of the middle one
-PLANAR_RATIO = 0.15
+from gatsbi_cli.inspect.kernel_constants import PLANAR_RATIO
 
 _READY: list[bool] = []
 

@@ -143,7 +143,7 @@ class Surface:
 
 def surface_of_grid(dv: DenseVoxels, unknown_is_free: bool = False) -> Surface:
     """The exposed faces of the bridge voxels of ``dv`` (a box with room around the bridge)."""
-    from gatsbi_cli.inspect import _surface_kernels as K
+    from gatsbi_cli.inspect.normal_kernels import smooth_normals
 
     occ = dv.state == STATE_OCCUPIED
     bridge = occ & (dv.cls == CLASS_BRIDGE)
@@ -172,7 +172,7 @@ def surface_of_grid(dv: DenseVoxels, unknown_is_free: bool = False) -> Surface:
     order = np.lexsort((fdir, fvox[:, 2], fvox[:, 1], fvox[:, 0]))
     fvox, fdir = np.ascontiguousarray(fvox[order]), np.ascontiguousarray(fdir[order])
     center_v = fvox + 0.5 + 0.5 * FACE_NORMALS_I[fdir]
-    normal = K.smooth_normals(has, fvox, fdir, NORMAL_WINDOW)
+    normal = smooth_normals(has, fvox, fdir, NORMAL_WINDOW)
     cosf = np.einsum("ij,ij->i", normal, FACE_NORMALS_I[fdir].astype(np.float64))
     area = dv.res * dv.res * np.clip(cosf, 0.0, 1.0)
     return Surface(
@@ -226,8 +226,9 @@ def faces_seen(
 
     ``positions (P, 3)`` map frame, ``yaw (P,)`` rad ENU, ``pitch_deg (P,)``.
     """
-    from gatsbi_cli.inspect import _surface_kernels as K
+    from gatsbi_cli.inspect._surface_c import sight_kernels
 
+    K = sight_kernels()
     res = surf.res
     if surf.cell_ptr is None:
         surf.bucket(far / res)
@@ -278,8 +279,9 @@ def inspectable_faces(
     """Faces some spot (default: any known free voxel) sees within the band and the incidence
     limit with a clear line of sight, with the elevation of the sight line camera->face in
     ``elevation_deg``; and that spot ``(F, 3)`` (local voxel index, -1 when none)."""
-    from gatsbi_cli.inspect import _surface_kernels as K
+    from gatsbi_cli.inspect._surface_c import sight_kernels
 
+    K = sight_kernels()
     res = surf.res
     offs = sphere_offsets(far / res, seed)
     ok = surf.free if spot_ok is None else spot_ok

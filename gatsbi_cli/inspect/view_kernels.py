@@ -15,15 +15,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.ckernels import c_extension
-
-#: Viewpoint stages (what a candidate voxel passed), see candidates.py for their meaning.
-VP_NOT_FREE = 0
-VP_ALTITUDE = 1
-VP_KEEP_OUT = 2
-VP_CLEARANCE = 3
-VP_SEALED = 4
-VP_OK = 5
-VP_VISIBLE = 6
+from gatsbi_cli.inspect.kernel_constants import (  # noqa: F401 - the stages, for callers
+    VP_ALTITUDE,
+    VP_CLEARANCE,
+    VP_KEEP_OUT,
+    VP_NOT_FREE,
+    VP_OK,
+    VP_SEALED,
+    VP_VISIBLE,
+)
 
 
 def _c() -> ModuleType | None:

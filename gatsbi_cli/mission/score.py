@@ -370,11 +370,12 @@ def truth_inspectable(
     order, ``rounds`` more per round, each with a ray from the centre to the sample, until one
     sees it; at most 512 per sample (a sample that only a tiny share of its candidates see may
     be missed: the figure can only err towards a smaller denominator by that)."""
-    from gatsbi_cli.inspect import _surface_kernels as K
+    from gatsbi_cli.inspect._surface_c import sight_kernels
     from gatsbi_cli.inspect.candidates import dense_box
     from gatsbi_cli.inspect.surface import sphere_offsets
     from gatsbi_cli.sitemap import STATE_FREE, keys_of
 
+    K = sight_kernels()
     res = float(sm.res)
     out = np.zeros(len(pts), dtype=bool)
     if len(pts) == 0:

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from gatsbi_cli.motion.kernels import LENGTHS, OFFSETS  # noqa: F401 - callers pass them
+from gatsbi_cli.motion.neighbours import LENGTHS, OFFSETS  # noqa: F401 - callers pass them
 
 
 @njit(cache=True)

@@ -14,19 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gatsbi_cli.ckernels import c_extension
-
-#: The 26 neighbour offsets of a node (and their lengths in node steps).
-OFFSETS = np.array(
-    [
-        (di, dj, dk)
-        for di in (-1, 0, 1)
-        for dj in (-1, 0, 1)
-        for dk in (-1, 0, 1)
-        if (di, dj, dk) != (0, 0, 0)
-    ],
-    dtype=np.int64,
-)
-LENGTHS = np.sqrt((OFFSETS * OFFSETS).sum(axis=1)).astype(np.float64)
+from gatsbi_cli.motion.neighbours import LENGTHS, OFFSETS  # noqa: F401 - callers pass them
 
 #: Threads of the C distance transform: the CPUs this process may use, at most 8 (each holds
 #: five line buffers of the grid's longest side: a few hundred kilobytes).

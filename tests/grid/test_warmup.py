@@ -56,7 +56,7 @@ def test_empty_cache_lists_every_kernel_and_no_inline_helper(tmp_path: Path, ker
     twins = [t for ts in TWINS.values() for t in ts]
     fallback = {k for k in _cached_kernels() if is_twin_unused(k, twins)}
     assert {"grid._kernels.integrate_scan", "motion._gridpath.astar"} <= fallback
-    assert "inspect._surface_kernels.smooth_normals" not in fallback  # numba only
+    assert "gtsp._klns.lns_chunk" not in fallback  # the solver: numba only
     want = _cached_kernels() if kernels == "numba" else _cached_kernels() - fallback
     assert set(json.loads(r.stdout)) == want
 
