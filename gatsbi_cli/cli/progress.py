@@ -200,11 +200,17 @@ def first_run_note(*stages: str) -> bool:
     from gatsbi_cli.ckernels import is_twin_unused, numba_twins_unused
 
     skip = numba_twins_unused()  # kernels whose C twin runs instead: nothing to compile
-    mods = {m: None for m in mods if not is_twin_unused(m[:-3].replace("/", "."), skip)}
+
+    def needed(m: str) -> bool:  # some cached kernel of the module runs on numba
+        mod = m[:-3].replace("/", ".")
+        names = [n for n, _ in _cached_functions(root / m)]
+        return any(not is_twin_unused(f"{mod}.{n}", skip) for n in names)
+
+    mods = {m: None for m in mods if needed(m)}
     missing = [m for m in mods if not kernels_cached(root / m)]
     if not missing or verbosity() < 0:
         return False
     click.echo(
-        "compiling kernels (first run only, a few minutes; gatsbi warm-up does it once)", err=True
+        "compiling kernels (first run only, about half a minute; gatsbi warm-up does it once)", err=True
     )
     return True

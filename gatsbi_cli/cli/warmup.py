@@ -402,8 +402,8 @@ def not_compiled() -> list[str]:
 def cmd(large: bool, jobs: int, as_json: bool) -> None:
     """Compile every numba kernel once (into numba's cache, see NUMBA_CACHE_DIR), so that the
     first real job after installing is as fast as any later one. Runs the commands on a short
-    simulated flight in a temporary folder; takes about a minute on two cores (two to three
-    with --jobs 1), seconds when the cache is already filled."""
+    simulated flight in a temporary folder; takes about 40 s on two cores (most kernels are C,
+    built by the install; the solver's are numba), seconds when the cache is already filled."""
     from gatsbi_cli.gtsp.solver import cpus_available
 
     t0 = time.perf_counter()

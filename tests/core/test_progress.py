@@ -87,10 +87,25 @@ def test_first_run_note_once_when_kernels_are_not_cached(
     assert P.first_run_note("plan", "solve")
     assert (
         capsys.readouterr().err
-        == "compiling kernels (first run only, a few minutes; gatsbi warm-up does it once)\n"
+        == "compiling kernels (first run only, about half a minute; gatsbi warm-up does it once)\n"
     )
     monkeypatch.setattr(P, "kernels_cached", lambda _src: True)
     assert not P.first_run_note("plan") and capsys.readouterr().err == ""
+
+
+def test_first_run_note_ignores_kernels_whose_c_twin_runs(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With the install's C extensions, map, plan and the route's grid need no numba kernel:
+    no note for them on an empty cache; the solver's kernels are numba's. With
+    GATSBI_KERNELS=numba the plan stage's kernels are numba's again."""
+    monkeypatch.setattr(P, "kernels_cached", lambda _src: False)
+    monkeypatch.delenv("GATSBI_KERNELS", raising=False)
+    assert not P.first_run_note("map", "plan") and capsys.readouterr().err == ""
+    assert P.first_run_note("route")  # the lazy loop's re-solves: the solver's kernels
+    capsys.readouterr()
+    monkeypatch.setenv("GATSBI_KERNELS", "numba")
+    assert P.first_run_note("plan")
 
 
 def _solve_cli(args: list[str], tmp_path: Path, tty: bool) -> str:
