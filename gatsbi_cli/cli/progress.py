@@ -211,6 +211,7 @@ def first_run_note(*stages: str) -> bool:
     if not missing or verbosity() < 0:
         return False
     click.echo(
-        "compiling kernels (first run only, about half a minute; gatsbi warm-up does it once)", err=True
+        "compiling kernels (first run only, about half a minute; gatsbi warm-up does it once)",
+        err=True,
     )
     return True
