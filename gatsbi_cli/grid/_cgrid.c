@@ -22,8 +22,7 @@
  * types, shapes and contiguity are checked, and the kernels release the GIL, so two threads can
  * fill the two stores of OccupancyGrid(threads=2) at once.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cbuf.h"
 #include <float.h>
 #include <math.h>
 #include <stdint.h>
@@ -37,55 +36,7 @@
 #define DONE 0
 #define NEED_SPACE 1
 
-/* -- buffers ------------------------------------------------------------------------------ */
-typedef struct {
-    Py_buffer v;
-    int held;
-} Buf;
 
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++)
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].v);
-            b[i].held = 0;
-        }
-}
-
-/* kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64, 'b' int8, 'B' uint8; ndim 1 or 2
- * (cols checked if > 0) */
-static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t cols,
-               int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->v.format ? b->v.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    switch (kind) {
-    case 'f': ok = (*f == 'f' && b->v.itemsize == 4); break;
-    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
-    case 'i': ok = ((*f == 'i' || *f == 'l') && b->v.itemsize == 4); break;
-    case 'b': ok = (*f == 'b' && b->v.itemsize == 1); break;
-    case 'B': ok = (*f == 'B' && b->v.itemsize == 1); break;
-    default: ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
-    }
-    if (!ok || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
-        return -1;
-    }
-    if (b->v.ndim != ndim || (ndim == 2 && cols > 0 && b->v.shape[1] != cols)) {
-        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
-        return -1;
-    }
-    return 0;
-}
-
-static Py_ssize_t rows(Buf *b) { return b->v.ndim ? b->v.shape[0] : 0; }
 
 /* -- the map ------------------------------------------------------------------------------ */
 typedef struct {
@@ -299,12 +250,12 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[10];
     memset(b, 0, sizeof(b));
-    if (get(o[0], &b[0], "points", 'f', 2, 3, 0) || get(o[1], &b[1], "origin", 'f', 1, 0, 0) ||
-        get(o[2], &b[2], "resume", 'q', 1, 0, 1) || get(o[3], &b[3], "htab", 'i', 1, 0, 1) ||
-        get(o[4], &b[4], "bkeys", 'q', 1, 0, 1) ||
-        get(o[5], &b[5], "lo", 'f', 2, BLOCK_VOXELS, 1) ||
-        get(o[6], &b[6], "bits", 'q', 2, BITS_ROW, 1) || get(o[7], &b[7], "tags", 'q', 1, 0, 1) ||
-        get(o[8], &b[8], "nb", 'q', 1, 0, 1) || get(o[9], &b[9], "counts", 'q', 1, 0, 1)) {
+    if (get(o[0], &b[0], "points", 'f', 2, 3, 0, 0) || get(o[1], &b[1], "origin", 'f', 1, 0, 0, 0) ||
+        get(o[2], &b[2], "resume", 'q', 1, 0, 0, 1) || get(o[3], &b[3], "htab", 'i', 1, 0, 0, 1) ||
+        get(o[4], &b[4], "bkeys", 'q', 1, 0, 0, 1) ||
+        get(o[5], &b[5], "lo", 'f', 2, BLOCK_VOXELS, 0, 1) ||
+        get(o[6], &b[6], "bits", 'q', 2, BITS_ROW, 0, 1) || get(o[7], &b[7], "tags", 'q', 1, 0, 0, 1) ||
+        get(o[8], &b[8], "nb", 'q', 1, 0, 0, 1) || get(o[9], &b[9], "counts", 'q', 1, 0, 0, 1)) {
         release(b, 10);
         return NULL;
     }
@@ -409,7 +360,7 @@ static PyObject *rehash(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOL", &ho, &ko, &nb)) return NULL;
     Buf b[2];
     memset(b, 0, sizeof(b));
-    if (get(ho, &b[0], "htab", 'i', 1, 0, 1) || get(ko, &b[1], "bkeys", 'q', 1, 0, 0)) {
+    if (get(ho, &b[0], "htab", 'i', 1, 0, 0, 1) || get(ko, &b[1], "bkeys", 'q', 1, 0, 0, 0)) {
         release(b, 2);
         return NULL;
     }
@@ -438,10 +389,10 @@ static PyObject *lookup(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
     Buf b[5];
     memset(b, 0, sizeof(b));
-    if (get(o[0], &b[0], "keys", 'q', 2, 3, 0) || get(o[1], &b[1], "htab", 'i', 1, 0, 0) ||
-        get(o[2], &b[2], "bkeys", 'q', 1, 0, 0) ||
-        get(o[3], &b[3], "lo", 'f', 2, BLOCK_VOXELS, 0) ||
-        get(o[4], &b[4], "out", 'f', 1, 0, 1)) {
+    if (get(o[0], &b[0], "keys", 'q', 2, 3, 0, 0) || get(o[1], &b[1], "htab", 'i', 1, 0, 0, 0) ||
+        get(o[2], &b[2], "bkeys", 'q', 1, 0, 0, 0) ||
+        get(o[3], &b[3], "lo", 'f', 2, BLOCK_VOXELS, 0, 0) ||
+        get(o[4], &b[4], "out", 'f', 1, 0, 0, 1)) {
         release(b, 5);
         return NULL;
     }
@@ -486,8 +437,8 @@ static PyObject *count_known(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OLO", &lo_o, &nb, &out_o)) return NULL;
     Buf b[2];
     memset(b, 0, sizeof(b));
-    if (get(lo_o, &b[0], "lo", 'f', 2, BLOCK_VOXELS, 0) ||
-        get(out_o, &b[1], "out", 'q', 1, 0, 1)) {
+    if (get(lo_o, &b[0], "lo", 'f', 2, BLOCK_VOXELS, 0, 0) ||
+        get(out_o, &b[1], "out", 'q', 1, 0, 0, 1)) {
         release(b, 2);
         return NULL;
     }
@@ -516,10 +467,10 @@ static PyObject *export_known(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
     Buf b[6];
     memset(b, 0, sizeof(b));
-    if (get(o[0], &b[0], "lo", 'f', 2, BLOCK_VOXELS, 0) ||
-        get(o[1], &b[1], "bkeys", 'q', 1, 0, 0) || get(o[2], &b[2], "order", 'q', 1, 0, 0) ||
-        get(o[3], &b[3], "starts", 'q', 1, 0, 0) ||
-        get(o[4], &b[4], "keys_out", 'i', 2, 3, 1) || get(o[5], &b[5], "vals_out", 'f', 1, 0, 1)) {
+    if (get(o[0], &b[0], "lo", 'f', 2, BLOCK_VOXELS, 0, 0) ||
+        get(o[1], &b[1], "bkeys", 'q', 1, 0, 0, 0) || get(o[2], &b[2], "order", 'q', 1, 0, 0, 0) ||
+        get(o[3], &b[3], "starts", 'q', 1, 0, 0, 0) ||
+        get(o[4], &b[4], "keys_out", 'i', 2, 3, 0, 1) || get(o[5], &b[5], "vals_out", 'f', 1, 0, 0, 1)) {
         release(b, 6);
         return NULL;
     }
@@ -580,8 +531,8 @@ typedef struct {
 
 /* Parse outputs: keys (L, 3) int64, depth (L,) int8, and code (L,) int8 or value (L,) float32. */
 static int parse_args(PyObject *od, PyObject *ok, PyObject *odp, PyObject *ov, char vkind, Buf *b) {
-    if (get(od, &b[0], "data", 'B', 1, 0, 0) < 0 || get(ok, &b[1], "keys", 'q', 2, 3, 1) < 0 ||
-        get(odp, &b[2], "depth", 'b', 1, 0, 1) < 0 || get(ov, &b[3], "values", vkind, 1, 0, 1) < 0)
+    if (get(od, &b[0], "data", 'B', 1, 0, 0, 0) < 0 || get(ok, &b[1], "keys", 'q', 2, 3, 0, 1) < 0 ||
+        get(odp, &b[2], "depth", 'b', 1, 0, 0, 1) < 0 || get(ov, &b[3], "values", vkind, 1, 0, 0, 1) < 0)
         return -1;
     if (rows(&b[1]) != rows(&b[2]) || rows(&b[2]) != rows(&b[3])) {
         PyErr_SetString(PyExc_ValueError, "keys, depth and values must have the same length");

@@ -14,60 +14,11 @@
  * Arrays come in through the buffer protocol (no NumPy headers needed to build); element types,
  * sizes and contiguity are checked, and the CSR indices bounds-checked. The GIL is released.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cbuf.h"
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-
-/* -- buffers ------------------------------------------------------------------------------ */
-typedef struct {
-    Py_buffer v;
-    int held;
-} Buf;
-
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++)
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].v);
-            b[i].held = 0;
-        }
-}
-
-/* kind: 'f' float32, 'd' float64, 'q' int64, '?' bool; ndim checked; trailing dimensions
- * (shape[1], shape[2]) checked where > 0 */
-static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t d1,
-               Py_ssize_t d2, int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->v.format ? b->v.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    switch (kind) {
-    case 'f': ok = (*f == 'f' && b->v.itemsize == 4); break;
-    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
-    case 'q': ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
-    default: ok = (*f == '?' && b->v.itemsize == 1); break;
-    }
-    if (!ok || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
-        return -1;
-    }
-    if (b->v.ndim != ndim || (d1 > 0 && b->v.shape[1] != d1) || (d2 > 0 && b->v.shape[2] != d2)) {
-        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
-        return -1;
-    }
-    return 0;
-}
-
-static Py_ssize_t count(Buf *b) { return b->v.len / b->v.itemsize; }
 
 /* A CSR pointer of n+1 entries rising from 0 to at most `len`. */
 static int csr_ok(const int64_t *ptr, int64_t n, int64_t len) {

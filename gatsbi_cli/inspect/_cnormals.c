@@ -12,8 +12,7 @@
  * Arrays come in through the buffer protocol (no NumPy headers needed to build); element types,
  * shapes and contiguity are checked. The GIL is released.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cbuf.h"
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -25,48 +24,7 @@ static dsyevd_t dsyevd = NULL;
 static const int64_t NORMALS[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
                                       {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
 
-typedef struct {
-    Py_buffer v;
-    int held;
-} Buf;
 
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++)
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].v);
-            b[i].held = 0;
-        }
-}
-
-/* kind: 'd' float64, 'q' int64, 'B' uint8; ndim checked; cols (shape[1]) when > 0 */
-static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t cols,
-               int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->v.format ? b->v.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    switch (kind) {
-    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
-    case 'q': ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
-    default: ok = (*f == 'B' && b->v.itemsize == 1); break;
-    }
-    if (!ok || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
-        return -1;
-    }
-    if (b->v.ndim != ndim || (cols > 0 && b->v.shape[1] != cols)) {
-        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
-        return -1;
-    }
-    return 0;
-}
 
 /* set_dsyevd(capsule): LAPACK's dsyevd from scipy.linalg.cython_lapack.__pyx_capi__. */
 static PyObject *set_dsyevd(PyObject *self, PyObject *cap) {
@@ -109,8 +67,8 @@ static PyObject *smooth_normals(PyObject *self, PyObject *args) {
         return NULL;
     }
     Buf b[4] = {{0}};
-    if (get(oh, &b[0], "has_face", 'B', 3, 0, 0) < 0 || get(ofv, &b[1], "fvox", 'q', 2, 3, 0) < 0 ||
-        get(ofd, &b[2], "fdir", 'q', 1, 0, 0) < 0 || get(oout, &b[3], "out", 'd', 2, 3, 1) < 0)
+    if (get(oh, &b[0], "has_face", 'B', 3, 0, 0, 0) < 0 || get(ofv, &b[1], "fvox", 'q', 2, 3, 0, 0) < 0 ||
+        get(ofd, &b[2], "fdir", 'q', 1, 0, 0, 0) < 0 || get(oout, &b[3], "out", 'd', 2, 3, 0, 1) < 0)
         return release(b, 4), NULL;
     int64_t nx = b[0].v.shape[0], ny = b[0].v.shape[1], nz = b[0].v.shape[2];
     int64_t f_n = b[1].v.shape[0];

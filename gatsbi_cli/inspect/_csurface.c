@@ -30,8 +30,7 @@
  * or position's result is computed on its own, so the results do not depend on the thread
  * count (numba's find_spots is a prange over the faces, its visibility_lists is serial).
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cbuf.h"
 #include <math.h>
 #include <pthread.h>
 #include <stdint.h>
@@ -50,54 +49,7 @@
 static const int64_t NORMALS[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
                                       {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
 
-/* -- buffers ------------------------------------------------------------------------------ */
-typedef struct {
-    Py_buffer v;
-    int held;
-} Buf;
 
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++)
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].v);
-            b[i].held = 0;
-        }
-}
-
-/* kind: 'b' int8, '?' bool, 'q' int64, 'd' float64, 'f' float32; ndim exactly; cols: the size of
- * the last axis of a 2-d array (checked if > 0) */
-static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t cols,
-               int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->v.format ? b->v.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    switch (kind) {
-    case 'b': ok = (*f == 'b' && b->v.itemsize == 1); break;
-    case '?': ok = (*f == '?' && b->v.itemsize == 1); break;
-    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
-    case 'f': ok = (*f == 'f' && b->v.itemsize == 4); break;
-    default: ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
-    }
-    if (!ok || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
-        return -1;
-    }
-    if (b->v.ndim != ndim || (ndim == 2 && cols > 0 && b->v.shape[1] != cols)) {
-        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
-        return -1;
-    }
-    return 0;
-}
-
-static Py_ssize_t rows(const Buf *b) { return b->v.ndim ? b->v.shape[0] : 0; }
 
 static int bad_shape(const char *what) {
     PyErr_Format(PyExc_ValueError, "%s", what);
@@ -269,11 +221,11 @@ typedef struct {
 
 /* o: passable, fc, fdir, nrm, cell_ptr, cell_faces, cell_shape */
 static int get_sight(PyObject **o, double csize, Buf *b, Sight *s) {
-    if (get(o[0], &b[0], "passable", 'b', 3, 0, 0) || get(o[1], &b[1], "fc", 'd', 2, 3, 0) ||
-        get(o[2], &b[2], "fdir", 'q', 1, 0, 0) || get(o[3], &b[3], "nrm", 'd', 2, 3, 0) ||
-        get(o[4], &b[4], "cell_ptr", 'q', 1, 0, 0) ||
-        get(o[5], &b[5], "cell_faces", 'q', 1, 0, 0) ||
-        get(o[6], &b[6], "cell_shape", 'q', 1, 0, 0))
+    if (get(o[0], &b[0], "passable", 'b', 3, 0, 0, 0) || get(o[1], &b[1], "fc", 'd', 2, 3, 0, 0) ||
+        get(o[2], &b[2], "fdir", 'q', 1, 0, 0, 0) || get(o[3], &b[3], "nrm", 'd', 2, 3, 0, 0) ||
+        get(o[4], &b[4], "cell_ptr", 'q', 1, 0, 0, 0) ||
+        get(o[5], &b[5], "cell_faces", 'q', 1, 0, 0, 0) ||
+        get(o[6], &b[6], "cell_shape", 'q', 1, 0, 0, 0))
         return -1;
     s->g.p = (const int8_t *)b[0].v.buf;
     s->g.nx = b[0].v.shape[0];
@@ -404,7 +356,7 @@ static PyObject *py_segment_clear(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "Odddddd", &po, &a0, &a1, &a2, &b0, &b1, &b2)) return NULL;
     Buf b[1];
     memset(b, 0, sizeof(b));
-    if (get(po, &b[0], "passable", 'b', 3, 0, 0)) {
+    if (get(po, &b[0], "passable", 'b', 3, 0, 0, 0)) {
         release(b, 1);
         return NULL;
     }
@@ -424,7 +376,7 @@ static PyObject *py_visible_from(PyObject *self, PyObject *args) {
     Buf b[SIGHT_BUFS + 1];
     memset(b, 0, sizeof(b));
     Sight s;
-    if (get_sight(o, csize, b, &s) || get(o[7], &b[7], "p", 'd', 1, 0, 0) ||
+    if (get_sight(o, csize, b, &s) || get(o[7], &b[7], "p", 'd', 1, 0, 0, 0) ||
         (rows(&b[7]) != 3 && bad_shape("p must have 3 entries"))) {
         release(b, SIGHT_BUFS + 1);
         return NULL;
@@ -484,8 +436,8 @@ static PyObject *py_visibility_lists(PyObject *self, PyObject *args) {
     Buf b[SIGHT_BUFS + 2];
     memset(b, 0, sizeof(b));
     Sight s;
-    if (get_sight(o, csize, b, &s) || get(o[7], &b[7], "pos", 'd', 2, 3, 0) ||
-        get(o[8], &b[8], "ptr", 'q', 1, 0, 1) ||
+    if (get_sight(o, csize, b, &s) || get(o[7], &b[7], "pos", 'd', 2, 3, 0, 0) ||
+        get(o[8], &b[8], "ptr", 'q', 1, 0, 0, 1) ||
         (rows(&b[8]) != rows(&b[7]) + 1 && bad_shape("ptr must have len(pos) + 1 entries"))) {
         release(b, SIGHT_BUFS + 2);
         return NULL;
@@ -768,11 +720,11 @@ static PyObject *py_find_spots(PyObject *self, PyObject *args) {
     if (threads_arg(threads)) return NULL;
     Buf b[9];
     memset(b, 0, sizeof(b));
-    if (get(o[0], &b[0], "passable", 'b', 3, 0, 0) || get(o[1], &b[1], "spot_ok", '?', 3, 0, 0) ||
-        get(o[2], &b[2], "fc", 'd', 2, 3, 0) || get(o[3], &b[3], "fdir", 'q', 1, 0, 0) ||
-        get(o[4], &b[4], "nrm", 'd', 2, 3, 0) || get(o[5], &b[5], "todo", 'q', 1, 0, 0) ||
-        get(o[6], &b[6], "offs", 'q', 2, 3, 0) || get(o[7], &b[7], "found", '?', 1, 0, 1) ||
-        get(o[8], &b[8], "spot", 'q', 2, 3, 1)) {
+    if (get(o[0], &b[0], "passable", 'b', 3, 0, 0, 0) || get(o[1], &b[1], "spot_ok", '?', 3, 0, 0, 0) ||
+        get(o[2], &b[2], "fc", 'd', 2, 3, 0, 0) || get(o[3], &b[3], "fdir", 'q', 1, 0, 0, 0) ||
+        get(o[4], &b[4], "nrm", 'd', 2, 3, 0, 0) || get(o[5], &b[5], "todo", 'q', 1, 0, 0, 0) ||
+        get(o[6], &b[6], "offs", 'q', 2, 3, 0, 0) || get(o[7], &b[7], "found", '?', 1, 0, 0, 1) ||
+        get(o[8], &b[8], "spot", 'q', 2, 3, 0, 1)) {
         release(b, 9);
         return NULL;
     }
@@ -832,10 +784,10 @@ static PyObject *py_free_candidates(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[8];
     memset(b, 0, sizeof(b));
-    if (get(o[0], &b[0], "free", '?', 3, 0, 0) || get(o[1], &b[1], "origin_key", 'd', 1, 0, 0) ||
-        get(o[2], &b[2], "pts", 'd', 2, 3, 0) || get(o[3], &b[3], "nrm", 'd', 2, 3, 0) ||
-        get(o[4], &b[4], "offs", 'q', 2, 3, 0) || get(o[5], &b[5], "cursor", 'q', 1, 0, 0) ||
-        get(o[6], &b[6], "cnt", 'q', 1, 0, 1) || get(o[7], &b[7], "cur", 'q', 1, 0, 1)) {
+    if (get(o[0], &b[0], "free", '?', 3, 0, 0, 0) || get(o[1], &b[1], "origin_key", 'd', 1, 0, 0, 0) ||
+        get(o[2], &b[2], "pts", 'd', 2, 3, 0, 0) || get(o[3], &b[3], "nrm", 'd', 2, 3, 0, 0) ||
+        get(o[4], &b[4], "offs", 'q', 2, 3, 0, 0) || get(o[5], &b[5], "cursor", 'q', 1, 0, 0, 0) ||
+        get(o[6], &b[6], "cnt", 'q', 1, 0, 0, 1) || get(o[7], &b[7], "cur", 'q', 1, 0, 0, 1)) {
         release(b, 8);
         return NULL;
     }

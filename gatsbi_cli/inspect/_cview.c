@@ -13,8 +13,7 @@
  * Arrays come in through the buffer protocol (no NumPy headers needed to build); their element
  * types, sizes and contiguity are checked. The kernels release the GIL.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cbuf.h"
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -27,53 +26,7 @@
 static const int64_t NORMALS[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
                                       {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
 
-/* -- buffers ------------------------------------------------------------------------------ */
-typedef struct {
-    Py_buffer v;
-    int held;
-} Buf;
 
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++)
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].v);
-            b[i].held = 0;
-        }
-}
-
-/* kind: 'd' float64, 'q' int64, 'b' int8, '?' bool; ndim checked when >= 0; cols (the second
- * dimension of a 2-D array) when > 0 */
-static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t cols,
-               int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->v.format ? b->v.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    switch (kind) {
-    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
-    case 'q': ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
-    case 'b': ok = (*f == 'b' && b->v.itemsize == 1); break;
-    default: ok = (*f == '?' && b->v.itemsize == 1); break;
-    }
-    if (!ok || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
-        return -1;
-    }
-    if ((ndim >= 0 && b->v.ndim != ndim) || (cols > 0 && (b->v.ndim != 2 || b->v.shape[1] != cols))) {
-        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
-        return -1;
-    }
-    return 0;
-}
-
-static Py_ssize_t count(Buf *b) { return b->v.len / b->v.itemsize; }
 
 static int same_shape(Buf *a, Buf *b) {
     for (int i = 0; i < 3; i++)
@@ -86,8 +39,8 @@ static PyObject *dilate(PyObject *self, PyObject *args) {
     PyObject *oo, *of, *os, *oout;
     if (!PyArg_ParseTuple(args, "OOOO", &oo, &of, &os, &oout)) return NULL;
     Buf b[4] = {{0}};
-    if (get(oo, &b[0], "obstacle", '?', 3, 0, 0) < 0 || get(of, &b[1], "free", '?', 3, 0, 0) < 0 ||
-        get(os, &b[2], "struct", 'q', 2, 3, 0) < 0 || get(oout, &b[3], "out", '?', 3, 0, 1) < 0)
+    if (get(oo, &b[0], "obstacle", '?', 3, 0, 0, 0) < 0 || get(of, &b[1], "free", '?', 3, 0, 0, 0) < 0 ||
+        get(os, &b[2], "struct", 'q', 2, 3, 0, 0) < 0 || get(oout, &b[3], "out", '?', 3, 0, 0, 1) < 0)
         return release(b, 4), NULL;
     if (!same_shape(&b[0], &b[1]) || !same_shape(&b[0], &b[3])) {
         release(b, 4);
@@ -202,11 +155,11 @@ static PyObject *search_clusters(PyObject *self, PyObject *args) {
                           &otd, &oro, &ore, &onv, &onl))
         return NULL;
     Buf b[10] = {{0}};
-    if (get(op, &b[0], "passable", '?', 1, 0, 0) < 0 || get(ost, &b[1], "vp_stage", 'b', 3, 0, 0) < 0 ||
-        get(ofv, &b[2], "face_vox", 'q', 2, 3, 0) < 0 || get(ofp, &b[3], "face_ptr", 'q', 1, 0, 0) < 0 ||
-        get(oto, &b[4], "tab_off", 'q', 2, 3, 0) < 0 || get(otd, &b[5], "tab_dir", 'q', 1, 0, 0) < 0 ||
-        get(oro, &b[6], "row_order", 'q', 1, 0, 0) < 0 || get(ore, &b[7], "reach", 'b', 1, 0, 1) < 0 ||
-        get(onv, &b[8], "n_vis", 'q', 1, 0, 1) < 0 || get(onl, &b[9], "n_los", 'q', 1, 0, 1) < 0)
+    if (get(op, &b[0], "passable", '?', 1, 0, 0, 0) < 0 || get(ost, &b[1], "vp_stage", 'b', 3, 0, 0, 0) < 0 ||
+        get(ofv, &b[2], "face_vox", 'q', 2, 3, 0, 0) < 0 || get(ofp, &b[3], "face_ptr", 'q', 1, 0, 0, 0) < 0 ||
+        get(oto, &b[4], "tab_off", 'q', 2, 3, 0, 0) < 0 || get(otd, &b[5], "tab_dir", 'q', 1, 0, 0, 0) < 0 ||
+        get(oro, &b[6], "row_order", 'q', 1, 0, 0, 0) < 0 || get(ore, &b[7], "reach", 'b', 1, 0, 0, 1) < 0 ||
+        get(onv, &b[8], "n_vis", 'q', 1, 0, 0, 1) < 0 || get(onl, &b[9], "n_los", 'q', 1, 0, 0, 1) < 0)
         return release(b, 10), NULL;
     int64_t nvox = nx * ny * nz, n_face = b[2].v.shape[0], n_tab = b[4].v.shape[0];
     int64_t n_ptr = count(&b[3]), n_clusters = (n_ptr - 1) / 6;
@@ -291,8 +244,8 @@ static PyObject *farthest_points(PyObject *self, PyObject *args) {
     int64_t k;
     if (!PyArg_ParseTuple(args, "OOLO", &op, &os, &k, &oout)) return NULL;
     Buf b[3] = {{0}};
-    if (get(op, &b[0], "pos", 'd', 2, 3, 0) < 0 || get(os, &b[1], "starts", 'q', 1, 0, 0) < 0 ||
-        get(oout, &b[2], "out", 'q', 1, 0, 1) < 0)
+    if (get(op, &b[0], "pos", 'd', 2, 3, 0, 0) < 0 || get(os, &b[1], "starts", 'q', 1, 0, 0, 0) < 0 ||
+        get(oout, &b[2], "out", 'q', 1, 0, 0, 1) < 0)
         return release(b, 3), NULL;
     int64_t m = b[0].v.shape[0], ng = count(&b[1]) - 1;
     const double *pos = b[0].v.buf;

@@ -16,8 +16,7 @@
  * Arrays come in through the buffer protocol (no NumPy headers needed to build); their element
  * types, sizes and contiguity are checked. The kernels release the GIL.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cbuf.h"
 #include <math.h>
 #include <pthread.h>
 #include <stdint.h>
@@ -28,55 +27,7 @@
 #define MAX_THREADS 64
 #define BLK 16
 
-/* -- buffers ------------------------------------------------------------------------------ */
-typedef struct {
-    Py_buffer v;
-    int held;
-} Buf;
 
-static void release(Buf *b, int n) {
-    for (int i = 0; i < n; i++)
-        if (b[i].held) {
-            PyBuffer_Release(&b[i].v);
-            b[i].held = 0;
-        }
-}
-
-/* kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64, 'B' uint8, '?' bool (or uint8);
- * ndim checked when >= 0; n (element count) checked when >= 0 */
-static int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t n,
-               int writable) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(o, &b->v, flags) < 0) {
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->v.format ? b->v.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    switch (kind) {
-    case 'f': ok = (*f == 'f' && b->v.itemsize == 4); break;
-    case 'd': ok = (*f == 'd' && b->v.itemsize == 8); break;
-    case 'i': ok = ((*f == 'i' || *f == 'l') && b->v.itemsize == 4); break;
-    case 'q': ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
-    case 'B': ok = (*f == 'B' && b->v.itemsize == 1); break;
-    default: ok = ((*f == '?' || *f == 'B') && b->v.itemsize == 1); break;
-    }
-    if (!ok || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s has the wrong element type (format %s)", name, f);
-        return -1;
-    }
-    if ((ndim >= 0 && b->v.ndim != ndim) || (n >= 0 && b->v.len / b->v.itemsize != n)) {
-        PyErr_Format(PyExc_ValueError, "%s has the wrong shape", name);
-        return -1;
-    }
-    return 0;
-}
-
-static Py_ssize_t count(Buf *b) { return b->v.len / b->v.itemsize; }
 
 /* -- the distance transform ----------------------------------------------------------------- */
 
@@ -212,7 +163,7 @@ static PyObject *sq_edt_inplace(PyObject *self, PyObject *args) {
     int threads = 1;
     if (!PyArg_ParseTuple(args, "O|i", &o, &threads)) return NULL;
     Buf b[1] = {{0}};
-    if (get(o, &b[0], "out", 'f', 3, -1, 1) < 0) return release(b, 1), NULL;
+    if (get(o, &b[0], "out", 'f', 3, 0, 0, 1) < 0) return release(b, 1), NULL;
     float *out = b[0].v.buf;
     int64_t mx = b[0].v.shape[0], my = b[0].v.shape[1], mz = b[0].v.shape[2];
     int bad = 0;
@@ -234,7 +185,7 @@ static PyObject *mark_sites(PyObject *self, PyObject *args) {
     PyObject *oo, *oout;
     if (!PyArg_ParseTuple(args, "OO", &oo, &oout)) return NULL;
     Buf b[2] = {{0}};
-    if (get(oo, &b[0], "obst", '?', 3, -1, 0) < 0 || get(oout, &b[1], "out", 'f', 3, -1, 1) < 0)
+    if (get(oo, &b[0], "obst", '?', 3, 0, 0, 0) < 0 || get(oout, &b[1], "out", 'f', 3, 0, 0, 1) < 0)
         return release(b, 2), NULL;
     Py_ssize_t *s = b[0].v.shape, *t = b[1].v.shape;
     if (t[0] != 2 * s[0] + 1 || t[1] != 2 * s[1] + 1 || t[2] != 2 * s[2] + 1) {
@@ -265,8 +216,8 @@ static PyObject *node_codes(PyObject *self, PyObject *args) {
     double thr2, sure2;
     if (!PyArg_ParseTuple(args, "OddO", &od, &thr2, &sure2, &oout)) return NULL;
     Buf b[2] = {{0}};
-    if (get(od, &b[0], "d2", 'f', -1, -1, 0) < 0 ||
-        get(oout, &b[1], "out", 'B', -1, count(&b[0]), 1) < 0)
+    if (get(od, &b[0], "d2", 'f', -1, 0, 0, 0) < 0 ||
+        get_n(oout, &b[1], "out", 'B', -1, count(&b[0]), 1) < 0)
         return release(b, 2), NULL;
     const float *d2 = b[0].v.buf;
     uint8_t *out = b[1].v.buf;
@@ -315,10 +266,10 @@ static int graph_of(Graph *G, Buf *b, PyObject *oc, PyObject *oa, PyObject *ob, 
         return -1;
     }
     int64_t n_all = nx * ny * nz;
-    if (get(oc, &b[0], "code", 'B', 1, n_all, 0) < 0 || get(oa, &b[1], "d2a", 'f', 1, n_all, 0) < 0 ||
-        get(ob, &b[2], "d2b", 'f', 1, n_all, 0) < 0 ||
-        get(ot, &b[3], "twice_req", 'd', 1, 2, 0) < 0 ||
-        get(oo, &b[4], "offsets", 'q', 2, -1, 0) < 0 || get(ol, &b[5], "lengths", 'd', 1, -1, 0) < 0)
+    if (get_n(oc, &b[0], "code", 'B', 1, n_all, 0) < 0 || get_n(oa, &b[1], "d2a", 'f', 1, n_all, 0) < 0 ||
+        get_n(ob, &b[2], "d2b", 'f', 1, n_all, 0) < 0 ||
+        get_n(ot, &b[3], "twice_req", 'd', 1, 2, 0) < 0 ||
+        get(oo, &b[4], "offsets", 'q', 2, 0, 0, 0) < 0 || get(ol, &b[5], "lengths", 'd', 1, 0, 0, 0) < 0)
         return -1;
     if (b[4].v.shape[1] != 3 || count(&b[5]) != b[4].v.shape[0]) {
         PyErr_SetString(PyExc_ValueError, "offsets must be (K, 3) and lengths (K,)");
@@ -339,7 +290,7 @@ static PyObject *label_graph(PyObject *self, PyObject *args) {
     Buf b[7] = {{0}};
     Graph G;
     if (graph_of(&G, b, oc, oa, ob, ot, oo, ol, nx, ny, nz) < 0 ||
-        get(olab, &b[6], "labels", 'i', 1, nx * ny * nz, 1) < 0)
+        get_n(olab, &b[6], "labels", 'i', 1, nx * ny * nz, 1) < 0)
         return release(b, 7), NULL;
     int32_t *labels = b[6].v.buf;
     int64_t n_all = nx * ny * nz, nyz = ny * nz;
@@ -383,7 +334,7 @@ static PyObject *flood_meet(PyObject *self, PyObject *args) {
     Buf b[8] = {{0}};
     Graph G;
     if (graph_of(&G, b, oc, oa, ob, ot, oo, ol, nx, ny, nz) < 0 ||
-        get(osa, &b[6], "seeds_a", 'q', 1, -1, 0) < 0 || get(osb, &b[7], "seeds_b", 'q', 1, -1, 0) < 0)
+        get(osa, &b[6], "seeds_a", 'q', 1, 0, 0, 0) < 0 || get(osb, &b[7], "seeds_b", 'q', 1, 0, 0, 0) < 0)
         return release(b, 8), NULL;
     const int64_t *sa = b[6].v.buf, *sb = b[7].v.buf;
     int64_t na = count(&b[6]), nb = count(&b[7]), n_all = nx * ny * nz;
@@ -532,12 +483,12 @@ static PyObject *astar(PyObject *self, PyObject *args) {
     Graph G;
     int64_t n_all = nx * ny * nz;
     if (graph_of(&G, b, oc, oa, ob, ot, oo, ol, nx, ny, nz) < 0 ||
-        get(osrc, &b[6], "src", 'q', 1, -1, 0) < 0 || get(osg, &b[7], "src_g", 'd', 1, count(&b[6]), 0) < 0 ||
-        get(ogoal, &b[8], "goal", 'q', 1, -1, 0) < 0 ||
-        get(ogc, &b[9], "goal_cost", 'd', 1, count(&b[8]), 0) < 0 ||
-        get(otgt, &b[10], "target", 'd', 1, 3, 0) < 0 || get(og, &b[11], "g", 'f', 1, n_all, 1) < 0 ||
-        get(opar, &b[12], "parent", 'i', 1, n_all, 1) < 0 ||
-        get(ost, &b[13], "stamp", 'i', 1, n_all, 1) < 0)
+        get(osrc, &b[6], "src", 'q', 1, 0, 0, 0) < 0 || get_n(osg, &b[7], "src_g", 'd', 1, count(&b[6]), 0) < 0 ||
+        get(ogoal, &b[8], "goal", 'q', 1, 0, 0, 0) < 0 ||
+        get_n(ogc, &b[9], "goal_cost", 'd', 1, count(&b[8]), 0) < 0 ||
+        get_n(otgt, &b[10], "target", 'd', 1, 3, 0) < 0 || get_n(og, &b[11], "g", 'f', 1, n_all, 1) < 0 ||
+        get_n(opar, &b[12], "parent", 'i', 1, n_all, 1) < 0 ||
+        get_n(ost, &b[13], "stamp", 'i', 1, n_all, 1) < 0)
         return release(b, 15), NULL;
     const int64_t *src = b[6].v.buf, *gnodes = b[8].v.buf;
     const double *src_g = b[7].v.buf, *gcost = b[9].v.buf, *tgt = b[10].v.buf;
