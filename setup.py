@@ -21,8 +21,9 @@ FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-pthread"]
 setup(
     ext_modules=[
         Extension(f"gatsbi_cli.{name}", [f"gatsbi_cli/{name.replace('.', '/')}.c"],
-                  extra_compile_args=FLAGS, extra_link_args=["-pthread"], optional=True)
+                  extra_compile_args=FLAGS, extra_link_args=["-pthread"],
+                  depends=["gatsbi_cli/_cbuf.h"], optional=True)
         for name in ("grid._cgrid", "motion._cmotion", "inspect._cview", "inspect._ccover",
-                     "inspect._cnormals", "inspect._csurface")
+                     "inspect._cnormals", "inspect._csurface", "logs._clogs")
     ]
 )  # fmt: skip

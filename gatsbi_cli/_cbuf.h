@@ -22,8 +22,8 @@ static inline void release(Buf *b, int n) {
         }
 }
 
-/* Take `o` into `b`. kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64, 'b' int8,
- * 'B' uint8, '?' bool. ndim is checked when >= 0; d1 (shape[1]) and d2 (shape[2]) when > 0.
+/* Take `o` into `b`. kind: 'f' float32, 'd' float64, 'i' int32, 'q' int64, 'Q' uint64,
+ * 'b' int8, 'B' uint8, 'y' raw bytes (any one-byte format: uint8, int8 or char), '?' bool. ndim is checked when >= 0; d1 (shape[1]) and d2 (shape[2]) when > 0.
  * Returns 0, or -1 with the exception set (the caller releases what it took). */
 static inline int get(PyObject *o, Buf *b, const char *name, char kind, int ndim, Py_ssize_t d1,
                       Py_ssize_t d2, int writable) {
@@ -44,7 +44,9 @@ static inline int get(PyObject *o, Buf *b, const char *name, char kind, int ndim
     case 'i': ok = ((*f == 'i' || *f == 'l') && b->v.itemsize == 4); break;
     case 'q': ok = ((*f == 'q' || *f == 'l') && b->v.itemsize == 8); break;
     case 'b': ok = (*f == 'b' && b->v.itemsize == 1); break;
+    case 'Q': ok = ((*f == 'Q' || *f == 'L') && b->v.itemsize == 8); break;
     case 'B': ok = (*f == 'B' && b->v.itemsize == 1); break;
+    case 'y': ok = ((*f == 'B' || *f == 'b' || *f == 'c') && b->v.itemsize == 1); break;
     default: ok = (*f == '?' && b->v.itemsize == 1); break;
     }
     if (!ok || f[1] != '\0') {

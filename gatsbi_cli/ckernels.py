@@ -66,3 +66,14 @@ def numba_twins_unused() -> list[str]:
 def is_twin_unused(kernel: str, unused: list[str]) -> bool:
     """Whether ``module.kernel`` (or a module) is one of ``unused`` or in one of its modules."""
     return any(kernel == u or kernel.startswith(u + ".") for u in unused)
+
+
+def unused_twins_in(module: str) -> list[str]:
+    """The numba twins in ``module`` (``package.module``) whose C extension is in use; only the
+    extensions with a twin there are imported (a command's first-run check stays cheap)."""
+    out: list[str] = []
+    for ext, twins in TWINS.items():
+        mine = [t for t in twins if t == module or t.startswith(module + ".")]
+        if mine and c_extension(ext) is not None:
+            out += mine
+    return out

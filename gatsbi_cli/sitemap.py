@@ -123,6 +123,26 @@ class DenseVoxels:
         return centers_of(np.asarray(idx) + self.origin_key, self.res)
 
 
+def _write_npy(fh: Any, arr: NDArray[Any]) -> None:
+    """``np.lib.format.write_array(fh, arr, allow_pickle=False)``, the same bytes: the header
+    from NumPy, then the array's own memory (no ``tobytes`` copy) where it is one C-ordered
+    block of plain numbers."""
+    impl = getattr(np.lib, "_format_impl", None) or np.lib.format  # (NumPy 2: the former)
+    header = getattr(impl, "_write_array_header", None)
+    if (
+        header is None
+        or type(arr) is not np.ndarray
+        or not arr.flags.c_contiguous
+        or arr.dtype.hasobject
+        or arr.dtype.kind not in "biuf"
+        or arr.size == 0
+    ):
+        np.lib.format.write_array(fh, arr, allow_pickle=False)
+        return
+    header(fh, np.lib.format.header_data_from_array_1_0(arr), None)
+    fh.write(arr.reshape(-1).view(np.uint8).data)
+
+
 @dataclass
 class SiteMap:
     """Sparse occupancy of a site (environment grid, bridge grid, classes) plus provenance.
@@ -312,7 +332,7 @@ class SiteMap:
         with atomic_write(path, "wb") as fh, zipfile.ZipFile(fh, "w", GMAP_COMPRESSION) as zf:
             for name, arr in arrays.items():
                 with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
-                    np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
+                    _write_npy(member, np.asanyarray(arr))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SiteMap:

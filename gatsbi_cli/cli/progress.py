@@ -197,12 +197,11 @@ def first_run_note(*stages: str) -> bool:
     of ``stages`` (keys of :data:`STAGE_KERNELS`) are not in numba's cache yet; True if said."""
     root = Path(__file__).resolve().parent.parent
     mods = dict.fromkeys(m for s in stages for m in STAGE_KERNELS.get(s, ()))
-    from gatsbi_cli.ckernels import is_twin_unused, numba_twins_unused
-
-    skip = numba_twins_unused()  # kernels whose C twin runs instead: nothing to compile
+    from gatsbi_cli.ckernels import is_twin_unused, unused_twins_in
 
     def needed(m: str) -> bool:  # some cached kernel of the module runs on numba
         mod = m[:-3].replace("/", ".")
+        skip = unused_twins_in(mod)  # kernels whose C twin runs instead: nothing to compile
         names = [n for n, _ in _cached_functions(root / m)]
         return any(not is_twin_unused(f"{mod}.{n}", skip) for n in names)
 

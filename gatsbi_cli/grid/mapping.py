@@ -161,13 +161,24 @@ def _insert_bridge_topic(
         "mapping bridge scans",
         _scan_count(src, cfg.bridge_topic),
     ):
-        pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
+        pts = _shifted_points(scan.points, dp)
         origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
         check_origin(origin, cfg.res)
         bridge.insert_scan(pts, origin)
         _check_memory(env.reserved_bytes + bridge.reserved_bytes, budget, "the bridge scans", cfg)
         st.bridge_points += len(pts)
         st.bridge_scans += 1
+
+
+def _shifted_points(points: ArrayLike, dp: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A scan's ``points (N, 3)`` plus ``dp (3,)``: added in place when the scan's own float64
+    array came (a scan is read once; the same sums as ``points + dp``, no copy per scan)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if pts is not points or not (pts.flags.writeable and pts.flags.owndata):
+        pts = pts.copy()
+    for a in range(3):  # a column at a time (a broadcast over rows of 3 is a slow loop)
+        pts[:, a] += dp[a]
+    return pts
 
 
 def _log_counts(st: MapStats, src: object, n_placed: int) -> None:
@@ -256,7 +267,9 @@ def check_origin(origin: NDArray[np.float64], res: float) -> None:
 def _distinct(block_keys: NDArray[np.float64]) -> int:
     """Number of distinct rows of float block keys ``(N, 3)`` (packed into one int64 each)."""
     k = np.clip(block_keys, -(2**20), 2**20 - 1).astype(np.int64) + 2**20
-    return len(np.unique(k[:, 0] << 42 | k[:, 1] << 21 | k[:, 2]))
+    # sorted, not np.unique: that imports numpy.ma (tens of ms) on the map's first scan
+    s = np.sort(k[:, 0] << 42 | k[:, 1] << 21 | k[:, 2])
+    return int(np.count_nonzero(s[1:] != s[:-1])) + 1 if s.size else 0
 
 
 def estimate_scan_bytes(
@@ -310,9 +323,10 @@ def estimate_scan_bytes(
     n_shells = int(float(reach.max()) // spacing)
     blocks = 1.0
     if n_shells >= 1:
-        picked = np.unique(np.linspace(1, n_shells, min(n_shells, max_shells)).round().astype(int))
+        shells = np.linspace(1, n_shells, min(n_shells, max_shells)).round().astype(int)
+        picked = sorted(set(shells.tolist()))
         total = 0
-        for k in picked.tolist():
+        for k in picked:
             r = k * spacing
             hit = reach >= r
             total += _distinct(np.floor((o + u[hit] * r) / edge))
@@ -439,7 +453,7 @@ def build_map(
         )
         budget = MEMORY_SHARE * available_memory()
         for scan in wrap(scans, "mapping scans", _scan_count(src, cloud_topic)):
-            pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3) + dp
+            pts = _shifted_points(scan.points, dp)
             origin = np.asarray(scan.origin, dtype=np.float64).reshape(3) + dp
             check_origin(origin, cfg.res)
             if not traj:  # before the first insertion: can this grid fit at all?

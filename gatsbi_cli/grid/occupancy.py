@@ -237,9 +237,12 @@ class OccupancyGrid:
             raise MapError(f"scan points must have shape (N, 3), got {pts.shape!r}")
         o = _scan_origin(origin)
         pts32 = pts.astype(np.float32)
-        finite = np.isfinite(pts32).all(axis=1)
-        if not finite.all():
-            pts32 = pts32[finite]
+        # every value finite exactly when their float64 sum is (no float32 sum of up to 2**53
+        # values reaches float64's range); the per-row test only when some value is not
+        with np.errstate(invalid="ignore"):  # inf - inf: NaN, quietly
+            total = float(pts32.sum(dtype=np.float64))
+        if not math.isfinite(total):
+            pts32 = pts32[np.isfinite(pts32).all(axis=1)]
         pts32 = np.ascontiguousarray(pts32)
         o32 = o.astype(np.float32)
         self.scans += 1

@@ -263,25 +263,47 @@ def pose_stamped(b: bytes | memoryview) -> PoseStamped | None:
     return PoseStamped(h, Pose(Vec3(x, y, z), Quat(qx, qy, qz, qw)))
 
 
+#: The last cloud layout seen: (bytes of the frame name, 4-aligned; frame; field count; bytes of
+#: the field list; the fields). A recording repeats them in every message of a topic.
+_PC2_LAYOUT: list[tuple[bytes, str, int, bytes, list[PointField]]] = []
+_III = struct.Struct("<III")
+
+
 def point_cloud2(b: bytes | memoryview) -> PointCloud2 | None:
     if bytes(b[:2]) not in _LE:
         return None
     try:
-        h, o = _header(b, 4)
-        o = _align(o, 4)
-        height, width, nf = struct.unpack_from("<III", b, o)
-        o += 12
-        fields = []
-        for _ in range(nf):
+        fields: list[PointField] | None = None
+        if _PC2_LAYOUT:  # the frame and field list of the last message, when the bytes match
+            fb, frame, n_f, lb, known = _PC2_LAYOUT[0]
+            o = 12 + len(fb)
+            if b[12:o] == fb:
+                height, width, nf = _III.unpack_from(b, o)
+                if nf == n_f and b[o + 12 : o + 12 + len(lb)] == lb:
+                    sec, nsec = _TIME.unpack_from(b, 4)
+                    h = Header(Time(sec, nsec), frame)
+                    fields = list(known)
+                    o += 12 + len(lb)
+        if fields is None:
+            h, o = _header(b, 4)
             o = _align(o, 4)
-            name, o = _string(b, o)
-            o = _align(o, 4)
-            (off,) = _U32.unpack_from(b, o)
-            dt = b[o + 4]
-            o = _align(o + 5, 4)
-            (cnt,) = _U32.unpack_from(b, o)
-            o += 4
-            fields.append(PointField(name, off, int(dt), cnt))
+            o_hw = o
+            height, width, nf = _III.unpack_from(b, o)
+            o += 12
+            fields = []
+            for _ in range(nf):
+                o = _align(o, 4)
+                name, o = _string(b, o)
+                o = _align(o, 4)
+                (off,) = _U32.unpack_from(b, o)
+                dt = b[o + 4]
+                o = _align(o + 5, 4)
+                (cnt,) = _U32.unpack_from(b, o)
+                o += 4
+                fields.append(PointField(name, off, int(dt), cnt))
+            _PC2_LAYOUT[:] = [
+                (bytes(b[12:o_hw]), h.frame_id, nf, bytes(b[o_hw + 12 : o]), list(fields))
+            ]
         big = b[o]
         o = _align(o + 1, 4)
         step, row = _U32_2.unpack_from(b, o)
@@ -345,3 +367,100 @@ DECODERS: dict[str, Callable[[Any], Any]] = {
     "sensor_msgs/msg/PointCloud2": point_cloud2,
     "sensor_msgs/msg/NavSatFix": nav_sat_fix,
 }
+
+
+# -- many messages at once -----------------------------------------------------------------------
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+#: Prototype layouts tried per payload length before the rest go one by one.
+_MAX_LAYOUTS = 16
+
+
+def _tf_layout(b: bytes | memoryview) -> tuple[int, int, tuple[str, ...]] | None:
+    """(start of the bytes that fix the layout, offset of the doubles, (frame, child)) of a
+    TFMessage with one transform as :func:`tf_message` decodes it; None otherwise."""
+    if bytes(b[:2]) not in _LE:
+        return None
+    msg, end = _tf_message(b)
+    if msg is None or len(msg.transforms) != 1:
+        return None
+    ts = msg.transforms[0]  # its doubles are the 56 bytes before the layout's end
+    return 16, end - 56, (ts.header.frame_id, ts.child_frame_id)
+
+
+def _pose_layout(b: bytes | memoryview) -> tuple[int, int, tuple[str, ...]] | None:
+    """(start of the bytes that fix the layout, offset of the doubles, (frame,)) of a
+    PoseStamped as :func:`pose_stamped` decodes it; None otherwise."""
+    if bytes(b[:2]) not in _LE:
+        return None
+    try:
+        h, o = _header(b, 4)
+        o = _align(o, 8)
+        _D7.unpack_from(b, o)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        return None
+    if not _ends_here(b, o + 56):
+        return None
+    return 12, o, (h.frame_id,)
+
+
+class Rows:
+    """Messages of one type decoded together: per message its layout (``layout[i]`` indexes
+    ``names``; -1: not decoded here, decode it on its own), header stamp and 7 doubles
+    (position or translation x, y, z, then the quaternion x, y, z, w)."""
+
+    __slots__ = ("layout", "names", "sec", "nanosec", "values")
+
+    def __init__(self, m: int) -> None:
+        self.layout = np.full(m, -1, dtype=np.int64)
+        self.names: list[tuple[str, ...]] = []
+        self.sec = np.zeros(m, dtype=np.int64)
+        self.nanosec = np.zeros(m, dtype=np.int64)
+        self.values = np.zeros((m, 7), dtype=np.float64)
+
+
+def decode_rows(msgtype: str, payloads: list[memoryview]) -> Rows:
+    """The ``tf2_msgs/msg/TFMessage`` (one transform each) or ``geometry_msgs/msg/PoseStamped``
+    payloads that :func:`tf_message` / :func:`pose_stamped` decode with the standard layout,
+    decoded with NumPy over all messages of the same length and layout at once; the same
+    numbers those decoders give. Any other message is left (layout -1) to the caller."""
+    tf = msgtype == "tf2_msgs/msg/TFMessage"
+    layout_of = _tf_layout if tf else _pose_layout
+    st = 8 if tf else 4  # offset of the header stamp
+    m = len(payloads)
+    out = Rows(m)
+    if m == 0:
+        return out
+    lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=m)
+    for n in sorted(set(lengths.tolist())):
+        idx = np.flatnonzero(lengths == n)
+        if n < 24:
+            continue
+        a = np.frombuffer(b"".join([payloads[i] for i in idx.tolist()]), dtype=np.uint8)
+        a = a.reshape(idx.size, n)
+        rem = np.arange(idx.size)
+        tries = 0
+        while rem.size and tries < _MAX_LAYOUTS:
+            tries += 1
+            lay = layout_of(payloads[int(idx[rem[0]])])
+            if lay is None or lay[1] + 56 > n:
+                rem = rem[1:]
+                continue
+            ms, od, names = lay
+            sub = a[rem]
+            ok = (sub[:, 0] == 0) & (sub[:, 1] == 1) & (sub[:, ms:od] == sub[0, ms:od]).all(axis=1)
+            if tf:
+                ok &= (sub[:, 4:8] == np.array([1, 0, 0, 0], dtype=np.uint8)).all(axis=1)
+            if not ok[0]:  # pragma: no cover - the prototype matches itself
+                rem = rem[1:]
+                continue
+            rows = idx[rem[ok]]
+            got = sub[ok]
+            out.layout[rows] = len(out.names)
+            out.names.append(names)
+            out.sec[rows] = np.ascontiguousarray(got[:, st : st + 4]).view("<i4").reshape(-1)
+            out.nanosec[rows] = (
+                np.ascontiguousarray(got[:, st + 4 : st + 8]).view("<u4").reshape(-1)
+            )
+            out.values[rows] = np.ascontiguousarray(got[:, od : od + 56]).view("<f8").reshape(-1, 7)
+            rem = rem[~ok]
+    return out

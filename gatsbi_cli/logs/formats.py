@@ -301,6 +301,12 @@ class McapRos1Backend(Backend):
 def _mcap_profile(path: Path) -> tuple[str, set[str], Any]:
     """(header profile, channel message encodings, the readable summary or None) of an mcap
     file."""
+    from gatsbi_cli.logs.mcap_chunks import read_summary
+
+    quick = read_summary(path)  # a well-formed file: without importing the mcap library
+    if quick is not None:
+        profile, found = quick
+        return profile, {c.message_encoding for c in found.channels.values()}, found
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 

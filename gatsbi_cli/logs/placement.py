@@ -10,15 +10,25 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
+from types import ModuleType
 from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.ckernels import c_extension
 from gatsbi_cli.errors import LogError
-from gatsbi_cli.logs.messages import PoseSample, PoseTypeMsg, pose_from_msg
+from gatsbi_cli.logs.messages import PoseTypeMsg, pose_from_msg
 from gatsbi_cli.logs.pointcloud import Cloud, point_times
-from gatsbi_cli.logs.poses import TfBuffer, Track, extrinsic_matrix, finite3, quat_ok
+from gatsbi_cli.logs.poses import (
+    Chunk,
+    TfBuffer,
+    Track,
+    extrinsic_matrix,
+    finite3,
+    quat_ok,
+    usable_rows,
+)
 
 TF = "/tf"
 TIME_BIN_S = 1e-3  # per-point poses are evaluated on this grid of times
@@ -95,7 +105,7 @@ class PoseTopic:
 
     topic: str
     msgtype: str
-    samples: list[PoseSample] = field(default_factory=list)
+    samples: list[Chunk] = field(default_factory=list)  # runs of usable poses, in order
     offsets: list[float] = field(default_factory=list)
     frames: set[str] = field(default_factory=set)
     child: str = ""
@@ -111,9 +121,36 @@ class PoseTopic:
         if not (finite3(s.p) and quat_ok(s.q)):
             self.bad += 1
             return
-        self.samples.append(s)
+        self.samples.append((np.array([s.stamp]), s.p.reshape(1, 3), s.q.reshape(1, 4)))
         self.frames.add(s.frame)
         self.child = self.child or s.child
+
+    def take_rows(
+        self,
+        log_ns: NDArray[np.int64],
+        stamp: NDArray[np.float64],
+        from_header: NDArray[np.bool_],
+        frame: str,
+        child: str,
+        p: NDArray[np.float64],
+        q: NDArray[np.float64],
+    ) -> None:
+        """Many :meth:`take` calls at once, the same result: messages in order, all in
+        ``frame`` (``child``), header stamps ``stamp`` (log times where ``from_header`` is
+        False) and poses ``p (K, 3)``, ``q (K, 4)``."""
+        if stamp.size == 0:
+            return
+        self.from_header = self.from_header and bool(from_header.all())
+        fh = np.flatnonzero(from_header)
+        if fh.size:
+            self.offsets.extend((stamp[fh] - log_ns[fh].astype(np.float64) * 1e-9).tolist())
+        good = usable_rows(p, q)
+        self.bad += int(good.size - np.count_nonzero(good))
+        if not good.any():
+            return
+        self.samples.append((stamp[good], p[good], q[good]))
+        self.frames.add(frame)
+        self.child = self.child or child
 
     def source(self, tf: TfBuffer) -> PoseSource:
         """The pose source, or LogError when the topic held no usable pose or changed frame."""
@@ -124,7 +161,7 @@ class PoseTopic:
             )
         if len(self.frames) > 1:
             raise LogError(f"pose topic {self.topic!r} changes frame: {sorted(self.frames)!r}")
-        track = Track.from_samples(self.samples)
+        track = Track.from_chunks(self.samples)
         frame = next(iter(self.frames))
         return PoseSource(self.topic, frame, self.child, track, tf, self.from_header, self.offsets)
 
@@ -240,12 +277,13 @@ def place_cloud(
     problem = ""
     if not registered and per_point_time and cloud.xyz.shape[0]:
         times, name, problem = point_times(cloud, stamp)
+    ck = c_extension("logs._clogs")
     if times is None:
         ok, T = place(np.array([stamp]))
     else:  # the scan stamp and every time bin in one call (each pose is computed on its own)
-        bins = np.round((times - times.min()) / TIME_BIN_S).astype(np.int64)
-        uniq, inv = np.unique(bins, return_inverse=True)
-        ok, T = place(np.concatenate([[stamp], times.min() + uniq * TIME_BIN_S]))
+        tmin = times.min()
+        uniq, inv = time_bins(times, tmin, ck)
+        ok, T = place(np.concatenate([[stamp], tmin + uniq * TIME_BIN_S]))
     if not ok[0]:
         return None
     origin = T[0, :3, 3].copy()
@@ -259,6 +297,45 @@ def place_cloud(
         return cloud.xyz @ T[0, :3, :3].T + origin, origin
     if not ok[1:].all():
         return None
-    Tp = T[1:][inv.reshape(-1)]
     stats.deskewed_scans += 1
-    return np.einsum("nij,nj->ni", Tp[:, :3, :3], cloud.xyz) + Tp[:, :3, 3], origin
+    return deskewed(cloud.xyz, inv, T[1:], ck), origin
+
+
+def time_bins(
+    times: NDArray[np.float64], tmin: float, ck: ModuleType | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """(bins (K,) ascending, each point's index into them (N,)) of per-point ``times`` on the
+    :data:`TIME_BIN_S` grid from ``tmin``: ``np.unique(np.round((times - tmin) / TIME_BIN_S),
+    return_inverse=True)``, in C when ``ck`` (the ``logs._clogs`` extension) is given."""
+    if ck is not None:
+        t = np.ascontiguousarray(times, dtype=np.float64)
+        inv = np.empty(t.shape[0], dtype=np.int64)
+        uniq = np.empty(t.shape[0], dtype=np.int64)
+        k = ck.time_bins(t, float(tmin), TIME_BIN_S, inv, uniq)
+        if k >= 0:
+            return uniq[:k], inv
+    bins = np.round((times - tmin) / TIME_BIN_S).astype(np.int64)
+    uniq, inv = np.unique(bins, return_inverse=True)
+    return uniq, inv.reshape(-1)
+
+
+def deskewed(
+    xyz: NDArray[np.float64],
+    inv: NDArray[np.int64],
+    T: NDArray[np.float64],
+    ck: ModuleType | None = None,
+) -> NDArray[np.float64]:
+    """``xyz (N, 3)`` each moved by its own pose ``T[inv] (K, 4, 4)``: rotation, then
+    translation, as ``np.einsum('nij,nj->ni') + t`` computes it (in C when ``ck`` is given)."""
+    if ck is not None:
+        out = np.empty((xyz.shape[0], 3), dtype=np.float64)
+        ck.place_points(
+            np.ascontiguousarray(xyz, dtype=np.float64),
+            np.ascontiguousarray(inv, dtype=np.int64),
+            np.ascontiguousarray(T, dtype=np.float64),
+            out,
+        )
+        return out
+    Tp = T[inv]
+    out_np: NDArray[np.float64] = np.einsum("nij,nj->ni", Tp[:, :3, :3], xyz) + Tp[:, :3, 3]
+    return out_np

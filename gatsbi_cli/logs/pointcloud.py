@@ -9,13 +9,16 @@ one boolean mask applied to xyz and to every other field.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.ckernels import c_extension
 from gatsbi_cli.errors import LogError
 
 # sensor_msgs/PointField datatype constants -> numpy type characters (byte order added later).
@@ -108,6 +111,30 @@ def cloud_dtype(
 
     ``count == 0`` fields are ignored (they carry no data); ``count > 1`` become sub-arrays.
     """
+    try:
+        key = (
+            tuple((str(f.name), int(f.offset), int(f.datatype), int(f.count)) for f in fields),
+            int(point_step),
+            bool(is_bigendian),
+        )
+    except (TypeError, ValueError):  # let the field by field checks say what is wrong
+        return _cloud_dtype(fields, point_step, is_bigendian)
+    hit = _DTYPES.get(key)
+    if hit is not None:
+        return hit
+    dt = _cloud_dtype(fields, point_step, is_bigendian)
+    if len(_DTYPES) < 64:  # a log has one layout per cloud topic, or a few
+        _DTYPES[key] = dt
+    return dt
+
+
+#: cloud_dtype's answers, by layout (a recording repeats one layout in every message).
+_DTYPES: dict[tuple[Any, ...], np.dtype[np.void]] = {}
+
+
+def _cloud_dtype(
+    fields: Sequence[FieldLike], point_step: int, is_bigendian: bool
+) -> np.dtype[np.void]:
     order = ">" if is_bigendian else "<"
     names: list[str] = []
     formats: list[Any] = []
@@ -200,24 +227,75 @@ def decode_pointcloud2(
     for a in ("x", "y", "z"):
         if pts.dtype.fields is not None and pts.dtype.fields[a][0].shape != ():
             raise LogError(f"PointCloud2 field {a!r} has count > 1; expected one value per point")
-    xyz = np.empty((pts.shape[0], 3), dtype=np.float64)
-    xyz[:, 0] = pts["x"]
-    xyz[:, 1] = pts["y"]
-    xyz[:, 2] = pts["z"]
-    valid = np.isfinite(xyz).all(axis=1) & (xyz != 0.0).any(axis=1)
-    out: dict[str, Column] = {}
-    for name in names:
-        if name in ("x", "y", "z"):
-            continue
-        col = pts[name][valid]
-        out[name] = col.astype(col.dtype.newbyteorder("="), copy=False)
+    ck = c_extension("logs._clogs")
+    got = _decode_c(pts, ck) if ck is not None else None
+    if got is not None:
+        xyz, out = got
+    else:
+        xyz = np.empty((pts.shape[0], 3), dtype=np.float64)
+        xyz[:, 0] = pts["x"]
+        xyz[:, 1] = pts["y"]
+        xyz[:, 2] = pts["z"]
+        xyz, valid = valid_points(xyz, ck)
+        out = {}
+        for name in names:
+            if name in ("x", "y", "z"):
+                continue
+            col = pts[name][valid]
+            out[name] = col.astype(col.dtype.newbyteorder("="), copy=False)
     return Cloud(
         stamp=stamp,
         frame_id=frame_id,
-        xyz=xyz[valid],
+        xyz=xyz,
         fields=out,
         raw_points=int(pts.shape[0]),
     )
+
+
+_LITTLE_FLOATS = (np.dtype("<f4"), np.dtype("<f8"))
+
+
+def _decode_c(
+    pts: NDArray[np.void], ck: ModuleType
+) -> tuple[NDArray[np.float64], dict[str, Column]] | None:
+    """decode_pointcloud2's xyz and fields in C (little-endian float coordinates on a
+    little-endian machine, the points one block); None: the NumPy code decodes them."""
+    fields = pts.dtype.fields
+    if fields is None or sys.byteorder != "little" or not pts.flags.c_contiguous:
+        return None
+    if any(fields[a][0] not in _LITTLE_FLOATS for a in ("x", "y", "z")):
+        return None
+    n, step = pts.shape[0], pts.dtype.itemsize
+    raw = pts.view(np.uint8).reshape(-1) if n else np.zeros(0, dtype=np.uint8)
+    xyz = np.empty((n, 3), dtype=np.float64)
+    mask = np.empty(n, dtype=np.bool_)
+    offs = (fields["x"][1], fields["y"][1], fields["z"][1])
+    sizes = (fields["x"][0].itemsize, fields["y"][0].itemsize, fields["z"][0].itemsize)
+    k = ck.cloud_points(raw, step, offs, sizes, xyz, mask)
+    out: dict[str, Column] = {}
+    for name in pts.dtype.names or ():
+        if name in ("x", "y", "z"):
+            continue
+        dt, off = fields[name][0], fields[name][1]
+        buf = np.empty(k * dt.itemsize, dtype=np.uint8)
+        ck.cloud_field(raw, step, off, dt.itemsize, mask, buf)
+        col = buf.view(dt.base).reshape(k, *dt.shape)
+        out[name] = col.astype(col.dtype.newbyteorder("="), copy=False)
+    return xyz[:k], out
+
+
+def valid_points(
+    xyz: NDArray[np.float64], ck: ModuleType | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """(the valid rows of ``xyz (N, 3)``, the mask (N,)): finite and not exactly the origin;
+    in C when ``ck`` (the ``logs._clogs`` extension) is given."""
+    if ck is not None:
+        out = np.empty_like(xyz)
+        mask = np.empty(xyz.shape[0], dtype=np.bool_)
+        k = ck.valid_xyz(xyz, out, mask)
+        return out[:k], mask
+    valid = np.isfinite(xyz).all(axis=1) & (xyz != 0.0).any(axis=1)
+    return xyz[valid], valid
 
 
 POINT_TIME_FIELDS = ("time", "t", "timestamp", "time_stamp", "offset_time", "time_offset")
@@ -242,19 +320,29 @@ def point_times(cloud: Cloud, stamp: float) -> tuple[NDArray[np.float64] | None,
         if name is None:
             return None, None, ""
         col = f[name]
+        ck = c_extension("logs._clogs")
+        if ck is not None and col.dtype in (np.float32, np.float64) and col.size:
+            t = np.empty(col.shape[0], dtype=np.float64)
+            if ck.float_times(np.ascontiguousarray(col), float(stamp), POINT_TIME_SPAN_S, t):
+                return t, name, ""
+            return None, None, _far_times(name)
         if col.dtype.kind == "f":
             t = col.astype(np.float64)
-            absolute = bool(np.nanmax(np.abs(t)) > 1e6) if t.size else False
+            # nanmax(|t|) > 1e6, without nanmax's copies (NaN compares False either way)
+            absolute = bool((np.abs(t) > 1e6).any())
         else:
             t = col.astype(np.float64) * 1e-9
             absolute = bool(np.abs(col.astype(np.float64)).max() > 1e15) if t.size else False
         if not absolute:
             t = stamp + t
-    if not np.isfinite(t).all() or np.abs(t - stamp).max() > POINT_TIME_SPAN_S:
-        return (
-            None,
-            None,
-            f"per-point time field {name!r} ignored: its times are not within "
-            f"{POINT_TIME_SPAN_S} s of the scan stamps (unknown unit?); scans placed per scan",
-        )
+    # not finite, or farther than the span from the stamp (a NaN distance is not within it)
+    if not (np.abs(t - stamp) <= POINT_TIME_SPAN_S).all():
+        return None, None, _far_times(name)
     return t, name, ""
+
+
+def _far_times(name: str) -> str:
+    return (
+        f"per-point time field {name!r} ignored: its times are not within "
+        f"{POINT_TIME_SPAN_S} s of the scan stamps (unknown unit?); scans placed per scan"
+    )

@@ -10,17 +10,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from types import ModuleType
 from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gatsbi_cli.ckernels import c_extension
 from gatsbi_cli.errors import LogError
 from gatsbi_cli.logs.messages import PoseSample
 
 DEFAULT_TOL = 0.1  # seconds of pose coverage tolerance at either end of a track
 MIN_GAP_S = 1.0  # poses further apart than max(MIN_GAP_S, GAP_FACTOR x median step) are a hole
 GAP_FACTOR = 10.0
+
+#: A run of pose samples: times (K,), positions (K, 3), quaternions (K, 4) x, y, z, w.
+Chunk = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
 def quat_ok(q: NDArray[np.float64]) -> bool:
@@ -40,10 +45,30 @@ def _median(x: NDArray[np.float64]) -> float:
     return float(s[n // 2]) if n % 2 else float((s[n // 2 - 1] + s[n // 2]) / 2.0)
 
 
+def usable_rows(p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Per row of ``p (K, 3)`` and ``q (K, 4)``: :func:`finite3` and :func:`quat_ok`, the same
+    arithmetic."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    fin = np.isfinite(p).all(axis=1) & np.isfinite(q).all(axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = x * x + y * y + z * z + w * w
+    return fin & (norm > 1e-12)
+
+
 def finite3(p: NDArray[np.float64]) -> bool:
     """All three numbers of ``p`` finite."""
     x, y, z = p.tolist()
     return math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+
+
+def identities(k: int) -> NDArray[np.float64]:
+    """(k, 4, 4) identity matrices (``np.broadcast_to(np.eye(4), (k, 4, 4)).copy()``)."""
+    T = np.zeros((k, 4, 4))
+    T[:, _DIAG, _DIAG] = 1.0
+    return T
+
+
+_DIAG = np.arange(4)
 
 
 def matrix(p: NDArray[np.float64], R: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -179,6 +204,16 @@ class Track:
             np.array([s.q for s in samples], dtype=np.float64).reshape(-1, 4),
         )
 
+    @classmethod
+    def from_chunks(cls, chunks: Sequence[Chunk]) -> Track:
+        """A track from runs of samples ``(t (K,), p (K, 3), q (K, 4))``, in the order given
+        (the same track as :meth:`from_samples` of those samples)."""
+        return cls(
+            np.concatenate([c[0] for c in chunks]).astype(np.float64, copy=False),
+            np.concatenate([c[1] for c in chunks]).astype(np.float64, copy=False).reshape(-1, 3),
+            np.concatenate([c[2] for c in chunks]).astype(np.float64, copy=False).reshape(-1, 4),
+        )
+
     @property
     def start(self) -> float:
         """First stamp, seconds."""
@@ -216,16 +251,29 @@ class Track:
         """(K, 3, 3) slerp rotations at times ``t`` inside [start, end], all in one pass."""
         if self.t.size == 1:
             return np.broadcast_to(quat_to_matrix(self.q[0]), (t.size, 3, 3)).copy()
-        q, rv = self._slerp_tables()
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
         a = (t - self.t[i]) / (self.t[i + 1] - self.t[i])
-        return quats_to_matrices(quat_multiply(q[i], rotvec_to_quats(rv[i] * a[:, None])))
+        return self._slerp_at(i, a)
+
+    def _slerp_at(self, i: NDArray[np.intp], a: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(K, 3, 3) rotations at fraction ``a`` of the steps ``i -> i + 1``."""
+        q, rv = self._slerp_tables()
+        r = rotvec_to_quats(rv[i] * a[:, None])
+        ck = c_extension("logs._clogs")
+        if ck is None:
+            return quats_to_matrices(quat_multiply(q[i], r))
+        out = np.empty((i.size, 3, 3), dtype=np.float64)
+        ck.rotations(np.ascontiguousarray(q[i]), np.ascontiguousarray(r), out)
+        return out
 
     def at_many(
         self, t: NDArray[np.float64], tol: float = DEFAULT_TOL
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
         """Vectorized :meth:`at`: ``t`` (K,) -> (ok (K,) bool, T (K, 4, 4)); identity where not ok."""
         t = np.asarray(t, dtype=np.float64).reshape(-1)
+        ck = c_extension("logs._clogs")
+        if ck is not None and self.t.size > 1:
+            return self._at_many_c(ck, t, tol)
         ok = (t >= self.start - tol) & (t <= self.end + tol)
         T = np.broadcast_to(np.eye(4), (t.size, 4, 4)).copy()
         if not ok.any():
@@ -240,11 +288,34 @@ class Track:
             if not bridged.all():
                 ok[idx[~bridged]] = False
                 idx, tc, i = idx[bridged], tc[bridged], i[bridged]
-            a = ((tc - self.t[i]) / (self.t[i + 1] - self.t[i]))[:, None]
-            p = self.p[i] + a * (self.p[i + 1] - self.p[i])
+            a = (tc - self.t[i]) / (self.t[i + 1] - self.t[i])
+            p = self.p[i] + a[:, None] * (self.p[i + 1] - self.p[i])
         if idx.size:
-            T[idx, :3, :3] = self._rotations(tc)
+            # the rotations at the same steps and fractions (as _rotations(tc) finds them)
+            T[idx, :3, :3] = self._rotations(tc) if self.t.size == 1 else self._slerp_at(i, a)
             T[idx, :3, 3] = p
+        return ok, T
+
+    def _at_many_c(
+        self, ck: ModuleType, t: NDArray[np.float64], tol: float
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """:meth:`at_many` in C, around NumPy's sines, cosines and powers: the same numbers."""
+        q, rv = self._slerp_tables()
+        t = np.ascontiguousarray(t)
+        k = t.size
+        ok = np.empty(k, dtype=np.bool_)
+        rows, i = np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64)
+        a, angle = np.empty(k), np.empty(k)
+        pos, v = np.empty((k, 3)), np.empty((k, 3))
+        tt, pp = np.ascontiguousarray(self.t), np.ascontiguousarray(self.p)
+        lo, hi = self.start - tol, self.end + tol
+        args = (lo, hi, self.start, self.end, float(self.max_gap))
+        m = ck.track_prep(t, tt, pp, np.ascontiguousarray(rv), *args, ok, rows, i, a, pos, v, angle)
+        T = np.empty((k, 4, 4))
+        g = angle[:m]
+        # rotvec_to_quats' sines, cosines and fourth powers, as NumPy computes them
+        sn, cs, g4 = np.sin(0.5 * g), np.cos(0.5 * g), g**4
+        ck.track_finish(rows[:m], i[:m], pos[:m], v[:m], g, sn, cs, g4, np.ascontiguousarray(q), T)
         return ok, T
 
 
@@ -266,7 +337,7 @@ class TfBuffer:
         self.static: dict[str, NDArray[np.float64]] = {}
         self.counts: dict[str, int] = {}
         self.warnings: list[str] = []
-        self._samples: dict[str, list[PoseSample]] = {}
+        self._samples: dict[str, list[Chunk]] = {}
         self.tracks: dict[str, Track] = {}
         self._bad_quats = 0
 
@@ -288,13 +359,63 @@ class TfBuffer:
         if static:
             self.static[s.child] = matrix(s.p, quat_to_matrix(s.q))
         else:
-            self._samples.setdefault(s.child, []).append(s)
+            one = (np.array([s.stamp], dtype=np.float64), s.p.reshape(1, 3), s.q.reshape(1, 4))
+            self._samples.setdefault(s.child, []).append(one)
+
+    def add_rows(
+        self,
+        pairs: Sequence[tuple[str, str]],
+        pair: NDArray[np.int64],
+        t: NDArray[np.float64],
+        p: NDArray[np.float64],
+        q: NDArray[np.float64],
+        static: NDArray[np.bool_],
+    ) -> None:
+        """Many :meth:`add` calls at once, the same result: row ``i`` is the transform
+        ``pairs[pair[i]]`` (parent, child) at ``t[i]`` with ``p[i]``, ``q[i]``, from
+        ``/tf_static`` when ``static[i]``. Rows are taken in order; where a child has two
+        parents (the order decides which one is kept) they go one by one through :meth:`add`."""
+        if pair.size == 0:
+            return
+        good = usable_rows(p, q)
+        named = np.array([bool(f) and bool(c) and f != c for f, c in pairs], dtype=bool)[pair]
+        rows = np.flatnonzero(named & good)
+        frames: dict[str, set[str]] = {}
+        for k in sorted(set(pair[rows].tolist())):
+            frames.setdefault(pairs[k][1], set()).add(pairs[k][0])
+        if any(len(fs) > 1 or self.parent.get(c, f) != f for c, fs in frames.items() for f in fs):
+            for i in range(pair.size):  # a child with two parents: the order decides
+                f, c = pairs[int(pair[i])]
+                self.add(PoseSample(float(t[i]), f, c, p[i].copy(), q[i].copy()), bool(static[i]))
+            return
+        self._bad_quats += int((named & ~good).sum())
+        names = sorted(frames)
+        child = np.searchsorted(names, [c for _, c in pairs])  # child index of each pair
+        for sel, what in (
+            (rows, "edge"),
+            (rows[static[rows]], "static"),
+            (rows[~static[rows]], "track"),
+        ):
+            if sel.size == 0:
+                continue
+            crow = child[pair[sel]]
+            ks, first = np.unique(crow, return_index=True)
+            for k in ks[np.argsort(first)].tolist():  # the order add() meets the children in
+                c, mine = names[k], sel[crow == k]
+                if what == "edge":
+                    self.parent[c] = next(iter(frames[c]))
+                    self.counts[c] = self.counts.get(c, 0) + int(mine.size)
+                elif what == "static":
+                    last = int(mine[-1])
+                    self.static[c] = matrix(p[last], quat_to_matrix(q[last]))
+                else:
+                    self._samples.setdefault(c, []).append((t[mine], p[mine], q[mine]))
 
     def finalize(self) -> None:
         """Build the dynamic tracks (call once after the last :meth:`add`)."""
         for child, samples in self._samples.items():
             if child not in self.static:
-                self.tracks[child] = Track.from_samples(samples)
+                self.tracks[child] = Track.from_chunks(samples)
         self._samples.clear()
         if self._bad_quats:
             self.warnings.append(
@@ -356,7 +477,7 @@ class TfBuffer:
             self.to_ancestor(frame, ancestor, 0.0)  # raises the explanatory LogError
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         ok = np.ones(t.size, dtype=bool)
-        T = np.broadcast_to(np.eye(4), (t.size, 4, 4)).copy()
+        T = identities(t.size)
         for child in chain[: chain.index(ancestor)]:
             if child in self.static:
                 T = self.static[child] @ T

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from itertools import compress
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -23,7 +24,9 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.errors import LogError
 from gatsbi_cli.geo import GeoHome
+from gatsbi_cli.logs import cdr_fast
 from gatsbi_cli.logs.formats import Backend, TopicInfo, open_backend
+from gatsbi_cli.logs.mcap_chunks import McapCdrBackend
 from gatsbi_cli.logs.messages import (
     NAVSATFIX,
     POINTCLOUD2,
@@ -33,6 +36,7 @@ from gatsbi_cli.logs.messages import (
     Fix,
     NavSatFixMsg,
     PointCloud2Msg,
+    PoseSample,
     StampedMsg,
     TFMessageMsg,
     cloud_from_msg,
@@ -213,27 +217,31 @@ class LogSource:
         return str(p[0]) if len(p) == 1 else f"{p[0]} (+{len(p) - 1} more)"
 
     # -- poses ----------------------------------------------------------------------------
-    def _tf_buffer(
-        self, also: str | None = None, sink: Callable[[int, object], None] | None = None
-    ) -> TfBuffer:
-        """The TF tree of the log, read once; ``also`` (a pose topic) is read in the same pass,
-        each of its messages handed to ``sink(log_ns, msg)`` (one decompression of the log,
-        not two)."""
+    def _tf_buffer(self, also: PoseTopic | None = None) -> TfBuffer:
+        """The TF tree of the log, read once; ``also`` (a pose topic) is read in the same pass
+        (one decompression of the log, not two)."""
         if self._tf is None:
             tf = TfBuffer(self.tol)
             topics = [t.name for t in self._tf_topics()]
             static = {t for t in topics if t.endswith("tf_static")}
-            for topic, log_ns, msg in self.backend.messages([*topics, *([also] if also else [])]):
-                if topic == also and sink is not None:
-                    sink(log_ns, msg)
-                    continue
-                for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
-                    tf.add(s, topic in static)
+            wanted = [*topics, *([also.topic] if also else [])]
+            if isinstance(self.backend, McapCdrBackend):
+                _read_batched(self.backend, wanted, static, tf, also)
+            else:
+                for topic, log_ns, msg in self.backend.messages(wanted):
+                    if also is not None and topic == also.topic:
+                        also.take(log_ns, msg)
+                        continue
+                    for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
+                        tf.add(s, topic in static)
             tf.finalize()
             self._tf = tf
-        elif also is not None and sink is not None:
-            for _t, log_ns, msg in self.backend.messages([also]):
-                sink(log_ns, msg)
+        elif also is not None:
+            if isinstance(self.backend, McapCdrBackend):
+                _read_batched(self.backend, [also.topic], set(), None, also)
+            else:
+                for _t, log_ns, msg in self.backend.messages([also.topic]):
+                    also.take(log_ns, msg)
         return self._tf
 
     def _load_poses(self, pose_topic: str | None) -> PoseSource:
@@ -247,7 +255,7 @@ class LogSource:
             res = PoseSource(TF, "", "", None, tf, True, [])
         else:
             got = PoseTopic(topic, self.topics[topic].msgtype)
-            tf = self._tf_buffer(topic, got.take)
+            tf = self._tf_buffer(got)
             res = got.source(tf)
         self._poses[topic] = res
         return res
@@ -532,6 +540,134 @@ class LogSource:
             "geo": self.choose_geo_topic,
         }
         return describe_log(self.backend, self.tol, self._tf, choosers).to_json()
+
+
+def _stamps(
+    sec: NDArray[np.int64], nanosec: NDArray[np.int64], log_ns: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`msg_time` of many headers: (seconds, from the header) per message."""
+    ns = sec * 1_000_000_000 + nanosec
+    fh = ns != 0
+    return np.where(fh, ns, log_ns).astype(np.float64) * 1e-9, fh
+
+
+def _read_batched(
+    backend: McapCdrBackend,
+    topics: list[str],
+    static: set[str],
+    tf: TfBuffer | None,
+    also: PoseTopic | None,
+) -> None:
+    """The TF topics into ``tf`` and the pose topic ``also`` into it, as the message by message
+    loop of :meth:`LogSource._tf_buffer` does, with the TFMessages (one transform each) and
+    PoseStamped of the standard layouts decoded together (:func:`cdr_fast.decode_rows`); any
+    other message is decoded on its own, in log order (the first that fails raises, as it
+    would have, before a read error further on)."""
+    pose_topic = also.topic if also is not None else None
+    tf_raw: list[memoryview] = []
+    tf_log: list[int] = []
+    tf_topic: list[str] = []
+    tf_order: list[int] = []
+    pose_raw: list[memoryview] = []
+    pose_log: list[int] = []
+    pose_order: list[int] = []
+    types: list[str] = []  # per message, in log order
+    failed: LogError | None = None
+    try:
+        for names, times, payloads, mts in backend.messages(topics, raw=True):
+            n = len(types)
+            types.extend(mts)
+            if pose_topic not in names:  # TF only
+                tf_raw.extend(payloads)
+                tf_log.extend(times)
+                tf_topic.extend(names)
+                tf_order.extend(range(n, n + len(names)))
+                continue
+            is_pose = [topic == pose_topic for topic in names]
+            is_tf = [not x for x in is_pose]
+            order = range(n, n + len(names))
+            pose_raw.extend(compress(payloads, is_pose))
+            pose_log.extend(compress(times, is_pose))
+            pose_order.extend(compress(order, is_pose))
+            tf_raw.extend(compress(payloads, is_tf))
+            tf_log.extend(compress(times, is_tf))
+            tf_topic.extend(compress(names, is_tf))
+            tf_order.extend(compress(order, is_tf))
+    except LogError as exc:
+        failed = exc
+    tf_rows = cdr_fast.decode_rows(TFMESSAGE, tf_raw)
+    if also is not None and also.msgtype == cdr_fast.POSE_STAMPED:
+        pose_rows = cdr_fast.decode_rows(cdr_fast.POSE_STAMPED, pose_raw)
+    else:  # other pose types: each on its own
+        pose_rows = cdr_fast.Rows(len(pose_raw))
+    # the messages decoded one by one, in log order
+    alone: list[tuple[int, str, int, memoryview, bool]] = [
+        (tf_order[i], tf_topic[i], tf_log[i], tf_raw[i], True)
+        for i in np.flatnonzero(tf_rows.layout < 0).tolist()
+    ] + [
+        (pose_order[i], str(pose_topic), pose_log[i], pose_raw[i], False)
+        for i in np.flatnonzero(pose_rows.layout < 0).tolist()
+    ]
+    alone.sort(key=lambda r: r[0])
+    decoded = {
+        (is_tf, order): backend.decode(types[order], topic, log_ns, raw)
+        for order, topic, log_ns, raw, is_tf in alone
+    }
+    if failed is not None:
+        raise failed
+    if tf is not None:
+        _tf_rows(tf, tf_rows, tf_log, tf_topic, tf_order, static, decoded)
+    if also is not None:
+        log = np.array(pose_log, dtype=np.int64)
+        t, fh = _stamps(pose_rows.sec, pose_rows.nanosec, log)
+        i = 0
+        m = len(pose_raw)
+        while i < m:  # runs of one layout, and the messages decoded on their own
+            lay = int(pose_rows.layout[i])
+            if lay < 0:
+                also.take(pose_log[i], decoded[(False, pose_order[i])])
+                i += 1
+                continue
+            j = i + 1
+            while j < m and pose_rows.layout[j] == lay:
+                j += 1
+            v = pose_rows.values[i:j]
+            frame = norm_frame(pose_rows.names[lay][0])
+            also.take_rows(log[i:j], t[i:j], fh[i:j], frame, "", v[:, :3], v[:, 3:])
+            i = j
+
+
+def _tf_rows(
+    tf: TfBuffer,
+    rows: cdr_fast.Rows,
+    log_ns: list[int],
+    topics: list[str],
+    order: list[int],
+    static: set[str],
+    decoded: dict[tuple[bool, int], object],
+) -> None:
+    """Every transform of the TF messages into ``tf``, in log order."""
+    m = rows.layout.size
+    if m == 0:
+        return
+    pairs = [(norm_frame(a), norm_frame(b)) for a, b in rows.names]
+    if (rows.layout >= 0).all():
+        t, _ = _stamps(rows.sec, rows.nanosec, np.array(log_ns, dtype=np.int64))
+        st = np.array([tp in static for tp in topics], dtype=bool)
+        v = rows.values
+        tf.add_rows(pairs, rows.layout, t, v[:, :3].copy(), v[:, 3:].copy(), st)
+        return
+    for i in range(m):  # some decoded on their own: one by one, in order
+        lay = int(rows.layout[i])
+        if lay < 0:
+            msg = cast(TFMessageMsg, decoded[(True, order[i])])
+            for s, _ in transforms_from_tf(msg, log_ns[i]):
+                tf.add(s, topics[i] in static)
+            continue
+        t, _ = _stamps(rows.sec[i : i + 1], rows.nanosec[i : i + 1], np.array([log_ns[i]]))
+        v = rows.values[i]
+        f, c = pairs[lay]
+        tf.add(PoseSample(float(t[0]), f, c, v[:3].copy(), v[3:].copy()), topics[i] in static)
 
 
 def _span(lo: float, hi: float) -> str:
