@@ -137,6 +137,19 @@ static PyObject *place_points(PyObject *self, PyObject *args) {
 
 /* -- clouds ------------------------------------------------------------------------------- */
 
+
+/* A valid return (finite, not exactly the origin) is appended to out (k points so far);
+ * returns whether it was (decode_pointcloud2's mask). */
+static inline uint8_t keep_point(double u, double v, double w, double *out, Py_ssize_t *k) {
+    if (!(isfinite(u) && isfinite(v) && isfinite(w) && (u != 0.0 || v != 0.0 || w != 0.0)))
+        return 0;
+    out[3 * *k] = u;
+    out[3 * *k + 1] = v;
+    out[3 * *k + 2] = w;
+    *k += 1;
+    return 1;
+}
+
 /* valid_xyz(xyz (N, 3) f8, out (N, 3) f8, mask (N,) bool) -> k: mask[n] = finite and not
  * (0, 0, 0); the valid rows in order in out[:k]. */
 static PyObject *valid_xyz(PyObject *self, PyObject *args) {
@@ -158,15 +171,7 @@ static PyObject *valid_xyz(PyObject *self, PyObject *args) {
     Py_ssize_t k = 0;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0; i < n; i++) {
-        double u = x[3 * i], v = x[3 * i + 1], w = x[3 * i + 2];
-        int ok = isfinite(u) && isfinite(v) && isfinite(w) && (u != 0.0 || v != 0.0 || w != 0.0);
-        mask[i] = (uint8_t)ok;
-        if (ok) {
-            out[3 * k] = u;
-            out[3 * k + 1] = v;
-            out[3 * k + 2] = w;
-            k++;
-        }
+        mask[i] = keep_point(x[3 * i], x[3 * i + 1], x[3 * i + 2], out, &k);
     }
     Py_END_ALLOW_THREADS
     release(b, 3);
@@ -509,15 +514,8 @@ static PyObject *cloud_points(PyObject *self, PyObject *args) {
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0; i < n; i++) {
         const uint8_t *p = raw + i * step;
-        double u = load_float(p + xo, xs), v = load_float(p + yo, ys), w = load_float(p + zo, zs);
-        int ok = isfinite(u) && isfinite(v) && isfinite(w) && (u != 0.0 || v != 0.0 || w != 0.0);
-        mask[i] = (uint8_t)ok;
-        if (ok) {
-            out[3 * k] = u;
-            out[3 * k + 1] = v;
-            out[3 * k + 2] = w;
-            k++;
-        }
+        mask[i] = keep_point(load_float(p + xo, xs), load_float(p + yo, ys), load_float(p + zo, zs),
+                             out, &k);
     }
     Py_END_ALLOW_THREADS
     release(b, 3);
