@@ -124,22 +124,19 @@ class DenseVoxels:
 
 
 def _write_npy(fh: Any, arr: NDArray[Any]) -> None:
-    """``np.lib.format.write_array(fh, arr, allow_pickle=False)``, the same bytes: the header
-    from NumPy, then the array's own memory (no ``tobytes`` copy) where it is one C-ordered
-    block of plain numbers."""
-    impl = getattr(np.lib, "_format_impl", None) or np.lib.format  # (NumPy 2: the former)
-    header = getattr(impl, "_write_array_header", None)
+    """``np.lib.format.write_array(fh, arr, allow_pickle=False)``, the same bytes: NumPy's
+    version 1.0 header (``write_array`` chooses it for every header this short), then the array's
+    own memory (no ``tobytes`` copy) where it is one C-ordered block of plain numbers."""
+    fmt = np.lib.format
     if (
-        header is None
-        or type(arr) is not np.ndarray
+        type(arr) is not np.ndarray
         or not arr.flags.c_contiguous
-        or arr.dtype.hasobject
         or arr.dtype.kind not in "biuf"
         or arr.size == 0
     ):
-        np.lib.format.write_array(fh, arr, allow_pickle=False)
+        fmt.write_array(fh, arr, allow_pickle=False)
         return
-    header(fh, np.lib.format.header_data_from_array_1_0(arr), None)
+    fmt.write_array_header_1_0(fh, fmt.header_data_from_array_1_0(arr))
     fh.write(arr.reshape(-1).view(np.uint8).data)
 
 
