@@ -88,21 +88,11 @@ static PyObject *place_points(PyObject *self, PyObject *args) {
     PyObject *ox, *oi, *oT, *oo;
     if (!PyArg_ParseTuple(args, "OOOO", &ox, &oi, &oT, &oo)) return NULL;
     Buf b[4] = {{0}};
-    if (get(ox, &b[0], "xyz", 'd', 2, 0, 0, 0) < 0) return release(b, 1), NULL;
-    if (b[0].v.shape[1] != 3) {
-        release(b, 1);
-        PyErr_SetString(PyExc_ValueError, "xyz must have shape (N, 3)");
-        return NULL;
-    }
+    if (get(ox, &b[0], "xyz", 'd', 2, 3, 0, 0) < 0) return release(b, 1), NULL;
     Py_ssize_t n = b[0].v.shape[0];
-    if (get_n(oi, &b[1], "inv", 'q', 1, n, 0) < 0 || get(oT, &b[2], "T", 'd', 3, 0, 0, 0) < 0 ||
+    if (get_n(oi, &b[1], "inv", 'q', 1, n, 0) < 0 || get(oT, &b[2], "T", 'd', 3, 4, 4, 0) < 0 ||
         get_n(oo, &b[3], "out", 'd', 2, 3 * n, 1) < 0)
         return release(b, 4), NULL;
-    if (b[2].v.shape[1] != 4 || b[2].v.shape[2] != 4) {
-        release(b, 4);
-        PyErr_SetString(PyExc_ValueError, "T must have shape (K, 4, 4)");
-        return NULL;
-    }
     const double *x = b[0].v.buf, *T = b[2].v.buf;
     const int64_t *inv = b[1].v.buf;
     double *out = b[3].v.buf;
@@ -156,12 +146,7 @@ static PyObject *valid_xyz(PyObject *self, PyObject *args) {
     PyObject *ox, *oo, *om;
     if (!PyArg_ParseTuple(args, "OOO", &ox, &oo, &om)) return NULL;
     Buf b[3] = {{0}};
-    if (get(ox, &b[0], "xyz", 'd', 2, 0, 0, 0) < 0) return release(b, 1), NULL;
-    if (b[0].v.shape[1] != 3) {
-        release(b, 1);
-        PyErr_SetString(PyExc_ValueError, "xyz must have shape (N, 3)");
-        return NULL;
-    }
+    if (get(ox, &b[0], "xyz", 'd', 2, 3, 0, 0) < 0) return release(b, 1), NULL;
     Py_ssize_t n = b[0].v.shape[0];
     if (get_n(oo, &b[1], "out", 'd', 2, 3 * n, 1) < 0 || get_n(om, &b[2], "mask", '?', 1, n, 1) < 0)
         return release(b, 3), NULL;
@@ -187,12 +172,7 @@ static PyObject *rotations(PyObject *self, PyObject *args) {
     PyObject *oa, *ob, *oo;
     if (!PyArg_ParseTuple(args, "OOO", &oa, &ob, &oo)) return NULL;
     Buf b[3] = {{0}};
-    if (get(oa, &b[0], "a", 'd', 2, 0, 0, 0) < 0) return release(b, 1), NULL;
-    if (b[0].v.shape[1] != 4) {
-        release(b, 1);
-        PyErr_SetString(PyExc_ValueError, "a must have shape (K, 4)");
-        return NULL;
-    }
+    if (get(oa, &b[0], "a", 'd', 2, 4, 0, 0) < 0) return release(b, 1), NULL;
     Py_ssize_t n = b[0].v.shape[0];
     if (get_n(ob, &b[1], "b", 'd', 2, 4 * n, 0) < 0 || get_n(oo, &b[2], "out", 'd', 3, 9 * n, 1) < 0)
         return release(b, 3), NULL;
