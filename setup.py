@@ -5,11 +5,13 @@
 - ``gatsbi_cli/inspect/_cview.c``: the viewpoint search of ``plan --model paper``;
 - ``gatsbi_cli/inspect/_ccover.c``: the covering model's set cover;
 - ``gatsbi_cli/inspect/_cnormals.c``: the surface model's face normals;
-- ``gatsbi_cli/inspect/_csurface.c``: the surface model's lines of sight and viewpoint search.
+- ``gatsbi_cli/inspect/_csurface.c``: the surface model's lines of sight and viewpoint search;
+- ``gatsbi_cli/logs/_clogs.c``: the map's log reading (deskew, pose interpolation, clouds).
 
 Everything else is declared in ``pyproject.toml``. The extensions are optional: where no C
 compiler or Python headers are available, the install still succeeds and those kernels run on
-their numba twins (``gatsbi warm-up`` says so, and then compiles them).
+their numba twins (``gatsbi warm-up`` says so, and then compiles them), the log reading on
+NumPy.
 """
 
 from setuptools import Extension, setup

@@ -34,6 +34,10 @@ TWINS: dict[str, tuple[str, ...]] = {
     ),
 }
 
+#: Every C extension the install builds: those of TWINS, and ``logs._clogs`` (the map's log
+#: reading), whose fallback is NumPy code, so nothing to compile in its place.
+EXTENSIONS: tuple[str, ...] = (*TWINS, "logs._clogs")
+
 #: The variable that chooses one extension's numba twin on its own (beside GATSBI_KERNELS).
 VARS = {"grid._cgrid": "GATSBI_GRID_KERNELS"}
 

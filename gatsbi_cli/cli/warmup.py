@@ -413,10 +413,11 @@ def cmd(large: bool, jobs: int, as_json: bool) -> None:
         times = _run_lanes(_lanes(Path(d), large, jobs), Path(d))
     left = not_compiled()
     total = time.perf_counter() - t0
-    from gatsbi_cli.ckernels import TWINS, c_extension
+    from gatsbi_cli.ckernels import EXTENSIONS, TWINS, c_extension
 
-    compiled = {ext: c_extension(ext) is not None for ext in TWINS}
-    numba_ext = [ext for ext, ok in compiled.items() if not ok]
+    compiled = {ext: c_extension(ext) is not None for ext in EXTENSIONS}
+    numba_ext = [ext for ext in TWINS if not compiled[ext]]
+    numpy_ext = [ext for ext in EXTENSIONS if ext not in TWINS and not compiled[ext]]
     later = [k for k in left if k in LARGE_ONLY and not large]
     missed = [k for k in left if k not in later]
     note(
@@ -428,6 +429,7 @@ def cmd(large: bool, jobs: int, as_json: bool) -> None:
             if numba_ext
             else ""
         )
+        + (f"; on NumPy, not C: {', '.join(numpy_ext)}" if numpy_ext else "")
     )
     summary: dict[str, Any] = {
         "time_s": round(total, 2),

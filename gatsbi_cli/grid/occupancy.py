@@ -89,22 +89,18 @@ class SensorModel:
         return asdict(self)
 
 
-_BACKEND: list[ModuleType] = []
-
-
 def _kernels() -> ModuleType:
     """The grid kernels in use: the C extension if it was built (and not overridden by
-    ``GATSBI_GRID_KERNELS=numba`` or ``GATSBI_KERNELS=numba``), else the numba kernels."""
-    if not _BACKEND:
-        from gatsbi_cli.ckernels import c_extension
+    ``GATSBI_GRID_KERNELS=numba`` or ``GATSBI_KERNELS=numba``), else the numba kernels. Both
+    keep the same storage, so a grid may meet either (``ckernels`` caches the import)."""
+    from gatsbi_cli.ckernels import c_extension
 
-        mod = c_extension("grid._cgrid")
-        if mod is None:
-            from gatsbi_cli.grid import _kernels as nk
+    mod = c_extension("grid._cgrid")
+    if mod is None:
+        from gatsbi_cli.grid import _kernels as nk
 
-            mod = nk
-        _BACKEND.append(mod)
-    return _BACKEND[0]
+        mod = nk
+    return mod
 
 
 def kernel_backend() -> str:

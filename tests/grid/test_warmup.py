@@ -105,6 +105,16 @@ def test_direct_step_compiles_the_kernels_no_command_reaches() -> None:
     assert json.loads(r.stdout.splitlines()[-1]) == dict.fromkeys(names, 1)
 
 
+def test_warm_up_reports_every_extension_the_install_builds() -> None:
+    """``ckernels.EXTENSIONS`` (what ``warm-up --json`` reports as ``c_kernels``) is the list
+    ``setup.py`` builds, the log reader's too."""
+    from gatsbi_cli.ckernels import EXTENSIONS
+
+    src = (ROOT / "setup.py").read_text()
+    built = re.findall(r'"(\w+\._c\w+)"', src)
+    assert "logs._clogs" in built and sorted(built) == sorted(EXTENSIONS)
+
+
 def test_solver_compile_lock_is_held_across_processes(tmp_path: Path) -> None:
     """While one process compiles the solver kernels (``ensure_compiled``'s lock), another
     cannot take the same lock: it would wait, then load them from the cache."""
