@@ -135,8 +135,12 @@ static void apply_pending(Map *m, float miss, float cmin, float cmax) {
     }
 }
 
+/* OctoMap's key, floor(c * (1 / res)) + 32768; -1 (outside the keys, as any key out of
+ * 0..65535 is) for a value no int64 holds (a point 1e30 m away), not undefined behaviour. */
 static inline int64_t key_of(float c, double inv_res) {
-    return (int64_t)floor(inv_res * (double)c) + TREE_MAX;
+    double v = floor(inv_res * (double)c);
+    if (!(v > -4.0e18 && v < 4.0e18)) return -1;
+    return (int64_t)v + TREE_MAX;
 }
 
 static inline int in_range(int64_t k) { return k >= 0 && k < KEY_LIMIT; }
@@ -240,6 +244,20 @@ static void ray(Map *m, float ox, float oy, float oz, float ex, float ey, float 
 
 static inline float norm_of(float dx, float dy, float dz) { return (dx * dx + dy * dy) + dz * dz; }
 
+/* The blocks the ray from o to p may create: one per block boundary it crosses and the first,
+ * plus one; none when an end is outside the keys (ray() marks nothing then), so that a point a
+ * million metres away does not make the store grow by its distance. */
+static inline int64_t blocks_needed(float ox, float oy, float oz, float px, float py, float pz,
+                                    double inv_res) {
+    int64_t ox_ = key_of(ox, inv_res), oy_ = key_of(oy, inv_res), oz_ = key_of(oz, inv_res);
+    int64_t px_ = key_of(px, inv_res), py_ = key_of(py, inv_res), pz_ = key_of(pz, inv_res);
+    if (!(in_range(ox_) && in_range(oy_) && in_range(oz_) && in_range(px_) && in_range(py_) &&
+          in_range(pz_)))
+        return 0;
+    return llabs((px_ >> 4) - (ox_ >> 4)) + llabs((py_ >> 4) - (oy_ >> 4)) +
+           llabs((pz_ >> 4) - (oz_ >> 4)) + 2;
+}
+
 static PyObject *integrate_scan(PyObject *self, PyObject *args) {
     PyObject *o[10];
     double res, maxrange, minrange, hit_d, miss_d, cmin_d, cmax_d;
@@ -248,6 +266,12 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                           &hit_d, &miss_d, &cmin_d, &cmax_d, &scan, &part, &o[2], &o[3], &o[4],
                           &o[5], &o[6], &o[7], &o[8], &o[9]))
         return NULL;
+    /* a resolution whose keys the block-space bound (need) holds for */
+    if (!(res > 0.0 && isfinite(1.0 / res) && !isnan(maxrange) && !isnan(minrange)) || part < -1 ||
+        part > 1) {
+        PyErr_SetString(PyExc_ValueError, "integrate_scan: res must be > 0, ranges numbers, part -1, 0 or 1");
+        return NULL;
+    }
     Buf b[10];
     memset(b, 0, sizeof(b));
     if (get(o[0], &b[0], "points", 'f', 2, 3, 0, 0) || get(o[1], &b[1], "origin", 'f', 1, 0, 0, 0) ||
@@ -330,9 +354,7 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                 pz = oz + (dz / fl) * fmax;
                 clipped = 1;
             }
-            int64_t need = llabs((key_of(px, inv_res) >> 4) - (key_of(ox, inv_res) >> 4)) +
-                           llabs((key_of(py, inv_res) >> 4) - (key_of(oy, inv_res) >> 4)) +
-                           llabs((key_of(pz, inv_res) >> 4) - (key_of(oz, inv_res) >> 4)) + 2;
+            int64_t need = blocks_needed(ox, oy, oz, px, py, pz, inv_res);
             if (m.nb[0] + need > cap || 2 * (m.nb[0] + need) > hcap) {
                 resume[1] = i;
                 resume[2] = need;
@@ -397,7 +419,7 @@ static PyObject *lookup(PyObject *self, PyObject *args) {
         return NULL;
     }
     Py_ssize_t n = rows(&b[0]), hcap = rows(&b[1]);
-    if (rows(&b[4]) != n || (hcap & (hcap - 1)) != 0 || rows(&b[2]) != rows(&b[3])) {
+    if (rows(&b[4]) != n || hcap < 1 || (hcap & (hcap - 1)) != 0 || rows(&b[2]) != rows(&b[3])) {
         release(b, 5);
         PyErr_SetString(PyExc_ValueError, "lookup: inconsistent arrays");
         return NULL;
@@ -592,8 +614,8 @@ static PyObject *parse_ot(PyObject *self, PyObject *args) {
     PyObject *od, *ok, *odp, *ov;
     Py_ssize_t extra;
     if (!PyArg_ParseTuple(args, "OnOOO", &od, &extra, &ok, &odp, &ov)) return NULL;
-    if (extra < 0) {
-        PyErr_SetString(PyExc_ValueError, "extra must be >= 0");
+    if (extra < 0 || extra > (1 << 20)) { /* OcTree node records carry a few bytes */
+        PyErr_SetString(PyExc_ValueError, "extra must be between 0 and 2**20 bytes");
         return NULL;
     }
     Buf b[4] = {{0}};

@@ -84,7 +84,10 @@ def _update(b, kx, ky, kz, delta, cmin, cmax, lo, bits):  # type: ignore[no-unty
 
 @njit(cache=True, inline="always")
 def _key(c, inv_res):  # type: ignore[no-untyped-def]
-    return np.int64(np.floor(inv_res * np.float64(c))) + TREE_MAX
+    v = np.floor(inv_res * np.float64(c))
+    if not (v > -4.0e18 and v < 4.0e18):  # no int64 holds it: outside the keys, like -1
+        return np.int64(-1)
+    return np.int64(v) + TREE_MAX
 
 
 @njit(cache=True, inline="always")
@@ -312,13 +315,26 @@ def integrate_scan(
             py = np.float32(oy + np.float32(np.float32(dy / fl) * fmax))
             pz = np.float32(oz + np.float32(np.float32(dz / fl) * fmax))
             clipped = 1
-        # blocks this ray can enter: at most one per block boundary crossed, plus the first
-        need = (
-            abs((_key(px, inv_res) >> 4) - (_key(ox, inv_res) >> 4))
-            + abs((_key(py, inv_res) >> 4) - (_key(oy, inv_res) >> 4))
-            + abs((_key(pz, inv_res) >> 4) - (_key(oz, inv_res) >> 4))
-            + 2
-        )
+        # blocks this ray can enter: at most one per block boundary crossed, plus the first;
+        # none when an end is outside the keys (_ray marks nothing then: a point a million
+        # metres away must not grow the store by its distance)
+        okx, oky, okz = _key(ox, inv_res), _key(oy, inv_res), _key(oz, inv_res)
+        ekx, eky, ekz = _key(px, inv_res), _key(py, inv_res), _key(pz, inv_res)
+        need = 0
+        if (
+            _in_range(okx)
+            and _in_range(oky)
+            and _in_range(okz)
+            and _in_range(ekx)
+            and _in_range(eky)
+            and _in_range(ekz)
+        ):
+            need = (
+                abs((ekx >> 4) - (okx >> 4))
+                + abs((eky >> 4) - (oky >> 4))
+                + abs((ekz >> 4) - (okz >> 4))
+                + 2
+            )
         if nb[0] + need > cap or 2 * (nb[0] + need) > hcap:
             resume[1] = i
             resume[2] = need

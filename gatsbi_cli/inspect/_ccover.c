@@ -21,11 +21,12 @@
 #include <string.h>
 
 /* A CSR pointer of n+1 entries rising from 0 to at most `len`. */
+/* ptr (n + 1) a CSR index into exactly len entries: from 0, never falling, ending at len. */
 static int csr_ok(const int64_t *ptr, int64_t n, int64_t len) {
     if (ptr[0] != 0) return 0;
     for (int64_t i = 0; i < n; i++)
         if (ptr[i + 1] < ptr[i]) return 0;
-    return ptr[n] <= len;
+    return ptr[n] == len;
 }
 
 static int all_below(const int64_t *a, int64_t n, int64_t limit) {
@@ -289,7 +290,7 @@ static PyObject *alternatives(PyObject *self, PyObject *args) {
     if (n_ph < 0 || n_o < 1 || !csr_ok(pptr, n_ph, n_pf) || !all_below(pface, n_pf, n_f) ||
         count(&b[3]) != n_f || !all_below(chosen, n_c, n_ph) || count(&b[5]) != n_c + 1 ||
         !csr_ok(nb_ptr, n_c, count(&b[6])) || !all_below(nb_idx, count(&b[6]), n_pos) ||
-        n_pos * n_o > n_ph || b[8].v.shape[0] != n_c) {
+        n_pos > n_ph / n_o || b[8].v.shape[0] != n_c) {
         release(b, 9);
         PyErr_SetString(PyExc_ValueError, "alternatives: inconsistent arrays");
         return NULL;

@@ -465,6 +465,11 @@ static double load_float(const uint8_t *p, int size) {
     return d;
 }
 
+/* Whether len bytes are exactly n rows of step bytes (step > 0; no overflow). */
+static int rows_fill(Py_ssize_t len, Py_ssize_t n, Py_ssize_t step) {
+    return n >= 0 && n <= PY_SSIZE_T_MAX / step && len == n * step;
+}
+
 /* cloud_points(raw (N * step) u8, step, (x, y, z offsets), (x, y, z sizes 4 or 8), xyz (N, 3)
  * f8 out, mask (N,) bool out) -> k: the little-endian float coordinates of every point, the
  * valid ones (finite, not the origin) compacted into xyz[:k] (pointcloud.decode_pointcloud2). */
@@ -481,8 +486,8 @@ static PyObject *cloud_points(PyObject *self, PyObject *args) {
     Py_ssize_t n = b[1].v.shape[0];
     if (get_n(om, &b[2], "mask", '?', 1, n, 1) < 0) return release(b, 3), NULL;
     int sizes_ok = (xs == 4 || xs == 8) && (ys == 4 || ys == 8) && (zs == 4 || zs == 8);
-    if (b[1].v.shape[1] != 3 || step <= 0 || !sizes_ok || b[0].v.len != n * step || xo < 0 ||
-        yo < 0 || zo < 0 || xo + xs > step || yo + ys > step || zo + zs > step) {
+    if (b[1].v.shape[1] != 3 || step <= 0 || !sizes_ok || !rows_fill(b[0].v.len, n, step) ||
+        xo < 0 || yo < 0 || zo < 0 || xo > step - xs || yo > step - ys || zo > step - zs) {
         release(b, 3);
         PyErr_SetString(PyExc_ValueError, "cloud_points: the layout does not fit the buffers");
         return NULL;
@@ -515,8 +520,8 @@ static PyObject *cloud_field(PyObject *self, PyObject *args) {
     Py_ssize_t n = count(&b[1]);
     const uint8_t *raw = b[0].v.buf, *mask = b[1].v.buf;
     uint8_t *out = b[2].v.buf;
-    if (step <= 0 || size <= 0 || off < 0 || off + size > step || b[0].v.len != n * step ||
-        b[2].v.len % size) {
+    if (step <= 0 || size <= 0 || off < 0 || size > step || off > step - size ||
+        !rows_fill(b[0].v.len, n, step) || b[2].v.len % size) {
         release(b, 3);
         PyErr_SetString(PyExc_ValueError, "cloud_field: the layout does not fit the buffers");
         return NULL;

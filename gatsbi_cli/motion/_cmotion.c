@@ -258,11 +258,21 @@ static inline int64_t neighbour(const Graph *G, int64_t i, int64_t j, int64_t k,
     return (ii * G->ny + jj) * G->nz + kk;
 }
 
+/* Whether an nx * ny * nz grid (each >= 0) numbers its nodes in int32 (queues, parents). */
+static int shape_fits(int64_t nx, int64_t ny, int64_t nz) {
+    if (nx == 0 || ny == 0 || nz == 0) return 1;
+    return nx <= INT32_MAX / ny && nx * ny <= INT32_MAX / nz;
+}
+
 /* Parse (code, d2a, d2b, twice_req, nx, ny, nz) and (offsets, lengths) into G; b[0..5] held. */
 static int graph_of(Graph *G, Buf *b, PyObject *oc, PyObject *oa, PyObject *ob, PyObject *ot,
                     PyObject *oo, PyObject *ol, int64_t nx, int64_t ny, int64_t nz) {
     if (nx < 0 || ny < 0 || nz < 0) {
         PyErr_SetString(PyExc_ValueError, "negative grid shape");
+        return -1;
+    }
+    if (!shape_fits(nx, ny, nz)) {
+        PyErr_SetString(PyExc_ValueError, "grid shape has more nodes than 32-bit node numbers hold");
         return -1;
     }
     int64_t n_all = nx * ny * nz;
@@ -275,6 +285,12 @@ static int graph_of(Graph *G, Buf *b, PyObject *oc, PyObject *oa, PyObject *ob, 
         PyErr_SetString(PyExc_ValueError, "offsets must be (K, 3) and lengths (K,)");
         return -1;
     }
+    const int64_t *off = b[4].v.buf;
+    for (Py_ssize_t q = 0; q < 3 * b[4].v.shape[0]; q++)
+        if (off[q] < -INT32_MAX || off[q] > INT32_MAX) {
+            PyErr_SetString(PyExc_ValueError, "a neighbour offset is larger than the grid");
+            return -1;
+        }
     const double *tr = b[3].v.buf;
     *G = (Graph){b[0].v.buf, b[1].v.buf, b[2].v.buf, tr[0], tr[1], nx, ny, nz,
                  b[4].v.buf, b[5].v.buf, b[4].v.shape[0]};
@@ -290,7 +306,7 @@ static PyObject *label_graph(PyObject *self, PyObject *args) {
     Buf b[7] = {{0}};
     Graph G;
     if (graph_of(&G, b, oc, oa, ob, ot, oo, ol, nx, ny, nz) < 0 ||
-        get_n(olab, &b[6], "labels", 'i', 1, nx * ny * nz, 1) < 0)
+        get_n(olab, &b[6], "labels", 'i', 1, nx * ny * nz, 1) < 0) /* shape checked first */
         return release(b, 7), NULL;
     int32_t *labels = b[6].v.buf;
     int64_t n_all = nx * ny * nz, nyz = ny * nz;
@@ -346,7 +362,9 @@ static PyObject *flood_meet(PyObject *self, PyObject *args) {
             return NULL;
         }
     }
-    int64_t cap = na + nb + 26 * (limit > 0 ? limit : 0) + 1;
+    /* each node taken queues at most one node per offset; never more than the grid's nodes */
+    int64_t per = G.n_off > 0 ? G.n_off : 1, lim = limit > 0 ? limit : 0;
+    int64_t cap = lim > (n_all - na - nb) / per ? n_all : na + nb + per * lim + 1;
     if (cap > n_all) cap = n_all;
     if (cap < 1) cap = 1;
     int8_t *mark = calloc(n_all > 0 ? n_all : 1, 1);
@@ -481,7 +499,7 @@ static PyObject *astar(PyObject *self, PyObject *args) {
         return NULL;
     Buf b[15] = {{0}};
     Graph G;
-    int64_t n_all = nx * ny * nz;
+    int64_t n_all = shape_fits(nx, ny, nz) ? nx * ny * nz : 0; /* graph_of refuses the rest */
     if (graph_of(&G, b, oc, oa, ob, ot, oo, ol, nx, ny, nz) < 0 ||
         get(osrc, &b[6], "src", 'q', 1, 0, 0, 0) < 0 || get_n(osg, &b[7], "src_g", 'd', 1, count(&b[6]), 0) < 0 ||
         get(ogoal, &b[8], "goal", 'q', 1, 0, 0, 0) < 0 ||

@@ -148,3 +148,58 @@ def test_integrate_scan_refuses_a_bad_resume_state() -> None:
         st.bkeys, st.lo, st.bits, st.tags, st.nb, st.counts,
     ) == _cgrid.DONE  # fmt: skip
     assert st.counts[0] == 2 and st.nb[0] >= 1
+
+
+def test_c_kernels_refuse_arguments_that_would_overflow() -> None:
+    """Arguments found by an AddressSanitizer run to crash the kernels (an empty hash table, a
+    negative resolution, an .ot record size near 2**63) are errors now."""
+    from gatsbi_cli.grid import _cgrid
+    from gatsbi_cli.grid.occupancy import _Store
+
+    keys = np.zeros((4, 3), dtype=np.int64)
+    lo = np.zeros((2, 4096), dtype=np.float32)
+    with pytest.raises(ValueError, match="inconsistent"):
+        _cgrid.lookup(keys, np.zeros(0, np.int32), np.zeros(2, np.int64), lo, np.zeros(4, np.float32))
+    st = _Store(4)
+    pts = np.ones((2, 3), dtype=np.float32)
+    for res in (-0.5, 0.0, float("nan"), 1e-320):
+        with pytest.raises(ValueError, match="res must be > 0"):
+            _cgrid.integrate_scan(
+                pts, np.zeros(3, np.float32), res, -1.0, 0.0, 0.85, -0.4, -2.0, 3.5, 1, -1,
+                st.resume, st.htab, st.bkeys, st.lo, st.bits, st.tags, st.nb, st.counts,
+            )  # fmt: skip
+    leaves = np.zeros((1, 3), np.int64), np.zeros(1, np.int8), np.zeros(1, np.float32)
+    for extra in (2**63 - 5, 2**21):
+        with pytest.raises(ValueError, match="extra must be between"):
+            _cgrid.parse_ot(b"\0" * 16, extra, *leaves)
+
+
+@pytest.mark.parametrize("kernels", ["c", "numba"])
+def test_far_points_do_not_grow_the_grid(kernels: str) -> None:
+    """Points far outside the tree's keys (1e7 m, 1e30 m: a corrupt return) with no max range
+    leave the map as the scan without them makes it, and the store small: it used to reserve
+    room for the blocks between the origin and the point (20 GB for 1e7 m), and 1e30 m was
+    undefined behaviour in the key."""
+    code = (
+        "import json, numpy as np\n"
+        "from gatsbi_cli.grid.occupancy import OccupancyGrid, kernel_backend\n"
+        "rng = np.random.default_rng(3)\n"
+        "near = rng.uniform(-20, 20, (2000, 3))\n"
+        "far = np.array([[1e7, 0, 0], [0, -1e7, 5], [1e30, 1, 1], [-3e38, 0, 0]])\n"
+        "out = {'backend': kernel_backend()}\n"
+        "for name, pts in (('near', near), ('both', np.concatenate([near[:1000], far, near[1000:]]))):\n"
+        "    g = OccupancyGrid(0.5, max_range=None, initial_blocks=1)\n"
+        "    g.insert_scan(pts, np.zeros(3))\n"
+        "    k, v = g.to_arrays()\n"
+        "    out[name] = [k.tolist(), v.tolist(), int(g.nbytes)]\n"
+        "print(json.dumps(out))\n"
+    )
+    env = dict(os.environ, GATSBI_GRID_KERNELS=kernels)
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env, timeout=600
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.splitlines()[-1])
+    assert out["backend"] == kernels
+    assert out["both"][:2] == out["near"][:2]
+    assert out["both"][2] < 64 * 2**20 and out["both"][2] <= 2 * out["near"][2]

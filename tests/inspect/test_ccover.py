@@ -81,3 +81,16 @@ def test_bad_arrays_are_refused() -> None:
         )
     with pytest.raises(TypeError, match="in place"):
         CK.greedy_sets(ptr, np.array([0, 1]), np.ones(3), np.zeros(3, np.int8), 0.1, 4)
+    # found crashing by an AddressSanitizer run: faces past the last photo's list (the reverse
+    # index used unset entries), and a photo count per position that overflowed the check
+    for p_, f_ in ((np.array([0, 1]), np.array([0, 1])), (ptr, np.array([0, 1, 2]))):
+        with pytest.raises(ValueError, match="inconsistent"):
+            C.greedy_sets(p_, f_, np.ones(3), np.zeros(3, bool), 0.1, 4, np.zeros(4, np.int64))
+    pp, pf = np.array([0, 1, 2, 3, 4], np.int64), np.array([0, 1, 2, 0], np.int64)
+    for n_o in (2**62, 2**63 - 1):
+        with pytest.raises(ValueError, match="inconsistent"):
+            C.alternatives(
+                pp, pf, np.ones(3), np.ones(3, np.int64), np.array([0], np.int64),
+                np.array([0, 1], np.int64), np.array([0], np.int64), np.zeros((1, 3)), n_o, 0.5,
+                np.zeros((1, 2), np.int64),
+            )  # fmt: skip

@@ -92,6 +92,21 @@ def test_placement_kernels_check_their_arguments() -> None:
     assert CK.time_bins(np.array([0.0, 1e9]), 0.0, 1e-3, *np.empty((2, 2), np.int64)) == -1
 
 
+def test_cloud_kernels_refuse_layouts_that_overflow() -> None:
+    """A point step or field offset whose products overflowed passed the layout check and read
+    outside the buffer (an AddressSanitizer run found it): now a ValueError."""
+    raw = np.zeros(64, np.uint8)
+    xyz, mask = np.empty((4, 3)), np.empty(4, np.bool_)
+    for step, offs in ((2**62, (0, 4, 8)), (16, (2**63 - 1, 4, 8)), (16, (2**63 - 4, 4, 8))):
+        with pytest.raises(ValueError, match="does not fit"):
+            CK.cloud_points(raw, step, offs, (4, 4, 4), xyz, mask)
+    assert CK.cloud_points(raw, 16, (0, 4, 8), (4, 4, 4), xyz, mask) == 0  # all at the origin
+    mask[:] = True
+    for step, off in ((2**62, 0), (16, 2**63 - 1), (16, 2**63 - 4)):
+        with pytest.raises(ValueError, match="does not fit"):
+            CK.cloud_field(raw, step, off, 4, mask, np.empty(16, np.uint8))
+
+
 def test_valid_points_match_numpy() -> None:
     rng = np.random.default_rng(3)
     xyz = rng.normal(size=(5000, 3))
