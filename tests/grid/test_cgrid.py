@@ -159,7 +159,9 @@ def test_c_kernels_refuse_arguments_that_would_overflow() -> None:
     keys = np.zeros((4, 3), dtype=np.int64)
     lo = np.zeros((2, 4096), dtype=np.float32)
     with pytest.raises(ValueError, match="inconsistent"):
-        _cgrid.lookup(keys, np.zeros(0, np.int32), np.zeros(2, np.int64), lo, np.zeros(4, np.float32))
+        _cgrid.lookup(
+            keys, np.zeros(0, np.int32), np.zeros(2, np.int64), lo, np.zeros(4, np.float32)
+        )
     st = _Store(4)
     pts = np.ones((2, 3), dtype=np.float32)
     for res in (-0.5, 0.0, float("nan"), 1e-320):

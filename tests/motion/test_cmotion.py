@@ -180,16 +180,31 @@ def test_bad_arrays_are_refused() -> None:
     # found crashing by an AddressSanitizer run: a shape whose product overflows, a node limit
     # whose queue size overflowed, more neighbour offsets than the 26 the queue was sized for
     with pytest.raises(ValueError, match="32-bit node numbers"):
-        C.label_graph(code, d2, d2, tw, 3, 6148914691236517206, 1, K.OFFSETS, K.LENGTHS, np.zeros(8, np.int32))
+        C.label_graph(
+            code, d2, d2, tw, 3, 6148914691236517206, 1, K.OFFSETS, K.LENGTHS, np.zeros(8, np.int32)
+        )
     seeds = np.array([0]), np.array([7])
     for limit in (2**59, 2**62, 2**63 - 1):
         assert C.flood_meet(code, d2, d2, tw, 2, 2, 2, *seeds, K.OFFSETS, K.LENGTHS, limit) == 1
-    many = np.array([(i, j, k) for i in (-2, -1, 0, 1, 2) for j in (-2, -1, 0, 1, 2)
-                     for k in (-2, -1, 0, 1, 2) if (i, j, k) != (0, 0, 0)], dtype=np.int64)
+    many = np.array(
+        [
+            (i, j, k)
+            for i in (-2, -1, 0, 1, 2)
+            for j in (-2, -1, 0, 1, 2)
+            for k in (-2, -1, 0, 1, 2)
+            if (i, j, k) != (0, 0, 0)
+        ],
+        dtype=np.int64,
+    )
     lengths = np.linalg.norm(many, axis=1)
     big = np.ones(125, dtype=np.uint8), np.full(125, 100.0, dtype=np.float32)
     far = np.array([0]), np.array([124])
     for limit in (1, 3):  # 124 offsets: a node queues up to 124 others
-        assert C.flood_meet(big[0], big[1], big[1], tw, 5, 5, 5, *far, many, lengths, limit) in (-1, 1)
+        assert C.flood_meet(big[0], big[1], big[1], tw, 5, 5, 5, *far, many, lengths, limit) in (
+            -1,
+            1,
+        )
     with pytest.raises(ValueError, match="offset is larger"):
-        C.label_graph(code, d2, d2, tw, 2, 2, 2, np.full((1, 3), 2**40), np.ones(1), np.zeros(8, np.int32))
+        C.label_graph(
+            code, d2, d2, tw, 2, 2, 2, np.full((1, 3), 2**40), np.ones(1), np.zeros(8, np.int32)
+        )
