@@ -429,7 +429,7 @@ static PyObject *lookup(PyObject *self, PyObject *args) {
     const int64_t *bkeys = (const int64_t *)b[2].v.buf;
     const float *lo = (const float *)b[3].v.buf;
     float *out = (float *)b[4].v.buf;
-    int64_t mask = (int64_t)hcap - 1;
+    int64_t mask = (int64_t)hcap - 1, nbk = rows(&b[2]);
     Py_BEGIN_ALLOW_THREADS;
     for (Py_ssize_t i = 0; i < n; i++) {
         int64_t kx = keys[3 * i], ky = keys[3 * i + 1], kz = keys[3 * i + 2];
@@ -439,7 +439,7 @@ static PyObject *lookup(PyObject *self, PyObject *args) {
         int64_t h = hash_of(packed, mask);
         for (;;) {
             int64_t idx = htab[h];
-            if (idx < 0) break;
+            if (idx < 0 || idx >= nbk) break; /* empty, or a table of other arrays */
             if (bkeys[idx] == packed) {
                 out[i] = lo[idx * BLOCK_VOXELS + local_of(kx, ky, kz)];
                 break;

@@ -20,7 +20,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* A CSR pointer of n+1 entries rising from 0 to at most `len`. */
 /* ptr (n + 1) a CSR index into exactly len entries: from 0, never falling, ending at len. */
 static int csr_ok(const int64_t *ptr, int64_t n, int64_t len) {
     if (ptr[0] != 0) return 0;

@@ -32,7 +32,17 @@ static PyObject *set_dsyevd(PyObject *self, PyObject *cap) {
         PyErr_SetString(PyExc_TypeError, "set_dsyevd needs the dsyevd capsule of cython_lapack");
         return NULL;
     }
-    void *p = PyCapsule_GetPointer(cap, PyCapsule_GetName(cap));
+    /* Cython names a function capsule by its C signature: dsyevd's is void (char *, char *,
+     * int *, double *, int *, double *, double *, int *, int *, int *, int *) */
+    const char *name = PyCapsule_GetName(cap);
+    int commas = 0;
+    for (const char *c = name; c && *c; c++) commas += *c == ',';
+    if (!name || strncmp(name, "void (char *, char *, int *, ", 29) != 0 || commas != 10) {
+        PyErr_Format(PyExc_TypeError, "set_dsyevd: %s is not LAPACK's dsyevd",
+                     name ? name : "a nameless capsule");
+        return NULL;
+    }
+    void *p = PyCapsule_GetPointer(cap, name);
     if (!p) return NULL;
     dsyevd = (dsyevd_t)p;
     Py_RETURN_NONE;

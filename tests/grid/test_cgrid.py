@@ -162,6 +162,10 @@ def test_c_kernels_refuse_arguments_that_would_overflow() -> None:
         _cgrid.lookup(
             keys, np.zeros(0, np.int32), np.zeros(2, np.int64), lo, np.zeros(4, np.float32)
         )
+    # a table naming blocks the arrays do not hold: unknown, not a read past bkeys
+    out = np.zeros(4, np.float32)
+    _cgrid.lookup(keys + 32768, np.full(16, 5, np.int32), np.zeros(2, np.int64), lo, out)
+    assert np.isnan(out).all()
     st = _Store(4)
     pts = np.ones((2, 3), dtype=np.float32)
     for res in (-0.5, 0.0, float("nan"), 1e-320):

@@ -66,3 +66,25 @@ def test_bad_arrays_are_refused() -> None:
         c.smooth_normals(
             has.astype(bool), np.zeros((1, 3), np.int64), np.array([0]), 1, 0.15, np.zeros((1, 3))
         )
+
+
+def test_only_lapacks_dsyevd_is_taken() -> None:
+    """set_dsyevd calls through the capsule it is given: a capsule of another kind (it jumped
+    into the datetime API under AddressSanitizer) or another LAPACK routine is refused, and the
+    one set before stays."""
+    import datetime  # noqa: F401 (its C API capsule)
+
+    from scipy.linalg import cython_lapack
+
+    c = NK.c_extension("inspect._cnormals")
+    assert c is not None
+    with pytest.raises(TypeError, match="not LAPACK's dsyevd"):
+        c.set_dsyevd(datetime.datetime_CAPI)
+    with pytest.raises(TypeError, match="not LAPACK's dsyevd"):
+        c.set_dsyevd(cython_lapack.__pyx_capi__["dsyev"])  # type: ignore[attr-defined]
+    c.set_dsyevd(cython_lapack.__pyx_capi__["dsyevd"])  # type: ignore[attr-defined]
+    occ = np.zeros((5, 5, 5), bool)
+    occ[1:4, 1:4, 1:4] = True
+    has, fv, fd = _faces(occ)
+    out = NK.smooth_normals(has, fv, fd, 1)
+    assert np.isfinite(out).all()
