@@ -244,18 +244,17 @@ static void ray(Map *m, float ox, float oy, float oz, float ex, float ey, float 
 
 static inline float norm_of(float dx, float dy, float dz) { return (dx * dx + dy * dy) + dz * dz; }
 
-/* The blocks the ray from o to p may create: one per block boundary it crosses and the first,
- * plus one; none when an end is outside the keys (ray() marks nothing then), so that a point a
- * million metres away does not make the store grow by its distance. */
-static inline int64_t blocks_needed(float ox, float oy, float oz, float px, float py, float pz,
+/* The blocks the ray from the origin (keys ok) to p may create: one per block boundary it
+ * crosses and the first, plus one; none when an end is outside the keys (ray() marks nothing
+ * then), so that a point a million metres away does not make the store grow by its distance. */
+static inline int64_t blocks_needed(const int64_t *ok, float px, float py, float pz,
                                     double inv_res) {
-    int64_t ox_ = key_of(ox, inv_res), oy_ = key_of(oy, inv_res), oz_ = key_of(oz, inv_res);
     int64_t px_ = key_of(px, inv_res), py_ = key_of(py, inv_res), pz_ = key_of(pz, inv_res);
-    if (!(in_range(ox_) && in_range(oy_) && in_range(oz_) && in_range(px_) && in_range(py_) &&
-          in_range(pz_)))
+    if (!(in_range(ok[0]) && in_range(ok[1]) && in_range(ok[2]) && in_range(px_) &&
+          in_range(py_) && in_range(pz_)))
         return 0;
-    return llabs((px_ >> 4) - (ox_ >> 4)) + llabs((py_ >> 4) - (oy_ >> 4)) +
-           llabs((pz_ >> 4) - (oz_ >> 4)) + 2;
+    return llabs((px_ >> 4) - (ok[0] >> 4)) + llabs((py_ >> 4) - (ok[1] >> 4)) +
+           llabs((pz_ >> 4) - (ok[2] >> 4)) + 2;
 }
 
 static PyObject *integrate_scan(PyObject *self, PyObject *args) {
@@ -338,6 +337,7 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
     }
     {
         float fmax = (float)maxrange;
+        const int64_t okeys[3] = {key_of(ox, inv_res), key_of(oy, inv_res), key_of(oz, inv_res)};
         for (Py_ssize_t i = resume[1]; i < n; i++) {
             float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
             float dx = px - ox, dy = py - oy, dz = pz - oz;
@@ -354,7 +354,7 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                 pz = oz + (dz / fl) * fmax;
                 clipped = 1;
             }
-            int64_t need = blocks_needed(ox, oy, oz, px, py, pz, inv_res);
+            int64_t need = blocks_needed(okeys, px, py, pz, inv_res);
             if (m.nb[0] + need > cap || 2 * (m.nb[0] + need) > hcap) {
                 resume[1] = i;
                 resume[2] = need;

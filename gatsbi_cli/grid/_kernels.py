@@ -293,6 +293,7 @@ def integrate_scan(
         resume[0] = 1
         resume[1] = 0
     fmax = np.float32(maxrange)
+    okx, oky, okz = _key(ox, inv_res), _key(oy, inv_res), _key(oz, inv_res)  # the origin's keys
     for i in range(resume[1], n):
         px = points[i, 0]
         py = points[i, 1]
@@ -318,7 +319,6 @@ def integrate_scan(
         # blocks this ray can enter: at most one per block boundary crossed, plus the first;
         # none when an end is outside the keys (_ray marks nothing then: a point a million
         # metres away must not grow the store by its distance)
-        okx, oky, okz = _key(ox, inv_res), _key(oy, inv_res), _key(oz, inv_res)
         ekx, eky, ekz = _key(px, inv_res), _key(py, inv_res), _key(pz, inv_res)
         need = 0
         if (
