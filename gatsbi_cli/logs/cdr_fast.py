@@ -14,7 +14,7 @@ guesses.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -418,7 +418,7 @@ class Rows:
         self.values = np.zeros((m, 7), dtype=np.float64)
 
 
-def decode_rows(msgtype: str, payloads: list[memoryview]) -> Rows:
+def decode_rows(msgtype: str, payloads: Sequence[bytes | memoryview]) -> Rows:
     """The ``tf2_msgs/msg/TFMessage`` (one transform each) or ``geometry_msgs/msg/PoseStamped``
     payloads that :func:`tf_message` / :func:`pose_stamped` decode with the standard layout,
     decoded with NumPy over all messages of the same length and layout at once; the same
@@ -450,9 +450,6 @@ def decode_rows(msgtype: str, payloads: list[memoryview]) -> Rows:
             ok = (sub[:, 0] == 0) & (sub[:, 1] == 1) & (sub[:, ms:od] == sub[0, ms:od]).all(axis=1)
             if tf:
                 ok &= (sub[:, 4:8] == np.array([1, 0, 0, 0], dtype=np.uint8)).all(axis=1)
-            if not ok[0]:  # pragma: no cover - the prototype matches itself
-                rem = rem[1:]
-                continue
             rows = idx[rem[ok]]
             got = sub[ok]
             out.layout[rows] = len(out.names)

@@ -564,11 +564,13 @@ def _read_batched(
     other message is decoded on its own, in log order (the first that fails raises, as it
     would have, before a read error further on)."""
     pose_topic = also.topic if also is not None else None
-    tf_raw: list[memoryview] = []
+    # payloads are copied out of their chunks (a TF or pose message is ~100 B): a view would
+    # keep its whole decompressed chunk alive until the log is read
+    tf_raw: list[bytes] = []
     tf_log: list[int] = []
     tf_topic: list[str] = []
     tf_order: list[int] = []
-    pose_raw: list[memoryview] = []
+    pose_raw: list[bytes] = []
     pose_log: list[int] = []
     pose_order: list[int] = []
     types: list[str] = []  # per message, in log order
@@ -577,6 +579,7 @@ def _read_batched(
         for names, times, payloads, mts in backend.messages(topics, raw=True):
             n = len(types)
             types.extend(mts)
+            payloads = [bytes(p) for p in payloads]
             if pose_topic not in names:  # TF only
                 tf_raw.extend(payloads)
                 tf_log.extend(times)
@@ -601,7 +604,7 @@ def _read_batched(
     else:  # other pose types: each on its own
         pose_rows = cdr_fast.Rows(len(pose_raw))
     # the messages decoded one by one, in log order
-    alone: list[tuple[int, str, int, memoryview, bool]] = [
+    alone: list[tuple[int, str, int, bytes, bool]] = [
         (tf_order[i], tf_topic[i], tf_log[i], tf_raw[i], True)
         for i in np.flatnonzero(tf_rows.layout < 0).tolist()
     ] + [
@@ -651,11 +654,11 @@ def _tf_rows(
     if m == 0:
         return
     pairs = [(norm_frame(a), norm_frame(b)) for a, b in rows.names]
+    t, _ = _stamps(rows.sec, rows.nanosec, np.array(log_ns, dtype=np.int64))
     if (rows.layout >= 0).all():
-        t, _ = _stamps(rows.sec, rows.nanosec, np.array(log_ns, dtype=np.int64))
         st = np.array([tp in static for tp in topics], dtype=bool)
         v = rows.values
-        tf.add_rows(pairs, rows.layout, t, v[:, :3].copy(), v[:, 3:].copy(), st)
+        tf.add_rows(pairs, rows.layout, t, v[:, :3], v[:, 3:], st)
         return
     for i in range(m):  # some decoded on their own: one by one, in order
         lay = int(rows.layout[i])
@@ -664,10 +667,9 @@ def _tf_rows(
             for s, _ in transforms_from_tf(msg, log_ns[i]):
                 tf.add(s, topics[i] in static)
             continue
-        t, _ = _stamps(rows.sec[i : i + 1], rows.nanosec[i : i + 1], np.array([log_ns[i]]))
         v = rows.values[i]
         f, c = pairs[lay]
-        tf.add(PoseSample(float(t[0]), f, c, v[:3].copy(), v[3:].copy()), topics[i] in static)
+        tf.add(PoseSample(float(t[i]), f, c, v[:3].copy(), v[3:].copy()), topics[i] in static)
 
 
 def _span(lo: float, hi: float) -> str:
