@@ -171,11 +171,9 @@ def _insert_bridge_topic(
 
 
 def _shifted_points(points: ArrayLike, dp: NDArray[np.float64]) -> NDArray[np.float64]:
-    """A scan's ``points (N, 3)`` plus ``dp (3,)``: added in place when the scan's own float64
-    array came (a scan is read once; the same sums as ``points + dp``, no copy per scan)."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if pts is not points or not (pts.flags.writeable and pts.flags.owndata):
-        pts = pts.copy()
+    """A scan's ``points (N, 3)`` plus ``dp (3,)``, in a new array (the same sums as
+    ``points + dp``; the caller's scan is left as it is)."""
+    pts = np.array(points, dtype=np.float64).reshape(-1, 3)
     for a in range(3):  # a column at a time (a broadcast over rows of 3 is a slow loop)
         pts[:, a] += dp[a]
     return pts

@@ -165,45 +165,6 @@ static PyObject *valid_xyz(PyObject *self, PyObject *args) {
 
 /* -- rotations ---------------------------------------------------------------------------- */
 
-/* rotations(a (K, 4) f8, b (K, 4) f8, out (K, 3, 3) f8): the rotation matrices of the
- * quaternion products a * b (x, y, z, w), term for term as poses.quat_multiply and
- * poses.quats_to_matrices compute them. */
-static PyObject *rotations(PyObject *self, PyObject *args) {
-    PyObject *oa, *ob, *oo;
-    if (!PyArg_ParseTuple(args, "OOO", &oa, &ob, &oo)) return NULL;
-    Buf b[3] = {{0}};
-    if (get(oa, &b[0], "a", 'd', 2, 4, 0, 0) < 0) return release(b, 1), NULL;
-    Py_ssize_t n = b[0].v.shape[0];
-    if (get_n(ob, &b[1], "b", 'd', 2, 4 * n, 0) < 0 || get_n(oo, &b[2], "out", 'd', 3, 9 * n, 1) < 0)
-        return release(b, 3), NULL;
-    const double *A = b[0].v.buf, *B = b[1].v.buf;
-    double *out = b[2].v.buf;
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double ax = A[4 * i], ay = A[4 * i + 1], az = A[4 * i + 2], aw = A[4 * i + 3];
-        double bx = B[4 * i], by = B[4 * i + 1], bz = B[4 * i + 2], bw = B[4 * i + 3];
-        double x = aw * bx + ax * bw + ay * bz - az * by;
-        double y = aw * by - ax * bz + ay * bw + az * bx;
-        double z = aw * bz + ax * by - ay * bx + az * bw;
-        double w = aw * bw - ax * bx - ay * by - az * bz;
-        double *R = out + 9 * i;
-        R[0] = 1.0 - 2.0 * (y * y + z * z);
-        R[1] = 2.0 * (x * y - z * w);
-        R[2] = 2.0 * (x * z + y * w);
-        R[3] = 2.0 * (x * y + z * w);
-        R[4] = 1.0 - 2.0 * (x * x + z * z);
-        R[5] = 2.0 * (y * z - x * w);
-        R[6] = 2.0 * (x * z - y * w);
-        R[7] = 2.0 * (y * z + x * w);
-        R[8] = 1.0 - 2.0 * (x * x + y * y);
-    }
-    Py_END_ALLOW_THREADS
-    release(b, 3);
-    Py_RETURN_NONE;
-}
-
-/* -- pose tracks -------------------------------------------------------------------------- */
-
 static void quat_matrix(const double *A, const double *B, double *R, Py_ssize_t rs) {
     /* the rotation of the quaternion product A * B into R (rows rs doubles apart) */
     double ax = A[0], ay = A[1], az = A[2], aw = A[3];
@@ -222,6 +183,30 @@ static void quat_matrix(const double *A, const double *B, double *R, Py_ssize_t 
     R[2 * rs + 1] = 2.0 * (y * z + x * w);
     R[2 * rs + 2] = 1.0 - 2.0 * (x * x + y * y);
 }
+
+
+/* rotations(a (K, 4) f8, b (K, 4) f8, out (K, 3, 3) f8): the rotation matrices of the
+ * quaternion products a * b (x, y, z, w), term for term as poses.quat_multiply and
+ * poses.quats_to_matrices compute them. */
+static PyObject *rotations(PyObject *self, PyObject *args) {
+    PyObject *oa, *ob, *oo;
+    if (!PyArg_ParseTuple(args, "OOO", &oa, &ob, &oo)) return NULL;
+    Buf b[3] = {{0}};
+    if (get(oa, &b[0], "a", 'd', 2, 4, 0, 0) < 0) return release(b, 1), NULL;
+    Py_ssize_t n = b[0].v.shape[0];
+    if (get_n(ob, &b[1], "b", 'd', 2, 4 * n, 0) < 0 || get_n(oo, &b[2], "out", 'd', 3, 9 * n, 1) < 0)
+        return release(b, 3), NULL;
+    const double *A = b[0].v.buf, *B = b[1].v.buf;
+    double *out = b[2].v.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) quat_matrix(A + 4 * i, B + 4 * i, out + 9 * i, 3);
+    Py_END_ALLOW_THREADS
+    release(b, 3);
+    Py_RETURN_NONE;
+}
+
+/* -- pose tracks -------------------------------------------------------------------------- */
+
 
 /* track_prep(tq (K,), t (M,), p (M, 3), rv (M - 1, 3), lo, hi, start, end, max_gap, ok (K,)
  * bool, rows (K,) i8, i (K,) i8, a (K,), pos (K, 3), v (K, 3), angle (K,)) -> m: Track.at_many

@@ -6,6 +6,9 @@ from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+#: The first 8 bytes of an MCAP file (and its last 8).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
 
 @dataclass
 class TopicInfo:

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gatsbi_cli.errors import LogError
-from gatsbi_cli.logs.backend import Backend, TopicInfo, normalize_type
+from gatsbi_cli.logs.backend import MCAP_MAGIC, Backend, TopicInfo, normalize_type
 from gatsbi_cli.logs.backend import tidy as _tidy
 
 if TYPE_CHECKING:
@@ -29,7 +29,6 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 TFMESSAGE = "tf2_msgs/msg/TFMessage"
 

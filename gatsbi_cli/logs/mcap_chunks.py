@@ -26,7 +26,8 @@ from numpy.typing import NDArray
 
 from gatsbi_cli.ckernels import c_extension
 from gatsbi_cli.errors import LogError
-from gatsbi_cli.logs.backend import Backend, TopicInfo, normalize_type, tidy
+from gatsbi_cli.logs.backend import MCAP_MAGIC, Backend, TopicInfo, normalize_type, tidy
+from gatsbi_cli.logs.cdr_fast import DECODERS
 
 #: Decompressed chunks kept between passes over the file, at most this many bytes (the first
 #: chunks of a large log; all of a log up to this size).
@@ -156,9 +157,7 @@ class ChunkedMcap:
                 while i < len(todo) and (first is None or todo[i].message_start_time <= first):
                     buf, (recs, times) = self._chunk(fh, todo[i])
                     i += 1
-                    keep = np.zeros(times.size, dtype=np.bool_)
-                    for cid in ids:
-                        keep |= recs[:, 0] == cid
+                    keep = np.isin(recs[:, 0], ids)
                     if lo > 0:
                         keep &= times >= np.uint64(min(lo, (1 << 64) - 1))
                     if hi <= 0:
@@ -174,8 +173,8 @@ class ChunkedMcap:
                     chunk_no += 1
                     new_t.append(times[keep])
                     new_r.append(r)
-                    t_all = np.concatenate(new_t)
-                    first = int(t_all.min())
+                    t_min = int(new_t[-1].min())
+                    first = t_min if first is None else min(first, t_min)
                 if len(new_t) > 1:
                     wt = np.concatenate(new_t)
                     wr = np.concatenate(new_r)
@@ -344,11 +343,9 @@ class McapCdrBackend(Backend):
                 ) from None
             yield [names[c] for c in cids], times, payloads, [types[c] for c in cids]
 
-    def decode(self, mt: str, topic: str, t: int, raw: memoryview) -> object:
+    def decode(self, mt: str, topic: str, t: int, raw: bytes | memoryview) -> object:
         """One payload of :meth:`raw_messages` (type ``mt``, on ``topic`` at log time ``t``)
         decoded; LogError when it cannot be."""
-        from gatsbi_cli.logs.cdr_fast import DECODERS
-
         fast = DECODERS.get(mt)
         msg = fast(raw) if fast is not None else None
         if msg is None:
@@ -368,7 +365,6 @@ class McapCdrBackend(Backend):
 
 
 # -- the summary, without the mcap library's import (tens of ms on every command) ------------------
-MAGIC = b"\x89MCAP0\r\n"
 _REC = struct.Struct("<BQ")
 _FOOTER = struct.Struct("<QQI")
 
@@ -499,7 +495,7 @@ def read_summary(path: Path) -> tuple[str, Summary] | None:
         with open(path, "rb") as fh:
             head = fh.read(4096)
             size = fh.seek(0, 2)
-            if len(head) < 8 + 9 or head[:8] != MAGIC or size < 8 + 9 + 20 + 8:
+            if len(head) < 8 + 9 or head[:8] != MCAP_MAGIC or size < 8 + 9 + 20 + 8:
                 return None
             op, ln = _REC.unpack_from(head, 8)
             if op != 0x01 or ln > limit:
@@ -515,7 +511,7 @@ def read_summary(path: Path) -> tuple[str, Summary] | None:
             fh.seek(size - 8 - 9 - 20)
             tail = fh.read(8 + 9 + 20)
             op, ln = _REC.unpack_from(tail, 0)
-            if op != 0x02 or ln != 20 or tail[-8:] != MAGIC:
+            if op != 0x02 or ln != 20 or tail[-8:] != MCAP_MAGIC:
                 return None
             start, _offsets, _crc = _FOOTER.unpack_from(tail, 9)
             if start == 0 or start >= size - 8 - 9 - 20:

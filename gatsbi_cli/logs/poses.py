@@ -275,7 +275,7 @@ class Track:
         if ck is not None and self.t.size > 1:
             return self._at_many_c(ck, t, tol)
         ok = (t >= self.start - tol) & (t <= self.end + tol)
-        T = np.broadcast_to(np.eye(4), (t.size, 4, 4)).copy()
+        T = identities(t.size)
         if not ok.any():
             return ok, T
         idx = np.flatnonzero(ok)

@@ -92,6 +92,7 @@ def test_placement_kernels_check_their_arguments() -> None:
     assert CK.time_bins(np.array([0.0, 1e9]), 0.0, 1e-3, *np.empty((2, 2), np.int64)) == -1
 
 
+@needs_c
 def test_cloud_kernels_refuse_layouts_that_overflow() -> None:
     """A point step or field offset whose products overflowed passed the layout check and read
     outside the buffer (an AddressSanitizer run found it): now a ValueError."""
@@ -107,6 +108,7 @@ def test_cloud_kernels_refuse_layouts_that_overflow() -> None:
             CK.cloud_field(raw, step, off, 4, mask, np.empty(16, np.uint8))
 
 
+@needs_c
 def test_valid_points_match_numpy() -> None:
     rng = np.random.default_rng(3)
     xyz = rng.normal(size=(5000, 3))
@@ -511,6 +513,7 @@ def test_npy_members_written_as_numpy_writes_them() -> None:
         assert a.getvalue() == b.getvalue()
 
 
+@needs_c
 def test_cloud_decoding_c_and_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
     """Clouds of two layouts (float32 and float64 coordinates, fields of 1, 2, 4, 8 bytes, a
     3-count field, padding), little- and big-endian: the C decoding gives NumPy's arrays."""
