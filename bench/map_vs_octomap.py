@@ -16,7 +16,9 @@ fresh processes with an empty numba cache (cold) and again with the cache filled
 End to end: the whole ``gatsbi map LOG --res R --max-range M`` command (interpreter start,
 imports, cached kernels, reading and placing every scan, mapping, writing the ``.gmap``) runs
 as a child too, after one untimed run that fills the numba cache, and its points per CPU-second
-are set beside OctoMap's insertion alone (``e2e`` columns; targets: 5x at 0.2 m / 30 m, 10x at
+are set beside OctoMap's insertion alone. Every round runs each mapper and then the command, one
+after the other, so both sides of a ratio meet the machine in the same minute; the best round of
+each side makes the headline ratio, and each round's own ratio is printed too (``e2e`` columns; targets: 5x at 0.2 m / 30 m, 10x at
 0.5 m / 40 m). With ``--quick`` OctoMap sees every 4th scan and the command all of them, so the
 ratio is of points per second, not of times.
 """
@@ -308,32 +310,34 @@ def main() -> None:
         env = dict(os.environ, NUMBA_CACHE_DIR=str(t / "numba-cache"))
         cold = _child(["--compile-worker"], env)["first_call_s"]
         cached = _child(["--compile-worker"], env)["first_call_s"]
-        rows = []
+        rows: list[dict[str, Any]] = []
         for res, mr in configs:
-            r = {"res": res, "max_range": mr}
-            for kind in ("ours", "octomap", *(("ours2",) if ns.threads == 2 else ())):
-                args = [
-                    "--worker",
-                    kind,
-                    str(scans),
-                    str(res),
-                    str(mr),
-                    str(t / f"{kind}-{res}.npz"),
-                ]
-                runs = [_child(args) for _ in range(ns.repeat)]
-                r[kind] = max(runs, key=lambda d: d["pts_per_cpu_s"])
+            r: dict[str, Any] = {"res": res, "max_range": mr}
+            kinds = ("ours", "octomap", *(("ours2",) if ns.threads == 2 else ()))
+            if not rows:  # fill the numba cache for the command (untimed)
+                end_to_end(Path(log), info["cloud_topic"], res, mr, t / "warm.gmap", env)
+            # rounds side by side in time: each round runs every mapper and then the command, so
+            # a slower or faster minute of the machine reaches both sides of a ratio alike
+            runs: dict[str, list[dict[str, Any]]] = {k: [] for k in (*kinds, "e2e")}
+            for _ in range(ns.repeat):
+                for kind in kinds:
+                    args = ["--worker", kind, str(scans), str(res), str(mr)]
+                    runs[kind].append(_child([*args, str(t / f"{kind}-{res}.npz")]))
+                runs["e2e"].append(
+                    end_to_end(Path(log), info["cloud_topic"], res, mr, t / "e2e.gmap", env)
+                )
+            for kind in kinds:
+                r[kind] = max(runs[kind], key=lambda d: d["pts_per_cpu_s"])
                 print(
                     f"  {kind:8s} {res} m / {mr:g} m: {r[kind]['pts_per_cpu_s']:,.0f} points per CPU-second"
                     f" ({r[kind]['pts_per_s']:,.0f} per wall-second)",
                     flush=True,
                 )
-            if not rows:  # fill the numba cache for the command (untimed)
-                end_to_end(Path(log), info["cloud_topic"], res, mr, t / "warm.gmap", env)
-            runs = [
-                end_to_end(Path(log), info["cloud_topic"], res, mr, t / "e2e.gmap", env)
-                for _ in range(ns.repeat)
+            r["e2e"] = max(runs["e2e"], key=lambda d: d["pts_per_cpu_s"])
+            r["e2e_rounds"] = [
+                e["pts_per_cpu_s"] / c["pts_per_cpu_s"]
+                for e, c in zip(runs["e2e"], runs["octomap"], strict=True)
             ]
-            r["e2e"] = max(runs, key=lambda d: d["pts_per_cpu_s"])
             print(
                 f"  gatsbi map {res} m / {mr:g} m (whole command): {r['e2e']['cpu_s']:.2f} CPU-s, "
                 f"{r['e2e']['wall_s']:.2f} s wall, {r['e2e']['pts_per_cpu_s']:,.0f} points per CPU-second",
@@ -374,6 +378,10 @@ def main() -> None:
             f"{r['res']:>5} {r['max_range']:>5.0f} | {e['cpu_s']:>8.2f} CPU-s {e['pts_per_cpu_s']:>10,.0f} pts/s | "
             f"{c['cpu_s']:>7.2f} CPU-s {c['pts_per_cpu_s']:>9,.0f} pts/s | {ratio:>8.1f}x {target:>5.0f}x "
             f"{e['pts_per_s'] / c['pts_per_s']:>5.1f}x | {_mb(e['gmap_bytes'])}"
+        )
+        rounds = ", ".join(f"{x:.1f}x" for x in r["e2e_rounds"])
+        print(
+            f"{'':>11} | e2e ratio of each round (command and OctoMap run one after the other): {rounds}"
         )
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     print(
