@@ -604,17 +604,18 @@ def _read_batched(
     else:  # other pose types: each on its own
         pose_rows = cdr_fast.Rows(len(pose_raw))
     # the messages decoded one by one, in log order
-    alone: list[tuple[int, str, int, bytes, bool]] = [
-        (tf_order[i], tf_topic[i], tf_log[i], tf_raw[i], True)
+    # (a message's place in the log is its key: TF and pose messages share one numbering)
+    alone: list[tuple[int, str, int, bytes]] = [
+        (tf_order[i], tf_topic[i], tf_log[i], tf_raw[i])
         for i in np.flatnonzero(tf_rows.layout < 0).tolist()
     ] + [
-        (pose_order[i], str(pose_topic), pose_log[i], pose_raw[i], False)
+        (pose_order[i], str(pose_topic), pose_log[i], pose_raw[i])
         for i in np.flatnonzero(pose_rows.layout < 0).tolist()
     ]
     alone.sort(key=lambda r: r[0])
     decoded = {
-        (is_tf, order): backend.decode(types[order], topic, log_ns, raw)
-        for order, topic, log_ns, raw, is_tf in alone
+        order: backend.decode(types[order], topic, log_ns, raw)
+        for order, topic, log_ns, raw in alone
     }
     if failed is not None:
         raise failed
@@ -628,7 +629,7 @@ def _read_batched(
         while i < m:  # runs of one layout, and the messages decoded on their own
             lay = int(pose_rows.layout[i])
             if lay < 0:
-                also.take(pose_log[i], decoded[(False, pose_order[i])])
+                also.take(pose_log[i], decoded[pose_order[i]])
                 i += 1
                 continue
             j = i + 1
@@ -647,7 +648,7 @@ def _tf_rows(
     topics: list[str],
     order: list[int],
     static: set[str],
-    decoded: dict[tuple[bool, int], object],
+    decoded: dict[int, object],
 ) -> None:
     """Every transform of the TF messages into ``tf``, in log order."""
     m = rows.layout.size
@@ -663,7 +664,7 @@ def _tf_rows(
     for i in range(m):  # some decoded on their own: one by one, in order
         lay = int(rows.layout[i])
         if lay < 0:
-            msg = cast(TFMessageMsg, decoded[(True, order[i])])
+            msg = cast(TFMessageMsg, decoded[order[i]])
             for s, _ in transforms_from_tf(msg, log_ns[i]):
                 tf.add(s, topics[i] in static)
             continue
