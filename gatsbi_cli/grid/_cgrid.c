@@ -268,7 +268,8 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
     /* a resolution whose keys the block-space bound (need) holds for */
     if (!(res > 0.0 && isfinite(1.0 / res) && !isnan(maxrange) && !isnan(minrange)) || part < -1 ||
         part > 1) {
-        PyErr_SetString(PyExc_ValueError, "integrate_scan: res must be > 0, ranges numbers, part -1, 0 or 1");
+        PyErr_SetString(PyExc_ValueError,
+                        "integrate_scan: res must be > 0, ranges numbers, part -1, 0 or 1");
         return NULL;
     }
     Buf b[10];

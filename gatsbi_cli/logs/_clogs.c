@@ -184,7 +184,6 @@ static void quat_matrix(const double *A, const double *B, double *R, Py_ssize_t 
     R[2 * rs + 2] = 1.0 - 2.0 * (x * x + y * y);
 }
 
-
 /* rotations(a (K, 4) f8, b (K, 4) f8, out (K, 3, 3) f8): the rotation matrices of the
  * quaternion products a * b (x, y, z, w), term for term as poses.quat_multiply and
  * poses.quats_to_matrices compute them. */
@@ -206,7 +205,6 @@ static PyObject *rotations(PyObject *self, PyObject *args) {
 }
 
 /* -- pose tracks -------------------------------------------------------------------------- */
-
 
 /* track_prep(tq (K,), t (M,), p (M, 3), rv (M - 1, 3), lo, hi, start, end, max_gap, ok (K,)
  * bool, rows (K,) i8, i (K,) i8, a (K,), pos (K, 3), v (K, 3), angle (K,)) -> m: Track.at_many
