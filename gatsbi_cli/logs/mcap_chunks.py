@@ -44,11 +44,60 @@ class McapChunkError(ValueError):
     pass
 
 
-def _decompress(kind: str, data: bytes | memoryview, size: int) -> bytes | memoryview:
+#: Decompressed zstd chunks are carved out of slabs of this many bytes: one NumPy allocation
+#: each, large enough for NumPy to ask the kernel for huge pages, instead of one fresh ``bytes``
+#: per chunk whose every 4 KiB page faults on first touch. A slab lives while any of its chunks'
+#: payloads does.
+SLAB_BYTES = 32 * 1024 * 1024
+
+
+class _Slabs:
+    """Writable spans of fresh memory, taken one after another from the current slab."""
+
+    def __init__(self) -> None:
+        self._slab = np.empty(0, dtype=np.uint8)
+        self._used = 0
+
+    def take(self, size: int) -> memoryview:
+        if size > SLAB_BYTES:  # a chunk larger than a slab has its own
+            return np.empty(size, dtype=np.uint8).data
+        if self._used + size > self._slab.size:
+            self._slab = np.empty(SLAB_BYTES, dtype=np.uint8)
+            self._used = 0
+        out = self._slab.data[self._used : self._used + size]
+        self._used += size
+        return out
+
+
+def _zstd_into(data: bytes | memoryview, out: memoryview) -> None:
+    """Decompress zstd ``data`` into ``out``; exactly ``len(out)`` bytes, or McapChunkError."""
+    import zstandard
+
+    reader = zstandard.ZstdDecompressor().stream_reader(data)
+    got = 0
+    while got < len(out):
+        n = reader.readinto(out[got:])
+        if n == 0:
+            break
+        got += n
+    if got == len(out) and reader.read(1):
+        got += 1 + len(reader.read())
+    if got != len(out):
+        raise McapChunkError(f"a chunk holds {got} bytes, its header says {len(out)}")
+
+
+def _decompress(
+    kind: str, data: bytes | memoryview, size: int, slabs: _Slabs | None = None
+) -> bytes | memoryview:
+    """The decompressed records of a chunk (``size`` bytes; zstd into ``slabs`` if given)."""
     try:
         if kind == "":
-            out = data
+            out: bytes | memoryview = bytes(data)
         elif kind == "zstd":
+            if slabs is not None:
+                view = slabs.take(size)
+                _zstd_into(data, view)
+                return view
             import zstandard
 
             out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
@@ -78,29 +127,37 @@ class ChunkedMcap:
         self.channels = {cid: ch.topic for cid, ch in summary.channels.items()}
         self._cache: dict[int, tuple[memoryview, Records]] = {}
         self._cached = 0
+        self._scratch = bytearray(0)
+        self._slabs = _Slabs()
 
     def channel_ids(self, topics: Collection[str]) -> set[int]:
         return {cid for cid, t in self.channels.items() if t in topics}
 
     def _records(self, fh: Any, c: Any) -> bytes | memoryview:
+        """A chunk's decompressed records. Its compressed bytes are read into one reused
+        buffer (they are not kept), so only the decompressed ones take fresh memory."""
         fh.seek(c.chunk_start_offset)
-        raw = fh.read(c.chunk_length)
-        if len(raw) != c.chunk_length or len(raw) < _CHUNK_HEAD.size + 4:
+        if len(self._scratch) < c.chunk_length:
+            self._scratch = bytearray(c.chunk_length)
+        raw = memoryview(self._scratch)[: c.chunk_length]
+        got = fh.readinto(raw)
+        if got != c.chunk_length or got < _CHUNK_HEAD.size + 4:
             raise McapChunkError(f"the chunk at byte {c.chunk_start_offset} is cut short")
         op, _ln, _s, _e, usize, _crc = _CHUNK_HEAD.unpack_from(raw, 0)
         if op != _CHUNK:
             raise McapChunkError(f"no chunk record at byte {c.chunk_start_offset}")
         o = _CHUNK_HEAD.size
         (n,) = struct.unpack_from("<I", raw, o)
-        kind = raw[o + 4 : o + 4 + n].decode()
+        if o + 4 + n + 8 > len(raw):
+            raise McapChunkError(f"the chunk at byte {c.chunk_start_offset} is cut short")
+        kind = bytes(raw[o + 4 : o + 4 + n]).decode(errors="replace")
         o += 4 + n
         (rl,) = _U64.unpack_from(raw, o)
         o += 8
         if o + rl > len(raw):
             raise McapChunkError(f"the chunk at byte {c.chunk_start_offset} is cut short")
-        # zstd reads the compressed bytes in place (no copy of the slice)
-        data = memoryview(raw)[o : o + rl] if kind == "zstd" else raw[o : o + rl]
-        return _decompress(kind, data, usize)
+        # an uncompressed chunk is copied out of the reused buffer; zstd writes into a slab
+        return _decompress(kind, raw[o : o + rl], usize, self._slabs)
 
     def _chunk(self, fh: Any, c: Any) -> tuple[memoryview, Records]:
         """A chunk's bytes and its messages (:data:`Records`: channel id, start, end; log

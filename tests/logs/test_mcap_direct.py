@@ -326,3 +326,55 @@ def test_a_log_from_another_writer_with_overlapping_chunks(
     finally:
         fast.close()
         slow.close()
+
+
+def test_chunks_decompressed_into_slabs_stay_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """zstd chunks are decompressed into shared slabs: with slabs smaller than some chunks (each
+    such chunk then has its own), every payload read before later chunks filled new slabs is
+    still the bytes the mcap library reads."""
+    from mcap.reader import make_reader
+
+    from gatsbi_cli.logs import mcap_chunks
+    from gatsbi_cli.logs.formats import _open_mcap
+
+    path = tmp_path / "other.mcap"
+    _write_with_mcap_ros2(path, "zstd", 3)
+    with open(path, "rb") as fh:
+        ref = sorted((m.log_time, bytes(m.data)) for _, _, m in make_reader(fh).iter_messages())
+    back = _open_mcap(path)
+    sizes = [c.uncompressed_size for c in back.chunked.chunks]
+    back.close()
+    monkeypatch.setattr(mcap_chunks, "SLAB_BYTES", sorted(sizes)[len(sizes) // 2])
+    back = _open_mcap(path)
+    cm = back.chunked
+    try:
+        cm._cached = mcap_chunks.CACHE_BYTES  # nothing kept: only the payloads hold the slabs
+        held = list(cm.messages(set(cm.channels)))
+    finally:
+        back.close()
+    assert len({id(p.obj) for _, _, p in held}) > 2  # several slabs (and own arrays)
+    assert sorted((t, bytes(p)) for _, t, p in held) == ref
+
+
+def test_a_chunk_whose_size_is_wrong_is_one_clear_error(tmp_path: Path) -> None:
+    """A chunk header's uncompressed size one byte short or one byte long of what its zstd
+    records hold: a LogError that says the log is corrupt, for either."""
+    from gatsbi_cli.logs.formats import _open_mcap
+
+    path = tmp_path / "other.mcap"
+    _write_with_mcap_ros2(path, "zstd", 4)
+    back = _open_mcap(path)
+    first = back.chunked.chunks[0]
+    back.close()
+    for delta in (-1, 1):
+        bad = tmp_path / f"bad{delta}.mcap"
+        shutil.copy(path, bad)
+        with open(bad, "r+b") as fh:  # opcode, length, start, end, then the uncompressed size
+            fh.seek(first.chunk_start_offset + 1 + 8 + 8 + 8)
+            fh.write(struct.pack("<Q", first.uncompressed_size + delta))
+        back = _open_mcap(bad)
+        with pytest.raises(LogError, match="corrupt or truncated"):
+            list(back.messages(["/tf", "/pose", "/points", "/fix"]))
+        back.close()
