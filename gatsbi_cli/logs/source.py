@@ -225,24 +225,27 @@ class LogSource:
             topics = [t.name for t in self._tf_topics()]
             static = {t for t in topics if t.endswith("tf_static")}
             wanted = [*topics, *([also.topic] if also else [])]
-            if isinstance(self.backend, McapCdrBackend):
-                _read_batched(self.backend, wanted, static, tf, also)
-            else:
-                for topic, log_ns, msg in self.backend.messages(wanted):
-                    if also is not None and topic == also.topic:
-                        also.take(log_ns, msg)
-                        continue
-                    for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
-                        tf.add(s, topic in static)
+            self._read_pass(wanted, static, tf, also)
             tf.finalize()
             self._tf = tf
         elif also is not None:
-            if isinstance(self.backend, McapCdrBackend):
-                _read_batched(self.backend, [also.topic], set(), None, also)
-            else:
-                for _t, log_ns, msg in self.backend.messages([also.topic]):
-                    also.take(log_ns, msg)
+            self._read_pass([also.topic], set(), None, also)
         return self._tf
+
+    def _read_pass(
+        self, topics: list[str], static: set[str], tf: TfBuffer | None, also: PoseTopic | None
+    ) -> None:
+        """One pass over ``topics``: TF messages into ``tf`` (``static`` the latched topics),
+        the pose topic ``also`` into it; batched where the backend reads MCAP chunks itself."""
+        if isinstance(self.backend, McapCdrBackend):
+            _read_batched(self.backend, topics, static, tf, also)
+            return
+        for topic, log_ns, msg in self.backend.messages(topics):
+            if also is not None and topic == also.topic:
+                also.take(log_ns, msg)
+            elif tf is not None:
+                for s, _ in transforms_from_tf(cast(TFMessageMsg, msg), log_ns):
+                    tf.add(s, topic in static)
 
     def _load_poses(self, pose_topic: str | None) -> PoseSource:
         topic = self.choose_pose_topic(pose_topic)

@@ -199,11 +199,11 @@ def test_bad_arrays_are_refused() -> None:
     lengths = np.linalg.norm(many, axis=1)
     big = np.ones(125, dtype=np.uint8), np.full(125, 100.0, dtype=np.float32)
     far = np.array([0]), np.array([124])
-    for limit in (1, 3):  # 124 offsets: a node queues up to 124 others
-        assert C.flood_meet(big[0], big[1], big[1], tw, 5, 5, 5, *far, many, lengths, limit) in (
-            -1,
-            1,
-        )
+    # 124 offsets: a node queues up to 124 others. Corner (0,0,0) against corner (4,4,4): a's
+    # seed is taken first and marks its 2-cube; b's seed is the second node taken, over a limit
+    # of 1 (unknown), and within a limit of 3 it reaches (2,2,2), which a marked (they meet)
+    for limit, want in ((1, -1), (3, 1)):
+        assert C.flood_meet(big[0], big[1], big[1], tw, 5, 5, 5, *far, many, lengths, limit) == want
     with pytest.raises(ValueError, match="offset is larger"):
         C.label_graph(
             code, d2, d2, tw, 2, 2, 2, np.full((1, 3), 2**40), np.ones(1), np.zeros(8, np.int32)
