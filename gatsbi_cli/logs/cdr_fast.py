@@ -249,18 +249,26 @@ def pose_stamped(b: bytes | memoryview) -> PoseStamped | None:
             return PoseStamped(
                 Header(Time(sec, nsec), frame), Pose(Vec3(x, y, z), Quat(qx, qy, qz, qw))
             )
+    head = _pose_head(b)
+    if head is None:
+        return None
+    h, od = head
+    x, y, z, qx, qy, qz, qw = _D7.unpack_from(b, od)
+    if od + 56 == len(b):
+        _POSE_LAYOUTS[len(b)] = (od, bytes(b[12:od]), h.frame_id)
+    return PoseStamped(h, Pose(Vec3(x, y, z), Quat(qx, qy, qz, qw)))
+
+
+def _pose_head(b: bytes | memoryview) -> tuple[Header, int] | None:
+    """A PoseStamped's header and the offset of its 7 doubles, when its standard layout ends
+    after them; None otherwise."""
     try:
         h, o = _header(b, 4)
         o = _align(o, 8)
-        x, y, z, qx, qy, qz, qw = _D7.unpack_from(b, o)
-        o += 56
+        _D7.unpack_from(b, o)
     except (struct.error, ValueError, UnicodeDecodeError):
         return None
-    if not _ends_here(b, o):
-        return None
-    if o == len(b):
-        _POSE_LAYOUTS[len(b)] = (o - 56, bytes(b[12 : o - 56]), h.frame_id)
-    return PoseStamped(h, Pose(Vec3(x, y, z), Quat(qx, qy, qz, qw)))
+    return (h, o) if _ends_here(b, o + 56) else None
 
 
 #: The last cloud layout seen: (bytes of the frame name, 4-aligned; frame; field count; bytes of
@@ -392,15 +400,8 @@ def _pose_layout(b: bytes | memoryview) -> tuple[int, int, tuple[str, ...]] | No
     PoseStamped as :func:`pose_stamped` decodes it; None otherwise."""
     if bytes(b[:2]) not in _LE:
         return None
-    try:
-        h, o = _header(b, 4)
-        o = _align(o, 8)
-        _D7.unpack_from(b, o)
-    except (struct.error, ValueError, UnicodeDecodeError):
-        return None
-    if not _ends_here(b, o + 56):
-        return None
-    return 12, o, (h.frame_id,)
+    head = _pose_head(b)
+    return None if head is None else (12, head[1], (head[0].frame_id,))
 
 
 class Rows:
