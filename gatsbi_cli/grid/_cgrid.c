@@ -35,6 +35,7 @@
 #define BITS_ROW 128
 #define DONE 0
 #define NEED_SPACE 1
+#define CORRUPT 2 /* never returned: raised */
 
 
 
@@ -55,12 +56,15 @@ static inline int64_t hash_of(int64_t packed, int64_t mask) {
     return ((bx * 73856093) ^ (by * 19349663) ^ (bz * 83492791)) & mask;
 }
 
-/* Index of block (bx, by, bz), created (all NaN) if absent; its masks are fresh this scan. */
+/* Index of block (bx, by, bz), created (all NaN) if absent; its masks are fresh this scan.
+ * -1 for a table that names a block beyond the store's count or has no empty slot (only a
+ * store not made by OccupancyGrid: the caller raises). */
 static inline int64_t block_of(Map *m, int64_t bx, int64_t by, int64_t bz) {
     int64_t packed = bx | (by << 12) | (bz << 24);
     int64_t h = hash_of(packed, m->hmask);
-    for (;;) {
+    for (int64_t probes = 0; probes <= m->hmask; probes++) {
         int64_t idx = m->htab[h];
+        if (idx >= m->nb[0]) return -1;
         if (idx < 0) {
             idx = m->nb[0];
             m->nb[0] = idx + 1;
@@ -81,6 +85,7 @@ static inline int64_t block_of(Map *m, int64_t bx, int64_t by, int64_t bz) {
         }
         h = (h + 1) & m->hmask;
     }
+    return -1;
 }
 
 static inline int local_of(int64_t kx, int64_t ky, int64_t kz) {
@@ -150,19 +155,20 @@ static inline int owned(int64_t bx, int64_t by, int64_t bz, int64_t part) {
 }
 
 /* OctoMap's computeRayKeys(origin, end): the origin voxel and the voxels up to (not including)
- * the end voxel are marked free (only in the blocks of part). */
-static void ray(Map *m, float ox, float oy, float oz, float ex, float ey, float ez, double res,
+ * the end voxel are marked free (only in the blocks of part). 0, or -1 from block_of. */
+static int ray(Map *m, float ox, float oy, float oz, float ex, float ey, float ez, double res,
                 double inv_res, int64_t part) {
     int64_t kx = key_of(ox, inv_res), ky = key_of(oy, inv_res), kz = key_of(oz, inv_res);
     int64_t ekx = key_of(ex, inv_res), eky = key_of(ey, inv_res), ekz = key_of(ez, inv_res);
-    if (!(in_range(kx) && in_range(ky) && in_range(kz))) return;
-    if (!(in_range(ekx) && in_range(eky) && in_range(ekz))) return;
-    if (kx == ekx && ky == eky && kz == ekz) return;
+    if (!(in_range(kx) && in_range(ky) && in_range(kz))) return 0;
+    if (!(in_range(ekx) && in_range(eky) && in_range(ekz))) return 0;
+    if (kx == ekx && ky == eky && kz == ekz) return 0;
     int64_t cbx = kx >> 4, cby = ky >> 4, cbz = kz >> 4;
     int own = owned(cbx, cby, cbz, part);
     int64_t b = 0;
     if (own) {
         b = block_of(m, cbx, cby, cbz);
+        if (b < 0) return -1;
         mark_free(m, b, local_of(kx, ky, kz));
     }
     float dx = ex - ox, dy = ey - oy, dz = ez - oz;
@@ -232,6 +238,7 @@ static void ray(Map *m, float ox, float oy, float oz, float ex, float ey, float 
             own = owned(cbx, cby, cbz, part);
             if (own) {
                 b = block_of(m, cbx, cby, cbz);
+                if (b < 0) return -1;
                 pend = (uint64_t *)(m->bits + b * BITS_ROW + WORDS);
             }
         }
@@ -240,6 +247,7 @@ static void ray(Map *m, float ox, float oy, float oz, float ex, float ey, float 
             pend[local >> 6] |= (uint64_t)1 << (local & 63);
         }
     }
+    return 0;
 }
 
 static inline float norm_of(float dx, float dy, float dz) { return (dx * dx + dy * dy) + dz * dz; }
@@ -330,6 +338,10 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                 goto out;
             }
             int64_t blk = block_of(&m, kx >> 4, ky >> 4, kz >> 4);
+            if (blk < 0) {
+                status = CORRUPT;
+                goto out;
+            }
             update_now(&m, blk, local_of(kx, ky, kz), hit, cmin, cmax);
             counts[0] += 1;
         }
@@ -362,7 +374,10 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                 status = NEED_SPACE;
                 goto out;
             }
-            ray(&m, ox, oy, oz, px, py, pz, res, inv_res, part);
+            if (ray(&m, ox, oy, oz, px, py, pz, res, inv_res, part) < 0) {
+                status = CORRUPT;
+                goto out;
+            }
             counts[1] += 1;
             counts[2] += clipped;
         }
@@ -373,6 +388,11 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
 out:
     Py_END_ALLOW_THREADS;
     release(b, 10);
+    if (status == CORRUPT) {
+        PyErr_SetString(PyExc_ValueError,
+                        "integrate_scan: the hash table names blocks beyond nb or has no empty slot");
+        return NULL;
+    }
     return PyLong_FromLong(status);
 }
 
@@ -396,6 +416,13 @@ static PyObject *rehash(PyObject *self, PyObject *args) {
     int32_t *htab = (int32_t *)b[0].v.buf;
     const int64_t *bkeys = (const int64_t *)b[1].v.buf;
     int64_t mask = (int64_t)hcap - 1;
+    for (Py_ssize_t i = 0; i < hcap; i++) { /* an empty table: every block finds a slot */
+        if (htab[i] >= 0) {
+            release(b, 2);
+            PyErr_SetString(PyExc_ValueError, "rehash: htab must be empty (all -1)");
+            return NULL;
+        }
+    }
     for (long long i = 0; i < nb; i++) {
         int64_t h = hash_of(bkeys[i], mask);
         while (htab[h] >= 0) h = (h + 1) & mask;
@@ -438,7 +465,7 @@ static PyObject *lookup(PyObject *self, PyObject *args) {
         if (!(in_range(kx) && in_range(ky) && in_range(kz))) continue;
         int64_t packed = (kx >> 4) | ((ky >> 4) << 12) | ((kz >> 4) << 24);
         int64_t h = hash_of(packed, mask);
-        for (;;) {
+        for (int64_t probes = 0; probes <= mask; probes++) { /* a full table: unknown */
             int64_t idx = htab[h];
             if (idx < 0 || idx >= nbk) break; /* empty, or a table of other arrays */
             if (bkeys[idx] == packed) {

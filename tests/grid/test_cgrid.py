@@ -180,6 +180,49 @@ def test_c_kernels_refuse_arguments_that_would_overflow() -> None:
             _cgrid.parse_ot(b"\0" * 16, extra, *leaves)
 
 
+def test_c_kernels_refuse_a_corrupt_hash_table() -> None:
+    """A table that names a block beyond the store's count, or one with no empty slot, is a
+    ValueError from integrate_scan (not a read past the block arrays, not an endless probe);
+    lookup gives unknown for a full table; rehash refuses a table that is not empty."""
+    from gatsbi_cli.grid import _cgrid
+    from gatsbi_cli.grid.occupancy import _Store
+
+    pts = np.array([[3.0, 0.2, 0.1], [0.3, 2.9, 0.4]], dtype=np.float32)
+    o = np.zeros(3, dtype=np.float32)
+
+    def run(st: _Store) -> int:
+        st.resume[:] = 0
+        return int(
+            _cgrid.integrate_scan(
+                pts, o, 0.5, -1.0, 0.0, 0.85, -0.4, -2.0, 3.5, 1, -1, st.resume, st.htab,
+                st.bkeys, st.lo, st.bits, st.tags, st.nb, st.counts,
+            )
+        )  # fmt: skip
+
+    st = _Store(8)
+    st.htab[:] = 0  # names block 0, and the store has none
+    with pytest.raises(ValueError, match="beyond nb or has no empty slot"):
+        run(st)
+    st = _Store(8)
+    st.nb[0] = 1
+    st.bkeys[0] = 12345  # no point's block
+    st.tags[0] = -1
+    st.htab[:] = 0  # every slot names block 0: no empty one
+    with pytest.raises(ValueError, match="beyond nb or has no empty slot"):
+        run(st)
+    out = np.zeros(2, dtype=np.float32)
+    keys = np.array([[32768, 32768, 32768], [32800, 32768, 32768]], dtype=np.int64)
+    _cgrid.lookup(keys, st.htab, st.bkeys, st.lo, out)
+    assert np.isnan(out).all()
+    with pytest.raises(ValueError, match="must be empty"):
+        _cgrid.rehash(st.htab, st.bkeys, 1)
+    st = _Store(8)  # a consistent store: the same scan goes in
+    assert run(st) == _cgrid.DONE and st.counts[0] == 2
+    htab = np.full(len(st.htab), -1, dtype=np.int32)
+    _cgrid.rehash(htab, st.bkeys, st.n_blocks)
+    assert sorted(htab[htab >= 0].tolist()) == list(range(st.n_blocks))
+
+
 @pytest.mark.parametrize("kernels", ["c", "numba"])
 def test_far_points_do_not_grow_the_grid(kernels: str) -> None:
     """Points far outside the tree's keys (1e7 m, 1e30 m: a corrupt return) with no max range
