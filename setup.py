@@ -19,7 +19,15 @@ from setuptools import Extension, setup
 #: the numba twins' arithmetic, step for step: no fused multiply-adds, no reassociation (the
 #: results are compared bit for bit with numba's, and the grid's with OctoMap's); signed
 #: integers wrap as numba's do (-fwrapv, which Python's own flags usually add already)
-FLAGS = ["-O3", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno", "-fwrapv", "-std=c99", "-pthread"]
+FLAGS = [
+    "-O3",
+    "-ffp-contract=off",
+    "-fno-fast-math",
+    "-fno-math-errno",
+    "-fwrapv",
+    "-std=c99",
+    "-pthread",
+]
 
 setup(
     ext_modules=[
