@@ -18,7 +18,8 @@ from setuptools import Extension, setup
 
 #: the numba twins' arithmetic, step for step: no fused multiply-adds, no reassociation (the
 #: results are compared bit for bit with numba's, and the grid's with OctoMap's); signed
-#: integers wrap as numba's do (-fwrapv, which Python's own flags usually add already)
+#: integers wrap as numba's do (-fwrapv, which Python's own flags usually add already); no errno
+#: from math functions (never read), so sqrt is one instruction instead of a libm call
 FLAGS = [
     "-O3",
     "-ffp-contract=off",
