@@ -80,10 +80,10 @@ def _zstd_into(data: bytes | memoryview, out: memoryview) -> None:
         if n == 0:
             break
         got += n
-    if got == len(out) and reader.read(1):
-        got += 1 + len(reader.read())
-    if got != len(out):
+    if got < len(out):
         raise McapChunkError(f"a chunk holds {got} bytes, its header says {len(out)}")
+    if reader.read(1):  # not read further: a damaged size must not make it allocate the rest
+        raise McapChunkError(f"a chunk holds more than the {len(out)} bytes its header says")
 
 
 def _decompress(
