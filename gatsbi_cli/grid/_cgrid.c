@@ -155,11 +155,12 @@ static inline int owned(int64_t bx, int64_t by, int64_t bz, int64_t part) {
 }
 
 /* OctoMap's computeRayKeys(origin, end): the origin voxel and the voxels up to (not including)
- * the end voxel are marked free (only in the blocks of part). 0, or -1 from block_of. */
-static int ray(Map *m, float ox, float oy, float oz, float ex, float ey, float ez, double res,
-                double inv_res, int64_t part) {
-    int64_t kx = key_of(ox, inv_res), ky = key_of(oy, inv_res), kz = key_of(oz, inv_res);
-    int64_t ekx = key_of(ex, inv_res), eky = key_of(ey, inv_res), ekz = key_of(ez, inv_res);
+ * the end voxel are marked free (only in the blocks of part); ok and ek are their keys (key_of:
+ * computed once by the caller). 0, or -1 from block_of. */
+static int ray(Map *m, const int64_t *ok, const int64_t *ek, float ox, float oy, float oz, float ex,
+               float ey, float ez, double res, int64_t part) {
+    int64_t kx = ok[0], ky = ok[1], kz = ok[2];
+    const int64_t ekx = ek[0], eky = ek[1], ekz = ek[2];
     if (!(in_range(kx) && in_range(ky) && in_range(kz))) return 0;
     if (!(in_range(ekx) && in_range(eky) && in_range(ekz))) return 0;
     if (kx == ekx && ky == eky && kz == ekz) return 0;
@@ -252,17 +253,16 @@ static int ray(Map *m, float ox, float oy, float oz, float ex, float ey, float e
 
 static inline float norm_of(float dx, float dy, float dz) { return (dx * dx + dy * dy) + dz * dz; }
 
-/* The blocks the ray from the origin (keys ok) to p may create: one per block boundary it
- * crosses and the first, plus one; none when an end is outside the keys (ray() marks nothing
- * then), so that a point a million metres away does not make the store grow by its distance. */
-static inline int64_t blocks_needed(const int64_t *ok, float px, float py, float pz,
-                                    double inv_res) {
-    int64_t px_ = key_of(px, inv_res), py_ = key_of(py, inv_res), pz_ = key_of(pz, inv_res);
-    if (!(in_range(ok[0]) && in_range(ok[1]) && in_range(ok[2]) && in_range(px_) &&
-          in_range(py_) && in_range(pz_)))
+/* The blocks the ray from the origin (keys ok) to its end (keys ek) may create: one per block
+ * boundary it crosses and the first, plus one; none when an end is outside the keys (ray()
+ * marks nothing then), so that a point a million metres away does not make the store grow by
+ * its distance. */
+static inline int64_t blocks_needed(const int64_t *ok, const int64_t *ek) {
+    if (!(in_range(ok[0]) && in_range(ok[1]) && in_range(ok[2]) && in_range(ek[0]) &&
+          in_range(ek[1]) && in_range(ek[2])))
         return 0;
-    return llabs((px_ >> 4) - (ok[0] >> 4)) + llabs((py_ >> 4) - (ok[1] >> 4)) +
-           llabs((pz_ >> 4) - (ok[2] >> 4)) + 2;
+    return llabs((ek[0] >> 4) - (ok[0] >> 4)) + llabs((ek[1] >> 4) - (ok[1] >> 4)) +
+           llabs((ek[2] >> 4) - (ok[2] >> 4)) + 2;
 }
 
 static PyObject *integrate_scan(PyObject *self, PyObject *args) {
@@ -367,14 +367,16 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                 pz = oz + (dz / fl) * fmax;
                 clipped = 1;
             }
-            int64_t need = blocks_needed(okeys, px, py, pz, inv_res);
+            const int64_t ekeys[3] = {key_of(px, inv_res), key_of(py, inv_res),
+                                      key_of(pz, inv_res)};
+            int64_t need = blocks_needed(okeys, ekeys);
             if (m.nb[0] + need > cap || 2 * (m.nb[0] + need) > hcap) {
                 resume[1] = i;
                 resume[2] = need;
                 status = NEED_SPACE;
                 goto out;
             }
-            if (ray(&m, ox, oy, oz, px, py, pz, res, inv_res, part) < 0) {
+            if (ray(&m, okeys, ekeys, ox, oy, oz, px, py, pz, res, part) < 0) {
                 status = CORRUPT;
                 goto out;
             }
