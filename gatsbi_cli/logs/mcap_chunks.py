@@ -44,60 +44,13 @@ class McapChunkError(ValueError):
     pass
 
 
-#: Decompressed zstd chunks are carved out of slabs of this many bytes: one NumPy allocation
-#: each, large enough for NumPy to ask the kernel for huge pages, instead of one fresh ``bytes``
-#: per chunk whose every 4 KiB page faults on first touch. A slab lives while any of its chunks'
-#: payloads does.
-SLAB_BYTES = 32 * 1024 * 1024
-
-
-class _Slabs:
-    """Writable spans of fresh memory, taken one after another from the current slab."""
-
-    def __init__(self) -> None:
-        self._slab = np.empty(0, dtype=np.uint8)
-        self._used = 0
-
-    def take(self, size: int) -> memoryview:
-        if size > SLAB_BYTES:  # a chunk larger than a slab has its own
-            return np.empty(size, dtype=np.uint8).data
-        if self._used + size > self._slab.size:
-            self._slab = np.empty(SLAB_BYTES, dtype=np.uint8)
-            self._used = 0
-        out = self._slab.data[self._used : self._used + size]
-        self._used += size
-        return out
-
-
-def _zstd_into(data: bytes | memoryview, out: memoryview) -> None:
-    """Decompress zstd ``data`` into ``out``; exactly ``len(out)`` bytes, or McapChunkError."""
-    import zstandard
-
-    reader = zstandard.ZstdDecompressor().stream_reader(data)
-    got = 0
-    while got < len(out):
-        n = reader.readinto(out[got:])
-        if n == 0:
-            break
-        got += n
-    if got < len(out):
-        raise McapChunkError(f"a chunk holds {got} bytes, its header says {len(out)}")
-    if reader.read(1):  # not read further: a damaged size must not make it allocate the rest
-        raise McapChunkError(f"a chunk holds more than the {len(out)} bytes its header says")
-
-
-def _decompress(
-    kind: str, data: bytes | memoryview, size: int, slabs: _Slabs | None = None
-) -> bytes | memoryview:
-    """The decompressed records of a chunk (``size`` bytes; zstd into ``slabs`` if given)."""
+def _decompress(kind: str, data: bytes | memoryview, size: int) -> bytes | memoryview:
+    """The decompressed records of a chunk (``size`` bytes), always a new object (``data`` is a
+    view of the reader's reused buffer)."""
     try:
         if kind == "":
             out: bytes | memoryview = bytes(data)
         elif kind == "zstd":
-            if slabs is not None:
-                view = slabs.take(size)
-                _zstd_into(data, view)
-                return view
             import zstandard
 
             out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
@@ -128,7 +81,6 @@ class ChunkedMcap:
         self._cache: dict[int, tuple[memoryview, Records]] = {}
         self._cached = 0
         self._scratch = bytearray(0)
-        self._slabs = _Slabs()
 
     def channel_ids(self, topics: Collection[str]) -> set[int]:
         return {cid for cid, t in self.channels.items() if t in topics}
@@ -156,8 +108,8 @@ class ChunkedMcap:
         o += 8
         if o + rl > len(raw):
             raise McapChunkError(f"the chunk at byte {c.chunk_start_offset} is cut short")
-        # an uncompressed chunk is copied out of the reused buffer; zstd writes into a slab
-        return _decompress(kind, raw[o : o + rl], usize, self._slabs)
+        # an uncompressed chunk is copied out of the reused buffer
+        return _decompress(kind, raw[o : o + rl], usize)
 
     def _chunk(self, fh: Any, c: Any) -> tuple[memoryview, Records]:
         """A chunk's bytes and its messages (:data:`Records`: channel id, start, end; log

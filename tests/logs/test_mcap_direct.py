@@ -328,33 +328,30 @@ def test_a_log_from_another_writer_with_overlapping_chunks(
         slow.close()
 
 
-def test_chunks_decompressed_into_slabs_stay_whole(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize(("compression", "seed"), [("zstd", 3), ("lz4", 5), ("", 6)])
+def test_payloads_outlive_the_reused_read_buffer(
+    tmp_path: Path, compression: str, seed: int
 ) -> None:
-    """zstd chunks are decompressed into shared slabs: with slabs smaller than some chunks (each
-    such chunk then has its own), every payload read before later chunks filled new slabs is
-    still the bytes the mcap library reads."""
+    """Every chunk's compressed bytes are read into one reused buffer: payloads held while
+    later chunks were read into it, with no chunk kept between passes, are still the bytes the
+    mcap library reads (an uncompressed chunk must be copied out of the buffer)."""
     from mcap.reader import make_reader
 
     from gatsbi_cli.logs import mcap_chunks
     from gatsbi_cli.logs.formats import _open_mcap
 
     path = tmp_path / "other.mcap"
-    _write_with_mcap_ros2(path, "zstd", 3)
+    _write_with_mcap_ros2(path, compression, seed)
     with open(path, "rb") as fh:
         ref = sorted((m.log_time, bytes(m.data)) for _, _, m in make_reader(fh).iter_messages())
     back = _open_mcap(path)
-    sizes = [c.uncompressed_size for c in back.chunked.chunks]
-    back.close()
-    monkeypatch.setattr(mcap_chunks, "SLAB_BYTES", sorted(sizes)[len(sizes) // 2])
-    back = _open_mcap(path)
     cm = back.chunked
     try:
-        cm._cached = mcap_chunks.CACHE_BYTES  # nothing kept: only the payloads hold the slabs
+        assert len(cm.chunks) > 5
+        cm._cached = mcap_chunks.CACHE_BYTES  # nothing kept: only the payloads hold the chunks
         held = list(cm.messages(set(cm.channels)))
     finally:
         back.close()
-    assert len({id(p.obj) for _, _, p in held}) > 2  # several slabs (and own arrays)
     assert sorted((t, bytes(p)) for _, t, p in held) == ref
 
 
