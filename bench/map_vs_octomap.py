@@ -14,13 +14,13 @@ voxels, the same free/occupied state and bit-identical log-odds. Compile time is
 fresh processes with an empty numba cache (cold) and again with the cache filled.
 
 End to end: the whole ``gatsbi map LOG --res R --max-range M`` command (interpreter start,
-imports, cached kernels, reading and placing every scan, mapping, writing the ``.gmap``) runs
-as a child too, after one untimed run that fills the numba cache, and its points per CPU-second
-are set beside OctoMap's insertion alone (``e2e`` columns; targets: 5x at 0.2 m / 30 m, 10x at
-0.5 m / 40 m). Every round runs each mapper and then the command, one after the other, so both
-sides of a ratio meet the machine in the same minute; the best round of each side makes the
-headline ratio, and each round's own ratio is printed too. With ``--quick`` OctoMap sees every 4th scan and the command all of them, so the
-ratio is of points per second, not of times.
+imports, cached kernels, reading and placing every scan, mapping, writing the ``.gmap``) runs as
+a child too, after one untimed run that fills the numba cache, and its points per CPU-second are
+set beside OctoMap's insertion alone (``e2e`` columns; targets: 5x at 0.2 m / 30 m, 10x at 0.5 m
+/ 40 m). Every round runs each mapper and then the command, one after the other, so both sides
+of a ratio meet the machine in the same minute; the best round of each side makes the headline
+ratio, and each round's own ratio is printed too. With ``--quick`` OctoMap sees every 4th scan
+and the command all of them, so the ratio is of points per second, not of times.
 """
 
 from __future__ import annotations

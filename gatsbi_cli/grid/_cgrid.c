@@ -391,8 +391,8 @@ out:
     Py_END_ALLOW_THREADS;
     release(b, 10);
     if (status == CORRUPT) {
-        PyErr_SetString(PyExc_ValueError,
-                        "integrate_scan: the hash table names blocks beyond nb or has no empty slot");
+        PyErr_SetString(PyExc_ValueError, "integrate_scan: the hash table names blocks beyond nb"
+                                          " or has no empty slot");
         return NULL;
     }
     return PyLong_FromLong(status);

@@ -44,12 +44,12 @@ class McapChunkError(ValueError):
     pass
 
 
-def _decompress(kind: str, data: bytes | memoryview, size: int) -> bytes | memoryview:
+def _decompress(kind: str, data: bytes | memoryview, size: int) -> bytes:
     """The decompressed records of a chunk (``size`` bytes), always a new object (``data`` is a
     view of the reader's reused buffer)."""
     try:
         if kind == "":
-            out: bytes | memoryview = bytes(data)
+            out = bytes(data)
         elif kind == "zstd":
             import zstandard
 
@@ -85,7 +85,7 @@ class ChunkedMcap:
     def channel_ids(self, topics: Collection[str]) -> set[int]:
         return {cid for cid, t in self.channels.items() if t in topics}
 
-    def _records(self, fh: Any, c: Any) -> bytes | memoryview:
+    def _records(self, fh: Any, c: Any) -> bytes:
         """A chunk's decompressed records. Its compressed bytes are read into one reused
         buffer (they are not kept), so only the decompressed ones take fresh memory."""
         fh.seek(c.chunk_start_offset)
