@@ -156,13 +156,12 @@ static inline int owned(int64_t bx, int64_t by, int64_t bz, int64_t part) {
 
 /* OctoMap's computeRayKeys(origin, end): the origin voxel and the voxels up to (not including)
  * the end voxel are marked free (only in the blocks of part); ok and ek are their keys (key_of:
- * computed once by the caller). 0, or -1 from block_of. */
+ * computed once by the caller), both inside the keys (blocks_needed > 0: the caller does not
+ * trace a ray it gives 0). 0, or -1 from block_of. */
 static int ray(Map *m, const int64_t *ok, const int64_t *ek, float ox, float oy, float oz, float ex,
                float ey, float ez, double res, int64_t part) {
     int64_t kx = ok[0], ky = ok[1], kz = ok[2];
     const int64_t ekx = ek[0], eky = ek[1], ekz = ek[2];
-    if (!(in_range(kx) && in_range(ky) && in_range(kz))) return 0;
-    if (!(in_range(ekx) && in_range(eky) && in_range(ekz))) return 0;
     if (kx == ekx && ky == eky && kz == ekz) return 0;
     int64_t cbx = kx >> 4, cby = ky >> 4, cbz = kz >> 4;
     int own = owned(cbx, cby, cbz, part);
@@ -376,7 +375,8 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                 status = NEED_SPACE;
                 goto out;
             }
-            if (ray(&m, okeys, ekeys, ox, oy, oz, px, py, pz, res, part) < 0) {
+            /* need 0: an end outside the keys, a ray that marks nothing */
+            if (need > 0 && ray(&m, okeys, ekeys, ox, oy, oz, px, py, pz, res, part) < 0) {
                 status = CORRUPT;
                 goto out;
             }
