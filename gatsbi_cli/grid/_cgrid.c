@@ -36,6 +36,8 @@
 #define DONE 0
 #define NEED_SPACE 1
 #define CORRUPT 2 /* never returned: raised */
+#define BAD_RESUME 4 /* raised */
+#define OUTSIDE 5 /* raised */
 
 
 
@@ -264,13 +266,371 @@ static inline int64_t blocks_needed(const int64_t *ok, const int64_t *ek) {
            llabs((ek[2] >> 4) - (ok[2] >> 4)) + 2;
 }
 
+/* -- the scan window ----------------------------------------------------------------------
+ * With a max range, the voxels a scan's rays free all lie within H = ceil(max_range / res) + 4
+ * keys of the origin voxel on each axis: ray() marks a voxel only when the ray entered it at
+ * t <= its length (the smallest tMax after the step is its exit time), and a clipped or kept
+ * ray is at most max_range long, so its voxels are at most ceil(max_range / res) + 1 keys away,
+ * and the voxel a ray ends on one key further. The kernel traces such a scan's rays into a
+ * dense bitmap of that window (one bit per voxel, x fastest, in the store's `win` array)
+ * without looking up a block, and then moves each 16-voxel piece of a row into its block's
+ * pending mask. The voxels marked are ray()'s own (the same arithmetic in the same order, the
+ * end voxel tested by its window index, which is one-to-one with its keys); only the order
+ * blocks are created in differs, and to_arrays and every export sort blocks by key.
+ *
+ * Rays are set up in pools of POOL, ordered by their number of steps (the keys' Manhattan
+ * distance, exact for a ray that reaches its end voxel) and, where the CPU has AVX2, traced
+ * eight at a time (two vectors of four lanes; a lane that has ended stands still and marks
+ * nothing, and the eight end together because they have the same number of steps). Without
+ * AVX2 each ray is traced alone, the same steps without vectors.
+ *
+ * The window is used when the scan has a max range, the window lies inside the keys and holds
+ * at most WIN_MAX_BITS voxels (32 MiB); otherwise ray() traces the scan block by block, as
+ * before. */
+#define WIN_HEAD 16
+#define POOL 2048
+#define PSTRIDE (POOL + 8)
+#define NBUCKET 4096
+/* the pool's arrays, PSTRIDE words each: sorted (tx ty tz dx dy dz fl ex sx sy sz) and as set up
+ * (px py pz eidx est) */
+enum { P_TX, P_TY, P_TZ, P_DX, P_DY, P_DZ, P_FL, P_EX, P_SX, P_SY, P_SZ, P_PX, P_PY, P_PZ, P_EI,
+       P_EST, P_N };
+#define WIN_FIXED (WIN_HEAD + P_N * PSTRIDE + NBUCKET + POOL + 4096)
+#define WIN_MAX_BITS ((int64_t)1 << 28)
+#define NEED_WINDOW 3
+
+/* window header words */
+enum { H_DIRTY, H_WX0, H_WY0, H_WZ0, H_NX, H_NY, H_NZ, H_XLO, H_XHI, H_YLO, H_YHI, H_ZLO, H_ZHI };
+
+static int use_window = 1, use_simd = 1;
+
+typedef struct {
+    int64_t wx0, wy0, wz0, nx, ny, nz; /* first keys and sizes (nx a multiple of 64) */
+    int64_t words;                    /* of the whole buffer */
+} WinGeom;
+
+/* The window of a scan from origin keys ok at max range maxrange; 0 when the scan is not one
+ * for the window (no max range, a window outside the keys or larger than WIN_MAX_BITS). */
+static int win_geom(const int64_t *ok, double maxrange, double inv_res, WinGeom *g) {
+    if (!use_window || !(maxrange >= 0.0) || !(maxrange * inv_res < 16384.0)) return 0;
+    int64_t h = (int64_t)ceil(maxrange * inv_res) + 4;
+    g->wx0 = (ok[0] - h) & ~(int64_t)15;
+    g->nx = ((ok[0] + h + 1 - g->wx0) + 63) & ~(int64_t)63;
+    g->wy0 = ok[1] - h;
+    g->wz0 = ok[2] - h;
+    g->ny = g->nz = 2 * h + 1;
+    if (g->wx0 < 0 || g->wy0 < 0 || g->wz0 < 0 || g->wx0 + g->nx > KEY_LIMIT ||
+        g->wy0 + g->ny > KEY_LIMIT || g->wz0 + g->nz > KEY_LIMIT)
+        return 0;
+    int64_t bits = g->nx * g->ny * g->nz;
+    if (bits > WIN_MAX_BITS) return 0;
+    g->words = WIN_FIXED + bits / 64 + 1;
+    return 1;
+}
+
+static inline int64_t win_index(const WinGeom *g, int64_t kx, int64_t ky, int64_t kz) {
+    return (kx - g->wx0) + g->nx * ((ky - g->wy0) + g->ny * (kz - g->wz0));
+}
+
+/* Order the pool's n rays by their number of steps (a counting sort) and set each one up, in
+ * that order, exactly as ray() does; pads to a multiple of 8 with rays that have ended. */
+static void pool_setup(uint64_t *w, int64_t n, float ox, float oy, float oz, const int64_t *ok,
+                       double res, const WinGeom *g) {
+    double *P[P_N];
+    for (int a = 0; a < P_N; a++) P[a] = (double *)(w + WIN_HEAD + (int64_t)a * PSTRIDE);
+    int64_t *cnt = (int64_t *)(w + WIN_HEAD + (int64_t)P_N * PSTRIDE);
+    int64_t *order = cnt + NBUCKET;
+    const int64_t *est = (const int64_t *)P[P_EST];
+    memset(cnt, 0, NBUCKET * sizeof(int64_t));
+    for (int64_t r = 0; r < n; r++) cnt[est[r] < NBUCKET ? est[r] : NBUCKET - 1]++;
+    int64_t acc = 0;
+    for (int e = 0; e < NBUCKET; e++) {
+        int64_t c = cnt[e];
+        cnt[e] = acc;
+        acc += c;
+    }
+    for (int64_t r = 0; r < n; r++) order[cnt[est[r] < NBUCKET ? est[r] : NBUCKET - 1]++] = r;
+    int64_t *EX = (int64_t *)P[P_EX], *SX = (int64_t *)P[P_SX], *SY = (int64_t *)P[P_SY],
+            *SZ = (int64_t *)P[P_SZ];
+    const int64_t *EI = (const int64_t *)P[P_EI];
+    double half = res * 0.5;
+    const double o[3] = {(double)ox, (double)oy, (double)oz};
+    const int64_t stride[3] = {1, g->nx, g->nx * g->ny};
+    for (int64_t q = 0; q < n; q++) {
+        int64_t r = order[q];
+        float ex = (float)P[P_PX][r], ey = (float)P[P_PY][r], ez = (float)P[P_PZ][r];
+        float dx = ex - ox, dy = ey - oy, dz = ez - oz;
+        float nsq = (dx * dx + dy * dy) + dz * dz;
+        float length = (float)sqrt((double)nsq);
+        float d[3] = {dx / length, dy / length, dz / length};
+        for (int a = 0; a < 3; a++) {
+            int s = d[a] > 0 ? 1 : (d[a] < 0 ? -1 : 0);
+            double tm = DBL_MAX, td = DBL_MAX;
+            if (s != 0) {
+                double vb = ((double)(ok[a] - TREE_MAX) + 0.5) * res + (double)(float)(s * half);
+                tm = (vb - o[a]) / (double)d[a];
+                td = res / fabs((double)d[a]);
+            }
+            P[P_TX + a][q] = tm;
+            P[P_DX + a][q] = td;
+            (a == 0 ? SX : a == 1 ? SY : SZ)[q] = s * stride[a];
+        }
+        P[P_FL][q] = (double)length;
+        EX[q] = EI[r];
+    }
+    for (int64_t q = n; q < ((n + 7) & ~(int64_t)7); q++) {
+        P[P_TX][q] = P[P_TY][q] = P[P_TZ][q] = 1.0;
+        P[P_DX][q] = P[P_DY][q] = P[P_DZ][q] = 1.0;
+        P[P_FL][q] = -1.0; /* ended before it began: marks nothing */
+        EX[q] = -1;
+        SX[q] = SY[q] = SZ[q] = 0;
+    }
+}
+
+/* ray()'s steps for the pool's rays, one at a time, into the bitmap bm */
+static void trace_scalar(uint64_t *w, int64_t n, int64_t oidx, uint64_t *bm) {
+    const double *P[P_N];
+    for (int a = 0; a < P_N; a++) P[a] = (const double *)(w + WIN_HEAD + (int64_t)a * PSTRIDE);
+    const int64_t *EX = (const int64_t *)P[P_EX], *SX = (const int64_t *)P[P_SX],
+                  *SY = (const int64_t *)P[P_SY], *SZ = (const int64_t *)P[P_SZ];
+    for (int64_t q = 0; q < n; q++) {
+        double tmx = P[P_TX][q], tmy = P[P_TY][q], tmz = P[P_TZ][q];
+        const double tdx = P[P_DX][q], tdy = P[P_DY][q], tdz = P[P_DZ][q], flen = P[P_FL][q];
+        const int64_t ex = EX[q], sx = SX[q], sy = SY[q], sz = SZ[q];
+        int64_t ix = oidx;
+        for (;;) {
+            if (tmx < tmy) {
+                if (tmx < tmz) {
+                    ix += sx;
+                    tmx += tdx;
+                } else {
+                    ix += sz;
+                    tmz += tdz;
+                }
+            } else {
+                if (tmy < tmz) {
+                    ix += sy;
+                    tmy += tdy;
+                } else {
+                    ix += sz;
+                    tmz += tdz;
+                }
+            }
+            if (ix == ex) break;
+            double dist = tmy < tmz ? tmy : tmz;
+            dist = tmx < dist ? tmx : dist;
+            if (dist > flen) break;
+            bm[ix >> 6] |= (uint64_t)1 << (ix & 63);
+        }
+    }
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define HAVE_AVX2_PATH 1
+/* the same steps for eight rays at once: the axis masks as ray()'s branches choose (x if
+ * tx < ty and tx < tz, else y if ty < tz, else z), a lane's tMax moved by a blend of tMax and
+ * tMax + tDelta (the same sum), its index frozen once it has ended */
+#define GLOAD(G, o)                                                                            \
+    __m256d tx##G = _mm256_loadu_pd(P[P_TX] + q + o), ty##G = _mm256_loadu_pd(P[P_TY] + q + o), \
+            tz##G = _mm256_loadu_pd(P[P_TZ] + q + o), dx##G = _mm256_loadu_pd(P[P_DX] + q + o), \
+            dy##G = _mm256_loadu_pd(P[P_DY] + q + o), dz##G = _mm256_loadu_pd(P[P_DZ] + q + o), \
+            fl##G = _mm256_loadu_pd(P[P_FL] + q + o);                                          \
+    __m256i ex##G = _mm256_loadu_si256((const __m256i *)(EX + q + o)),                         \
+            sx##G = _mm256_loadu_si256((const __m256i *)(SX + q + o)),                         \
+            sy##G = _mm256_loadu_si256((const __m256i *)(SY + q + o)),                         \
+            sz##G = _mm256_loadu_si256((const __m256i *)(SZ + q + o)), ix##G = o4,             \
+            done##G = _mm256_castpd_si256(_mm256_cmp_pd(fl##G, zero, _CMP_LT_OQ));
+#define GSTEP(G)                                                                                \
+    {                                                                                           \
+        __m256d mx = _mm256_and_pd(_mm256_cmp_pd(tx##G, ty##G, _CMP_LT_OQ),                    \
+                                   _mm256_cmp_pd(tx##G, tz##G, _CMP_LT_OQ));                   \
+        __m256d my = _mm256_andnot_pd(mx, _mm256_cmp_pd(ty##G, tz##G, _CMP_LT_OQ));            \
+        __m256d mz = _mm256_andnot_pd(_mm256_or_pd(mx, my), ones);                             \
+        tx##G = _mm256_blendv_pd(tx##G, _mm256_add_pd(tx##G, dx##G), mx);                      \
+        ty##G = _mm256_blendv_pd(ty##G, _mm256_add_pd(ty##G, dy##G), my);                      \
+        tz##G = _mm256_blendv_pd(tz##G, _mm256_add_pd(tz##G, dz##G), mz);                      \
+        __m256d inc = _mm256_blendv_pd(_mm256_castsi256_pd(sz##G), _mm256_castsi256_pd(sy##G), \
+                                       my);                                                    \
+        inc = _mm256_blendv_pd(inc, _mm256_castsi256_pd(sx##G), mx);                           \
+        ix##G = _mm256_add_epi64(ix##G, _mm256_andnot_si256(done##G, _mm256_castpd_si256(inc))); \
+        __m256d dist = _mm256_min_pd(_mm256_min_pd(ty##G, tz##G), tx##G);                      \
+        done##G = _mm256_or_si256(_mm256_cmpeq_epi64(ix##G, ex##G),                            \
+                                  _mm256_castpd_si256(_mm256_cmp_pd(dist, fl##G, _CMP_GT_OQ)));  \
+        _mm256_store_si256((__m256i *)wv, _mm256_srli_epi64(ix##G, 6));                        \
+        _mm256_store_si256((__m256i *)bv, _mm256_sllv_epi64(_mm256_andnot_si256(done##G, one),  \
+                                                            _mm256_and_si256(ix##G, m63)));     \
+        bm[wv[0]] |= bv[0];                                                                     \
+        bm[wv[1]] |= bv[1];                                                                     \
+        bm[wv[2]] |= bv[2];                                                                     \
+        bm[wv[3]] |= bv[3];                                                                     \
+    }
+__attribute__((target("avx2"))) static void trace_avx2(uint64_t *w, int64_t n, int64_t oidx,
+                                                       uint64_t *bm) {
+    const double *P[P_N];
+    for (int a = 0; a < P_N; a++) P[a] = (const double *)(w + WIN_HEAD + (int64_t)a * PSTRIDE);
+    const int64_t *EX = (const int64_t *)P[P_EX], *SX = (const int64_t *)P[P_SX],
+                  *SY = (const int64_t *)P[P_SY], *SZ = (const int64_t *)P[P_SZ];
+    int64_t wv[4] __attribute__((aligned(32))), bv[4] __attribute__((aligned(32)));
+    const __m256i one = _mm256_set1_epi64x(1), m63 = _mm256_set1_epi64x(63),
+                  o4 = _mm256_set1_epi64x(oidx);
+    const __m256d zero = _mm256_setzero_pd(), ones = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int64_t q = 0; q < n; q += 8) {
+        GLOAD(A, 0)
+        GLOAD(B, 4)
+        for (;;) {
+            GSTEP(A)
+            GSTEP(B)
+            if (_mm256_movemask_pd(_mm256_castsi256_pd(_mm256_and_si256(doneA, doneB))) == 15)
+                break;
+        }
+    }
+}
+#endif
+
+static void trace_pool(uint64_t *w, int64_t n, int64_t oidx, uint64_t *bm) {
+#ifdef HAVE_AVX2_PATH
+    if (use_simd) {
+        trace_avx2(w, n, oidx, bm);
+        return;
+    }
+#endif
+    trace_scalar(w, n, oidx, bm);
+}
+
+/* Every ray of the scan (points from index 0) into the window: the same rays ray() would
+ * trace (past the min range, clipped at the max range, an end inside the keys and not in the
+ * origin voxel), the same counts. 0, or -1 for an end outside the window (never: win_geom). */
+static int win_trace(uint64_t *w, const WinGeom *g, const float *pts, Py_ssize_t n, float ox,
+                      float oy, float oz, const int64_t *ok, double res, double inv_res,
+                      double maxrange, double minrange, int64_t *counts) {
+    uint64_t *bm = w + WIN_FIXED;
+    double *PX = (double *)(w + WIN_HEAD + (int64_t)P_PX * PSTRIDE),
+           *PY = (double *)(w + WIN_HEAD + (int64_t)P_PY * PSTRIDE),
+           *PZ = (double *)(w + WIN_HEAD + (int64_t)P_PZ * PSTRIDE);
+    int64_t *EI = (int64_t *)(w + WIN_HEAD + (int64_t)P_EI * PSTRIDE),
+            *EST = (int64_t *)(w + WIN_HEAD + (int64_t)P_EST * PSTRIDE);
+    const int64_t oidx = win_index(g, ok[0], ok[1], ok[2]);
+    float fmax = (float)maxrange;
+    int64_t lo[3] = {ok[0], ok[1], ok[2]}, hi[3] = {ok[0], ok[1], ok[2]};
+    int64_t np = 0, any = 0;
+    for (Py_ssize_t i = 0; i <= n; i++) {
+        if (i < n) {
+            float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
+            float dx = px - ox, dy = py - oy, dz = pz - oz;
+            double nrm = sqrt((double)norm_of(dx, dy, dz));
+            if (nrm < minrange) {
+                counts[3] += 1;
+                continue;
+            }
+            counts[1] += 1;
+            if (nrm > maxrange) {
+                float fl = (float)nrm;
+                px = ox + (dx / fl) * fmax;
+                py = oy + (dy / fl) * fmax;
+                pz = oz + (dz / fl) * fmax;
+                counts[2] += 1;
+            }
+            const int64_t ek[3] = {key_of(px, inv_res), key_of(py, inv_res), key_of(pz, inv_res)};
+            if (!(in_range(ek[0]) && in_range(ek[1]) && in_range(ek[2]))) continue;
+            if (ek[0] == ok[0] && ek[1] == ok[1] && ek[2] == ok[2]) continue;
+            if (ek[0] < g->wx0 + 2 || ek[0] >= g->wx0 + g->nx - 2 || ek[1] < g->wy0 + 2 ||
+                ek[1] >= g->wy0 + g->ny - 2 || ek[2] < g->wz0 + 2 || ek[2] >= g->wz0 + g->nz - 2)
+                return -1;
+            for (int a = 0; a < 3; a++) {
+                lo[a] = ek[a] < lo[a] ? ek[a] : lo[a];
+                hi[a] = ek[a] > hi[a] ? ek[a] : hi[a];
+            }
+            PX[np] = (double)px;
+            PY[np] = (double)py;
+            PZ[np] = (double)pz;
+            EI[np] = win_index(g, ek[0], ek[1], ek[2]);
+            EST[np] = llabs(ek[0] - ok[0]) + llabs(ek[1] - ok[1]) + llabs(ek[2] - ok[2]);
+            np++;
+            any = 1;
+            if (np < POOL) continue;
+        }
+        if (np == 0) continue;
+        pool_setup(w, np, ox, oy, oz, ok, res, g);
+        trace_pool(w, (np + 7) & ~(int64_t)7, oidx, bm);
+        np = 0;
+    }
+    if (any) bm[oidx >> 6] |= (uint64_t)1 << (oidx & 63); /* ray() marks the origin voxel */
+    /* the rows the transfer reads: every marked voxel is within a key of the segment from the
+     * origin to an end */
+    int64_t lim[3][2] = {{g->wx0, g->wx0 + g->nx - 1}, {g->wy0, g->wy0 + g->ny - 1},
+                         {g->wz0, g->wz0 + g->nz - 1}};
+    for (int a = 0; a < 3; a++) {
+        lo[a] = lo[a] - 2 < lim[a][0] ? lim[a][0] : lo[a] - 2;
+        hi[a] = hi[a] + 2 > lim[a][1] ? lim[a][1] : hi[a] + 2;
+    }
+    w[H_XLO] = (uint64_t)lo[0];
+    w[H_XHI] = (uint64_t)hi[0];
+    w[H_YLO] = (uint64_t)lo[1];
+    w[H_YHI] = (uint64_t)hi[1];
+    w[H_ZLO] = (uint64_t)lo[2];
+    w[H_ZHI] = (uint64_t)hi[2];
+    return 0;
+}
+
+/* The window's marks into the blocks' pending masks, rows from *row on (a row's words are
+ * cleared once moved); DONE, NEED_SPACE (with *row where to go on) or CORRUPT. */
+static int win_transfer(uint64_t *w, const WinGeom *g, Map *m, int64_t cap, int64_t hcap,
+                        int64_t part, int64_t *row) {
+    uint64_t *bm = w + WIN_FIXED;
+    int64_t *rowblk = (int64_t *)(w + WIN_HEAD + (int64_t)P_N * PSTRIDE + NBUCKET + POOL);
+    const int64_t xlo = (int64_t)w[H_XLO], xhi = (int64_t)w[H_XHI], ylo = (int64_t)w[H_YLO],
+                  yhi = (int64_t)w[H_YHI], zlo = (int64_t)w[H_ZLO], zhi = (int64_t)w[H_ZHI];
+    const int64_t wpr = g->nx / 64; /* words per row */
+    const int64_t w0 = (xlo - g->wx0) / 64, w1 = (xhi - g->wx0) / 64;
+    const int64_t nyr = yhi - ylo + 1, nrows = nyr * (zhi - zlo + 1);
+    int64_t cur_by = -1, cur_bz = -1;
+    for (int64_t r = *row; r < nrows; r++) {
+        int64_t ky = ylo + r % nyr, kz = zlo + r / nyr;
+        if ((ky >> 4) != cur_by || (kz >> 4) != cur_bz) {
+            cur_by = ky >> 4;
+            cur_bz = kz >> 4;
+            for (int64_t j = 0; j < g->nx / 16; j++) rowblk[j] = -1;
+        }
+        uint64_t *words = bm + wpr * ((ky - g->wy0) + g->ny * (kz - g->wz0));
+        const int prow = (int)((ky & 15) | ((kz & 15) << 4)); /* the row in the block's mask */
+        for (int64_t wi = w0; wi <= w1; wi++) {
+            uint64_t x = words[wi];
+            if (!x) continue;
+            for (int c = 0; c < 4; c++) {
+                uint64_t piece = (x >> (16 * c)) & 0xFFFF;
+                if (!piece) continue;
+                int64_t j = wi * 4 + c; /* 16-voxel piece of the row: its block along x */
+                int64_t bx = (g->wx0 >> 4) + j;
+                if (!owned(bx, cur_by, cur_bz, part)) continue;
+                int64_t b = rowblk[j];
+                if (b < 0) {
+                    if (m->nb[0] + 1 > cap || 2 * (m->nb[0] + 1) > hcap) {
+                        *row = r;
+                        return NEED_SPACE;
+                    }
+                    b = block_of(m, bx, cur_by, cur_bz);
+                    if (b < 0) return CORRUPT;
+                    rowblk[j] = b;
+                }
+                m->bits[b * BITS_ROW + WORDS + (prow >> 2)] |=
+                    (int64_t)(piece << (16 * (prow & 3)));
+            }
+            words[wi] = 0;
+        }
+    }
+    *row = nrows;
+    return DONE;
+}
+
 static PyObject *integrate_scan(PyObject *self, PyObject *args) {
-    PyObject *o[10];
+    PyObject *o[11];
+    o[10] = NULL;
     double res, maxrange, minrange, hit_d, miss_d, cmin_d, cmax_d;
     long long scan, part;
-    if (!PyArg_ParseTuple(args, "OOdddddddLLOOOOOOOO", &o[0], &o[1], &res, &maxrange, &minrange,
+    if (!PyArg_ParseTuple(args, "OOdddddddLLOOOOOOOO|O", &o[0], &o[1], &res, &maxrange, &minrange,
                           &hit_d, &miss_d, &cmin_d, &cmax_d, &scan, &part, &o[2], &o[3], &o[4],
-                          &o[5], &o[6], &o[7], &o[8], &o[9]))
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10]))
         return NULL;
     /* a resolution whose keys the block-space bound (need) holds for */
     if (!(res > 0.0 && isfinite(1.0 / res) && !isnan(maxrange) && !isnan(minrange)) || part < -1 ||
@@ -279,15 +639,16 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
                         "integrate_scan: res must be > 0, ranges numbers, part -1, 0 or 1");
         return NULL;
     }
-    Buf b[10];
+    Buf b[11];
     memset(b, 0, sizeof(b));
-    if (get(o[0], &b[0], "points", 'f', 2, 3, 0, 0) || get(o[1], &b[1], "origin", 'f', 1, 0, 0, 0) ||
+    if ((o[10] != NULL && o[10] != Py_None && get(o[10], &b[10], "win", 'Q', 1, 0, 0, 1)) ||
+        get(o[0], &b[0], "points", 'f', 2, 3, 0, 0) || get(o[1], &b[1], "origin", 'f', 1, 0, 0, 0) ||
         get(o[2], &b[2], "resume", 'q', 1, 0, 0, 1) || get(o[3], &b[3], "htab", 'i', 1, 0, 0, 1) ||
         get(o[4], &b[4], "bkeys", 'q', 1, 0, 0, 1) ||
         get(o[5], &b[5], "lo", 'f', 2, BLOCK_VOXELS, 0, 1) ||
         get(o[6], &b[6], "bits", 'q', 2, BITS_ROW, 0, 1) || get(o[7], &b[7], "tags", 'q', 1, 0, 0, 1) ||
         get(o[8], &b[8], "nb", 'q', 1, 0, 0, 1) || get(o[9], &b[9], "counts", 'q', 1, 0, 0, 1)) {
-        release(b, 10);
+        release(b, 11);
         return NULL;
     }
     Py_ssize_t cap = rows(&b[5]);
@@ -296,14 +657,14 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
         rows(&b[6]) != cap || rows(&b[7]) != cap || rows(&b[4]) != cap || hcap < 1 ||
         (hcap & (hcap - 1)) != 0 || cap < 1 || ((int64_t *)b[8].v.buf)[0] < 0 ||
         ((int64_t *)b[8].v.buf)[0] > cap) {
-        release(b, 10);
+        release(b, 11);
         PyErr_SetString(PyExc_ValueError, "integrate_scan: inconsistent store arrays");
         return NULL;
     }
     {
         const int64_t *r = (const int64_t *)b[2].v.buf;
-        if (r[0] < 0 || r[0] > 2 || r[1] < 0 || r[1] > rows(&b[0])) {
-            release(b, 10);
+        if (r[0] < 0 || r[0] > 3 || r[1] < 0 || (r[0] != 3 && r[1] > rows(&b[0]))) {
+            release(b, 11);
             PyErr_SetString(PyExc_ValueError, "integrate_scan: resume is out of range");
             return NULL;
         }
@@ -347,9 +708,43 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
         resume[0] = 1;
         resume[1] = 0;
     }
-    {
+    const int64_t okeys[3] = {key_of(ox, inv_res), key_of(oy, inv_res), key_of(oz, inv_res)};
+    WinGeom g;
+    int winok = b[10].held && win_geom(okeys, maxrange, inv_res, &g);
+    if (resume[0] == 3 && !winok) { /* a transfer to finish, and no window: not our resume */
+        status = BAD_RESUME;
+        goto out;
+    }
+    if (winok && rows(&b[10]) < g.words) {
+        resume[2] = g.words;
+        status = NEED_WINDOW;
+        goto out;
+    }
+    if (winok) {
+        uint64_t *w = (uint64_t *)b[10].v.buf;
+        if (resume[0] == 1) {
+            if (w[H_DIRTY]) /* a scan left unfinished (an error, an interrupt): start clean */
+                memset(w + WIN_FIXED, 0, (size_t)(g.words - WIN_FIXED) * sizeof(uint64_t));
+            w[H_DIRTY] = 1;
+            if (win_trace(w, &g, pts, n, ox, oy, oz, okeys, res, inv_res, maxrange, minrange,
+                          counts) < 0) {
+                status = OUTSIDE;
+                goto out;
+            }
+            resume[0] = 3;
+            resume[1] = 0;
+        }
+        int64_t row = resume[1];
+        int st = win_transfer(w, &g, &m, cap, hcap, part, &row);
+        resume[1] = row;
+        if (st != DONE) {
+            resume[2] = 64;
+            status = st;
+            goto out;
+        }
+        w[H_DIRTY] = 0;
+    } else {
         float fmax = (float)maxrange;
-        const int64_t okeys[3] = {key_of(ox, inv_res), key_of(oy, inv_res), key_of(oz, inv_res)};
         for (Py_ssize_t i = resume[1]; i < n; i++) {
             float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
             float dx = px - ox, dy = py - oy, dz = pz - oz;
@@ -389,10 +784,18 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
     resume[1] = 0;
 out:
     Py_END_ALLOW_THREADS;
-    release(b, 10);
+    release(b, 11);
     if (status == CORRUPT) {
         PyErr_SetString(PyExc_ValueError, "integrate_scan: the hash table names blocks beyond nb"
                                           " or has no empty slot");
+        return NULL;
+    }
+    if (status == BAD_RESUME) {
+        PyErr_SetString(PyExc_ValueError, "integrate_scan: resume is out of range");
+        return NULL;
+    }
+    if (status == OUTSIDE) { /* never: the window holds every ray (see win_geom) */
+        PyErr_SetString(PyExc_RuntimeError, "integrate_scan: a ray ends outside its scan window");
         return NULL;
     }
     return PyLong_FromLong(status);
@@ -690,10 +1093,27 @@ static PyObject *parse_ot(PyObject *self, PyObject *args) {
     return Py_BuildValue("LLL", (long long)status, (long long)nl, (long long)inner);
 }
 
+/* paths(window=-1, simd=-1) -> (window, simd, simd_available): which ways integrate_scan
+ * traces rays (a value >= 0 sets it; simd only where the CPU has AVX2). For tests and the
+ * benchmark, which compare the ways: every one gives the same map. */
+static PyObject *paths(PyObject *self, PyObject *args) {
+    int window = -1, simd = -1;
+    if (!PyArg_ParseTuple(args, "|ii", &window, &simd)) return NULL;
+    int avail = 0;
+#ifdef HAVE_AVX2_PATH
+    avail = __builtin_cpu_supports("avx2") ? 1 : 0;
+#endif
+    if (window >= 0) use_window = window ? 1 : 0;
+    if (simd >= 0) use_simd = (simd && avail) ? 1 : 0;
+    return Py_BuildValue("iii", use_window, use_simd, avail);
+}
+
 static PyMethodDef methods[] = {
+    {"paths", paths, METH_VARARGS, "paths(window=-1, simd=-1) -> (window, simd, simd_available)"},
     {"integrate_scan", integrate_scan, METH_VARARGS,
      "integrate_scan(points, origin, res, maxrange, minrange, hit, miss, cmin, cmax, scan, part,"
-     " resume, htab, bkeys, lo, bits, tags, nb, counts) -> status (0 done, 1 need space)"},
+     " resume, htab, bkeys, lo, bits, tags, nb, counts[, win]) -> status (0 done, 1 need space,"
+     " 3 need a window of resume[2] words)"},
     {"rehash", rehash, METH_VARARGS, "rehash(htab, bkeys, nb)"},
     {"lookup", lookup, METH_VARARGS, "lookup(keys, htab, bkeys, lo, out)"},
     {"count_known", count_known, METH_VARARGS, "count_known(lo, nb, out)"},
@@ -710,10 +1130,17 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_cgrid",
                                     "Occupancy-grid kernels in C (see _cgrid.c).", -1, methods};
 
 PyMODINIT_FUNC PyInit__cgrid(void) {
+#ifdef HAVE_AVX2_PATH
+    __builtin_cpu_init();
+    use_simd = __builtin_cpu_supports("avx2") ? 1 : 0;
+#else
+    use_simd = 0;
+#endif
     PyObject *mod = PyModule_Create(&module);
     if (!mod) return NULL;
     if (PyModule_AddIntConstant(mod, "DONE", DONE) < 0 ||
         PyModule_AddIntConstant(mod, "NEED_SPACE", NEED_SPACE) < 0 ||
+        PyModule_AddIntConstant(mod, "NEED_WINDOW", NEED_WINDOW) < 0 ||
         PyModule_AddIntConstant(mod, "BITS_ROW", BITS_ROW) < 0) {
         Py_DECREF(mod);
         return NULL;

@@ -127,6 +127,10 @@ class _Store:
         self.nb = np.zeros(1, dtype=np.int64)
         self.resume = np.zeros(3, dtype=np.int64)
         self.counts = np.zeros(4, dtype=np.int64)
+        #: the C kernel's scan window (a bitmap of the voxels around a scan's origin, see
+        #: ``_cgrid.c``), allocated when a scan first asks for it: at most 32 MiB and its ray
+        #: pool, e.g. 1.2 MB at 0.5 m / 40 m and 4.2 MB at 0.2 m / 30 m
+        self.win = np.zeros(0, dtype=np.uint64)
 
     @property
     def n_blocks(self) -> int:
@@ -157,6 +161,7 @@ class _Store:
     def reserved_bytes(self) -> int:
         return (
             self.lo.nbytes
+            + self.win.nbytes
             + self.bits.nbytes
             + self.tags.nbytes
             + self.bkeys.nbytes
@@ -283,14 +288,20 @@ class OccupancyGrid:
         growing the store until the kernel is done."""
         k = _kernels()
         st.resume[:] = 0
+        # the C kernel's window; the numba kernels take none
+        extra = (st.win,) if hasattr(k, "NEED_WINDOW") else ()
         while True:
             status = k.integrate_scan(
                 pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
                 self._cmax, self.scans, part, st.resume, st.htab, st.bkeys, st.lo, st.bits,
-                st.tags, st.nb, st.counts,
+                st.tags, st.nb, st.counts, *extra,
             )  # fmt: skip
             if status == k.DONE:
                 return
+            if extra and status == k.NEED_WINDOW:
+                st.win = np.zeros(int(st.resume[2]), dtype=np.uint64)
+                extra = (st.win,)
+                continue
             st.grow(int(st.resume[2]))
 
     def _insert_two(

@@ -252,3 +252,94 @@ def test_far_points_do_not_grow_the_grid(kernels: str) -> None:
     assert out["backend"] == kernels
     assert out["both"][:2] == out["near"][:2]
     assert out["both"][2] < 64 * 2**20 and out["both"][2] <= 2 * out["near"][2]
+
+
+def _map_with(paths: tuple[int, int], scans: list, **kw: object) -> tuple[str, list[int], int]:
+    """Insert scans with the C kernel's window and SIMD switched as given; the voxels' SHA-256,
+    the counts and the window's size in bytes."""
+    from gatsbi_cli.grid import _cgrid
+    from gatsbi_cli.grid.occupancy import OccupancyGrid
+
+    before = _cgrid.paths()
+    try:
+        _cgrid.paths(*paths)
+        g = OccupancyGrid(**kw)  # type: ignore[arg-type]
+        for pts, o in scans:
+            g.insert_scan(pts, o)
+        k, v = g.to_arrays()
+        win = sum(st.win.nbytes for st in g._stores)
+        return hashlib.sha256(k.tobytes() + v.tobytes()).hexdigest(), g.counts.tolist(), win
+    finally:
+        _cgrid.paths(before[0], before[1])
+
+
+@pytest.mark.parametrize(
+    "res,max_range,min_range,threads",
+    [(0.5, 12.0, 0.0, 1), (0.2, 7.3, 0.4, 1), (0.37, 9.0, 0.0, 2), (0.1, 3.0, 0.0, 1)],
+)
+def test_the_scan_window_gives_the_maps_of_the_block_by_block_rays(
+    res: float, max_range: float, min_range: float, threads: int
+) -> None:
+    """The C kernel's scan window (a dense bitmap around the origin, rays traced eight at a
+    time with AVX2 or one at a time without) marks exactly the voxels ray() marks block by
+    block: the same voxels, log-odds and counts, from one block of room up (so the store grows
+    in the middle of moving the window into blocks), for points at, beyond and inside the max
+    range, on voxel corners, along an axis and in the origin voxel."""
+    from gatsbi_cli.grid import _cgrid
+    from tests.grid.helpers import random_scans
+
+    scans = random_scans(3, 5, 2500, max_range * 1.4, res)
+    # origins on voxel boundaries and points exactly at the max range
+    o = np.array([1.0, -2.0, 0.5]) * res
+    d = np.random.default_rng(4).normal(size=(800, 3))
+    scans.append((o + max_range * d / np.linalg.norm(d, axis=1)[:, None], o))
+    kw = dict(res=res, max_range=max_range, min_range=min_range, threads=threads, initial_blocks=1)
+    blocks = _map_with((0, 1), scans, **kw)
+    assert blocks[2] == 0  # no window on that path
+    scalar = _map_with((1, 0), scans, **kw)
+    assert scalar[2] > 0 and scalar[:2] == blocks[:2]
+    if not _cgrid.paths()[2]:
+        pytest.skip("this CPU has no AVX2: the vector path is not built into its use")
+    assert _map_with((1, 1), scans, **kw)[:2] == blocks[:2]
+
+
+def test_the_scan_window_is_bounded() -> None:
+    """A window larger than 32 MiB (0.05 m at 100 m: 64 GB of voxels) is never allocated: those
+    scans go block by block; at 0.5 m / 40 m the window and its ray pool take about 1.2 MB."""
+    from tests.grid.helpers import random_scans
+
+    scans = random_scans(5, 2, 400, 30.0, 0.05)
+    big = _map_with((1, 1), scans, res=0.05, max_range=100.0)
+    assert big[2] == 0
+    assert big[:2] == _map_with((0, 1), scans, res=0.05, max_range=100.0)[:2]
+    small = _map_with((1, 1), scans, res=0.5, max_range=40.0)
+    assert 0 < small[2] < 2_000_000
+    # no max range (OctoMap's -1): block by block
+    assert _map_with((1, 1), scans, res=0.5)[2] == 0
+
+
+def test_the_scan_window_starts_clean_after_an_unfinished_scan() -> None:
+    """A window left with marks by a scan that did not finish (an error, an interrupt between
+    two calls) is cleared before the next scan traces into it: no stale voxel is freed."""
+    from gatsbi_cli.grid import _cgrid
+    from gatsbi_cli.grid.occupancy import OccupancyGrid
+    from tests.grid.helpers import random_scans
+
+    scans = random_scans(6, 3, 1500, 10.0, 0.5)
+    clean = OccupancyGrid(0.5, max_range=8.0)
+    dirty = OccupancyGrid(0.5, max_range=8.0)
+    before = _cgrid.paths()
+    try:
+        _cgrid.paths(1, 1)
+        for i, (pts, o) in enumerate(scans):
+            clean.insert_scan(pts, o)
+            dirty.insert_scan(pts, o)
+            if i == 0:
+                w = dirty._stores[0].win
+                w[0] = 1  # the "unfinished" flag
+                w[-len(w) // 2 :] = np.uint64(0xFFFF_FFFF_FFFF_FFFF)  # stale marks
+    finally:
+        _cgrid.paths(before[0], before[1])
+    ka, va = clean.to_arrays()
+    kb, vb = dirty.to_arrays()
+    assert np.array_equal(ka, kb) and np.array_equal(va, vb)
