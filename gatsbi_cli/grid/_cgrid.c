@@ -332,6 +332,95 @@ static inline int64_t win_index(const WinGeom *g, int64_t kx, int64_t ky, int64_
     return (kx - g->wx0) + g->nx * ((ky - g->wy0) + g->ny * (kz - g->wz0));
 }
 
+/* What setting a ray up needs: the origin, the centre of its voxel, the window's strides, the
+ * resolution and the half voxel ahead, (float)(res / 2) and (float)(-res / 2). */
+typedef struct {
+    double o[3], vc[3];
+    int64_t stride[3];
+    double res, hpos, hneg;
+    float ox, oy, oz;
+} SetupK;
+
+/* ray()'s set-up of the rays order[q0..n) into pool slots q0..n: directions, tMax, tDelta,
+ * steps (a sign times the axis' stride) and length; without a branch on the signs. */
+static void setup_scalar(double **P, const int64_t *order, int64_t q0, int64_t n,
+                         const SetupK *K) {
+    int64_t *EX = (int64_t *)P[P_EX], *S[3] = {(int64_t *)P[P_SX], (int64_t *)P[P_SY],
+                                               (int64_t *)P[P_SZ]};
+    const int64_t *EI = (const int64_t *)P[P_EI];
+    for (int64_t q = q0; q < n; q++) {
+        int64_t r = order[q];
+        float ex = (float)P[P_PX][r], ey = (float)P[P_PY][r], ez = (float)P[P_PZ][r];
+        float dx = ex - K->ox, dy = ey - K->oy, dz = ez - K->oz;
+        float nsq = (dx * dx + dy * dy) + dz * dz;
+        float length = (float)sqrt((double)nsq);
+        float d[3] = {dx / length, dy / length, dz / length};
+        for (int a = 0; a < 3; a++) {
+            double da = (double)d[a];
+            int pos = da > 0, neg = da < 0;
+            double vb = K->vc[a] + (pos ? K->hpos : K->hneg);
+            double tm = (vb - K->o[a]) / da, td = K->res / fabs(da);
+            P[P_TX + a][q] = (pos | neg) ? tm : DBL_MAX;
+            P[P_DX + a][q] = (pos | neg) ? td : DBL_MAX;
+            S[a][q] = (int64_t)(pos - neg) * K->stride[a];
+        }
+        P[P_FL][q] = (double)length;
+        EX[q] = EI[r];
+    }
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define HAVE_AVX2_PATH 1
+/* The same set-up four rays at a time (the same float and double operations, in the same
+ * order, on vectors); returns how many it set up (a multiple of 4). */
+__attribute__((target("avx2"))) static int64_t setup_avx2(double **P, const int64_t *order,
+                                                          int64_t n, const SetupK *K) {
+    int64_t *EX = (int64_t *)P[P_EX];
+    const int64_t *EI = (const int64_t *)P[P_EI];
+    const __m128 ox = _mm_set1_ps(K->ox), oy = _mm_set1_ps(K->oy), oz = _mm_set1_ps(K->oz);
+    const __m256d zero = _mm256_setzero_pd(), big = _mm256_set1_pd(DBL_MAX),
+                  res = _mm256_set1_pd(K->res), hpos = _mm256_set1_pd(K->hpos),
+                  hneg = _mm256_set1_pd(K->hneg),
+                  sign = _mm256_castsi256_pd(_mm256_set1_epi64x((int64_t)0x7FFFFFFFFFFFFFFFLL));
+    int64_t q = 0;
+    for (; q + 4 <= n; q += 4) {
+        const int64_t r0 = order[q], r1 = order[q + 1], r2 = order[q + 2], r3 = order[q + 3];
+        __m128 ex = _mm_set_ps((float)P[P_PX][r3], (float)P[P_PX][r2], (float)P[P_PX][r1],
+                               (float)P[P_PX][r0]);
+        __m128 ey = _mm_set_ps((float)P[P_PY][r3], (float)P[P_PY][r2], (float)P[P_PY][r1],
+                               (float)P[P_PY][r0]);
+        __m128 ez = _mm_set_ps((float)P[P_PZ][r3], (float)P[P_PZ][r2], (float)P[P_PZ][r1],
+                               (float)P[P_PZ][r0]);
+        __m128 dx = _mm_sub_ps(ex, ox), dy = _mm_sub_ps(ey, oy), dz = _mm_sub_ps(ez, oz);
+        __m128 nsq = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)),
+                                _mm_mul_ps(dz, dz));
+        __m128 length = _mm256_cvtpd_ps(_mm256_sqrt_pd(_mm256_cvtps_pd(nsq)));
+        __m128 d[3] = {_mm_div_ps(dx, length), _mm_div_ps(dy, length), _mm_div_ps(dz, length)};
+        for (int a = 0; a < 3; a++) {
+            __m256d da = _mm256_cvtps_pd(d[a]);
+            __m256d pos = _mm256_cmp_pd(da, zero, _CMP_GT_OQ), neg = _mm256_cmp_pd(da, zero, _CMP_LT_OQ);
+            __m256d vb = _mm256_add_pd(_mm256_set1_pd(K->vc[a]), _mm256_blendv_pd(hneg, hpos, pos));
+            __m256d tm = _mm256_div_pd(_mm256_sub_pd(vb, _mm256_set1_pd(K->o[a])), da);
+            __m256d td = _mm256_div_pd(res, _mm256_and_pd(da, sign));
+            __m256d any = _mm256_or_pd(pos, neg);
+            _mm256_storeu_pd(P[P_TX + a] + q, _mm256_blendv_pd(big, tm, any));
+            _mm256_storeu_pd(P[P_DX + a] + q, _mm256_blendv_pd(big, td, any));
+            __m256i st = _mm256_set1_epi64x(K->stride[a]);
+            __m256i s = _mm256_sub_epi64(_mm256_and_si256(_mm256_castpd_si256(pos), st),
+                                         _mm256_and_si256(_mm256_castpd_si256(neg), st));
+            _mm256_storeu_si256((__m256i *)(P[P_SX + a] + q), s);
+        }
+        _mm256_storeu_pd(P[P_FL] + q, _mm256_cvtps_pd(length));
+        EX[q] = EI[r0];
+        EX[q + 1] = EI[r1];
+        EX[q + 2] = EI[r2];
+        EX[q + 3] = EI[r3];
+    }
+    return q;
+}
+#endif
+
 /* Order the pool's n rays by their number of steps (a counting sort) and set each one up, in
  * that order, exactly as ray() does; pads to a multiple of 8 with rays that have ended. */
 static void pool_setup(uint64_t *w, int64_t n, float ox, float oy, float oz, const int64_t *ok,
@@ -352,32 +441,21 @@ static void pool_setup(uint64_t *w, int64_t n, float ox, float oy, float oz, con
     for (int64_t r = 0; r < n; r++) order[cnt[est[r] < NBUCKET ? est[r] : NBUCKET - 1]++] = r;
     int64_t *EX = (int64_t *)P[P_EX], *SX = (int64_t *)P[P_SX], *SY = (int64_t *)P[P_SY],
             *SZ = (int64_t *)P[P_SZ];
-    const int64_t *EI = (const int64_t *)P[P_EI];
-    double half = res * 0.5;
-    const double o[3] = {(double)ox, (double)oy, (double)oz};
-    const int64_t stride[3] = {1, g->nx, g->nx * g->ny};
-    for (int64_t q = 0; q < n; q++) {
-        int64_t r = order[q];
-        float ex = (float)P[P_PX][r], ey = (float)P[P_PY][r], ez = (float)P[P_PZ][r];
-        float dx = ex - ox, dy = ey - oy, dz = ez - oz;
-        float nsq = (dx * dx + dy * dy) + dz * dz;
-        float length = (float)sqrt((double)nsq);
-        float d[3] = {dx / length, dy / length, dz / length};
-        for (int a = 0; a < 3; a++) {
-            int s = d[a] > 0 ? 1 : (d[a] < 0 ? -1 : 0);
-            double tm = DBL_MAX, td = DBL_MAX;
-            if (s != 0) {
-                double vb = ((double)(ok[a] - TREE_MAX) + 0.5) * res + (double)(float)(s * half);
-                tm = (vb - o[a]) / (double)d[a];
-                td = res / fabs((double)d[a]);
-            }
-            P[P_TX + a][q] = tm;
-            P[P_DX + a][q] = td;
-            (a == 0 ? SX : a == 1 ? SY : SZ)[q] = s * stride[a];
-        }
-        P[P_FL][q] = (double)length;
-        EX[q] = EI[r];
-    }
+    SetupK K = {{(double)ox, (double)oy, (double)oz},
+                {((double)(ok[0] - TREE_MAX) + 0.5) * res, ((double)(ok[1] - TREE_MAX) + 0.5) * res,
+                 ((double)(ok[2] - TREE_MAX) + 0.5) * res},
+                {1, g->nx, g->nx * g->ny},
+                res,
+                (double)(float)(res * 0.5),
+                (double)(float)(-(res * 0.5)),
+                ox,
+                oy,
+                oz};
+    int64_t q0 = 0;
+#ifdef HAVE_AVX2_PATH
+    if (use_simd) q0 = setup_avx2(P, order, n, &K);
+#endif
+    setup_scalar(P, order, q0, n, &K);
     for (int64_t q = n; q < ((n + 7) & ~(int64_t)7); q++) {
         P[P_TX][q] = P[P_TY][q] = P[P_TZ][q] = 1.0;
         P[P_DX][q] = P[P_DY][q] = P[P_DZ][q] = 1.0;
@@ -425,9 +503,7 @@ static void trace_scalar(uint64_t *w, int64_t n, int64_t oidx, uint64_t *bm) {
     }
 }
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
-#define HAVE_AVX2_PATH 1
+#ifdef HAVE_AVX2_PATH
 /* the same steps for eight rays at once: the axis masks as ray()'s branches choose (x if
  * tx < ty and tx < tz, else y if ty < tz, else z), a lane's tMax moved by a blend of tMax and
  * tMax + tDelta (the same sum), its index frozen once it has ended */
