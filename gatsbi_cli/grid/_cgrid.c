@@ -27,6 +27,10 @@
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define HAVE_AVX2_PATH 1 /* functions with target("avx2"), used where the CPU has it */
+#endif
 
 #define TREE_MAX 32768
 #define KEY_LIMIT 65536
@@ -369,9 +373,7 @@ static void setup_scalar(double **P, const int64_t *order, int64_t q0, int64_t n
     }
 }
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
-#define HAVE_AVX2_PATH 1
+#ifdef HAVE_AVX2_PATH
 /* The same set-up four rays at a time (the same float and double operations, in the same
  * order, on vectors); returns how many it set up (a multiple of 4). */
 __attribute__((target("avx2"))) static int64_t setup_avx2(double **P, const int64_t *order,
@@ -559,6 +561,42 @@ __attribute__((target("avx2"))) static void trace_avx2(uint64_t *w, int64_t n, i
             GSTEP(B)
             if (_mm256_movemask_pd(_mm256_castsi256_pd(_mm256_and_si256(doneA, doneB))) == 15)
                 break;
+        }
+    }
+}
+#endif
+
+#ifdef HAVE_AVX2_PATH
+/* apply_pending eight voxels at a time: a voxel's update is apply_pending's (NaN taken as 0,
+ * plus miss, clamped; the sum is never NaN, so max and min clamp as its comparisons do), kept
+ * where its bit is set and the old value elsewhere */
+__attribute__((target("avx2"))) static void apply_pending_avx2(Map *m, float miss, float cmin,
+                                                               float cmax) {
+    const __m256 vmiss = _mm256_set1_ps(miss), vmin = _mm256_set1_ps(cmin),
+                 vmax = _mm256_set1_ps(cmax);
+    const __m256i lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    int64_t nb = m->nb[0];
+    for (int64_t b = 0; b < nb; b++) {
+        if (m->tags[b] != m->scan) continue;
+        int64_t *done = m->bits + b * BITS_ROW;
+        int64_t *pend = done + WORDS;
+        float *row = m->lo + b * BLOCK_VOXELS;
+        for (int w = 0; w < WORDS; w++) {
+            uint64_t todo = (uint64_t)pend[w] & ~(uint64_t)done[w];
+            pend[w] = 0;
+            if (!todo) continue;
+            done[w] = (int64_t)((uint64_t)done[w] | todo);
+            for (int k = 0; k < 8; k++) {
+                unsigned byte = (unsigned)(todo >> (8 * k)) & 0xFFu;
+                if (!byte) continue;
+                float *p = row + w * 64 + 8 * k;
+                __m256i sel = _mm256_cmpeq_epi32(
+                    _mm256_and_si256(_mm256_set1_epi32((int)byte), lanes), lanes);
+                __m256 v = _mm256_loadu_ps(p);
+                __m256 v0 = _mm256_andnot_ps(_mm256_cmp_ps(v, v, _CMP_UNORD_Q), v);
+                __m256 nv = _mm256_min_ps(_mm256_max_ps(_mm256_add_ps(v0, vmiss), vmin), vmax);
+                _mm256_storeu_ps(p, _mm256_blendv_ps(v, nv, _mm256_castsi256_ps(sel)));
+            }
         }
     }
 }
@@ -855,7 +893,12 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
             counts[2] += clipped;
         }
     }
-    apply_pending(&m, miss, cmin, cmax);
+#ifdef HAVE_AVX2_PATH
+    if (use_simd)
+        apply_pending_avx2(&m, miss, cmin, cmax);
+    else
+#endif
+        apply_pending(&m, miss, cmin, cmax);
     resume[0] = 2;
     resume[1] = 0;
 out:
