@@ -243,7 +243,7 @@ def agreement(a: Path, b: Path) -> dict[str, Any]:
 
 
 def _backend(env: dict[str, str]) -> str:
-    code = "from gatsbi_cli.grid.occupancy import kernel_backend; print(kernel_backend())"
+    code = "from gatsbi_cli.grid.occupancy import kernel_paths; print(kernel_paths())"
     r = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env
     )

@@ -108,6 +108,17 @@ def kernel_backend() -> str:
     return "numba" if _kernels().__name__.endswith("._kernels") else "c"
 
 
+def kernel_paths() -> str:
+    """How this process traces rays, for benchmarks: ``"numba"``, or the C kernel's ways
+    (``"c, scan window, AVX2"``: a scan with a max range into a dense window around its
+    origin, eight rays at a time where the CPU has AVX2; ``"c, blocks"`` when switched off)."""
+    k = _kernels()
+    if not hasattr(k, "paths"):
+        return "numba"
+    window, simd, _ = k.paths()
+    return "c, " + ("scan window" if window else "blocks") + (", AVX2" if simd else ", no AVX2")
+
+
 #: int64 words of scan bits per block: 0..63 the voxels updated this scan, 64..127 those a ray
 #: freed and not yet updated (the C kernels defer free updates to the end of a scan; the numba
 #: ones use words 0..63 only)

@@ -316,6 +316,11 @@ def test_the_scan_window_is_bounded() -> None:
     assert 0 < small[2] < 2_000_000
     # no max range (OctoMap's -1): block by block
     assert _map_with((1, 1), scans, res=0.5)[2] == 0
+    from gatsbi_cli.grid import _cgrid
+    from gatsbi_cli.grid.occupancy import kernel_paths
+
+    simd = ", AVX2" if _cgrid.paths()[2] else ", no AVX2"
+    assert kernel_paths() == "c, scan window" + simd
 
 
 def test_the_scan_window_starts_clean_after_an_unfinished_scan() -> None:
