@@ -12,7 +12,9 @@
  * a per-block "pending" bitmask only, and the free update is applied once per voxel when the
  * scan's rays are all traced. Every voxel is updated at most once per scan either way (occupied
  * end points first), and an update depends only on the voxel's value before the scan, so the
- * log-odds are the same; the hot loop no longer reads and writes a float at every step.
+ * log-odds are the same; the hot loop no longer reads and writes a float at every step. A scan
+ * with a max range is traced into a dense window around its origin instead of block by block
+ * (see "the scan window" below): again the same voxels, only found another way.
  *
  * bits (cap, 128) int64 per block: words 0..63 the voxels updated this scan ("done"), words
  * 64..127 the voxels a ray freed and not yet updated ("pending"). tags (cap,) the scan that

@@ -140,7 +140,7 @@ class _Store:
         self.counts = np.zeros(4, dtype=np.int64)
         #: the C kernel's scan window (a bitmap of the voxels around a scan's origin, see
         #: ``_cgrid.c``), allocated when a scan first asks for it: at most 32 MiB and its ray
-        #: pool, e.g. 1.2 MB at 0.5 m / 40 m and 4.2 MB at 0.2 m / 30 m
+        #: pool, e.g. 1.0 MB at 0.5 m / 40 m, 4.2 MB at 0.2 m / 30 m (0.1 m up to 31 m)
         self.win = np.zeros(0, dtype=np.uint64)
 
     @property

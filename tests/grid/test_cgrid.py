@@ -305,7 +305,7 @@ def test_the_scan_window_gives_the_maps_of_the_block_by_block_rays(
 
 def test_the_scan_window_is_bounded() -> None:
     """A window larger than 32 MiB (0.05 m at 100 m: 64 GB of voxels) is never allocated: those
-    scans go block by block; at 0.5 m / 40 m the window and its ray pool take about 1.2 MB."""
+    scans go block by block; at 0.5 m / 40 m the window and its ray pool take about 1.0 MB."""
     from tests.grid.helpers import random_scans
 
     scans = random_scans(5, 2, 400, 30.0, 0.05)
