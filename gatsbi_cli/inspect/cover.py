@@ -57,8 +57,16 @@ INCIDENCE_MARGIN_DEG = 5.0
 FOV_MARGIN_DEG = 2.0
 YAW_STEPS = 12
 PITCH_STEP_DEG = 20.0
+#: candidate positions on the lattice and photos chosen, at most: these floors, or per exposed
+#: bridge face (at 2 m inspection voxels a 500 m box girder has 102,000 faces, 20,000 lattice
+#: positions at the default 2 m spacing and 4,300 photos), so that a longer bridge gets the
+#: same lattice and cover as a short one and the work stays linear in its surface (a fixed cap
+#: coarsened the lattice of long bridges and gave them many more fill-in spots, and one that a
+#: 600 m span would reach cut the cover short)
 MAX_LATTICE_POSITIONS = 12000
+LATTICE_POSITIONS_PER_FACE = 0.5
 MAX_PHOTOS = 5000
+PHOTOS_PER_FACE = 0.125
 #: a photo must add this much inspectable area (m^2) not yet covered to be taken
 MIN_GAIN_M2 = 0.25
 #: the same for the second tier of a later flight's cover (photos at the judged incidence): two
@@ -205,7 +213,8 @@ def candidate_positions(
     K = sight_kernels()
     stride = max(1, int(round(step_m / lim.res)))
     lat = lattice_positions(spot_ok, surf.grid.origin_key, stride)
-    while len(lat) > MAX_LATTICE_POSITIONS:
+    cap = max(MAX_LATTICE_POSITIONS, int(LATTICE_POSITIONS_PER_FACE * surf.n))
+    while len(lat) > cap:
         stride += 1
         lat = lattice_positions(spot_ok, surf.grid.origin_key, stride)
     lists = _Lists()
@@ -240,7 +249,8 @@ def choose_photos(
     th, tv = lim.tans
     covered = np.asarray(weight <= 0)
     pptr, pface = C.photo_lists(lists.ptr, lists.face, lists.dirs, axes, th, tv)
-    chosen = C.greedy_sets(pptr, pface, weight, covered, min_gain, MAX_PHOTOS)
+    max_photos = max(MAX_PHOTOS, int(PHOTOS_PER_FACE * len(weight)))
+    chosen = C.greedy_sets(pptr, pface, weight, covered, min_gain, max_photos)
     ch = _Choice(chosen, len(chosen), len(axes), pptr, pface)
     keep = _drop_redundant([ch.faces(int(j)) for j in chosen], weight, len(weight))
     ch.photo = chosen[keep]
