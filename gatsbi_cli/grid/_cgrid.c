@@ -120,8 +120,46 @@ static inline void mark_free(Map *m, int64_t b, int local) {
     m->bits[b * BITS_ROW + WORDS + (local >> 6)] |= (int64_t)((uint64_t)1 << (local & 63));
 }
 
-/* The pending free updates of every block this scan touched, each voxel once. */
-static void apply_pending(Map *m, float miss, float cmin, float cmax) {
+/* The free update of the voxels todo marks in a 64-voxel word of a block's log-odds, row. */
+static void free_word(float *row, uint64_t todo, float miss, float cmin, float cmax) {
+    while (todo) {
+        int j = __builtin_ctzll(todo);
+        todo &= todo - 1;
+        float v = row[j];
+        float v0 = (v != v) ? 0.0f : v;
+        float nv = v0 + miss;
+        nv = nv < cmin ? cmin : nv;
+        nv = nv > cmax ? cmax : nv;
+        row[j] = nv;
+    }
+}
+
+#ifdef HAVE_AVX2_PATH
+/* free_word eight voxels at a time: each voxel's update is free_word's (NaN taken as 0, plus
+ * miss, clamped; the sum is never NaN, so max and min clamp as its comparisons do), kept where
+ * its bit is set and the old value elsewhere */
+__attribute__((target("avx2"))) static void free_word_avx2(float *row, uint64_t todo, float miss,
+                                                           float cmin, float cmax) {
+    const __m256 vmiss = _mm256_set1_ps(miss), vmin = _mm256_set1_ps(cmin),
+                 vmax = _mm256_set1_ps(cmax);
+    const __m256i lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    for (int k = 0; k < 8; k++) {
+        unsigned byte = (unsigned)(todo >> (8 * k)) & 0xFFu;
+        if (!byte) continue;
+        float *p = row + 8 * k;
+        __m256i sel =
+            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int)byte), lanes), lanes);
+        __m256 v = _mm256_loadu_ps(p);
+        __m256 v0 = _mm256_andnot_ps(_mm256_cmp_ps(v, v, _CMP_UNORD_Q), v);
+        __m256 nv = _mm256_min_ps(_mm256_max_ps(_mm256_add_ps(v0, vmiss), vmin), vmax);
+        _mm256_storeu_ps(p, _mm256_blendv_ps(v, nv, _mm256_castsi256_ps(sel)));
+    }
+}
+#endif
+
+/* The pending free updates of every block this scan touched, each voxel once (eight at a time
+ * with simd). */
+static void apply_pending(Map *m, float miss, float cmin, float cmax, int simd) {
     int64_t nb = m->nb[0];
     for (int64_t b = 0; b < nb; b++) {
         if (m->tags[b] != m->scan) continue;
@@ -133,19 +171,16 @@ static void apply_pending(Map *m, float miss, float cmin, float cmax) {
             pend[w] = 0;
             if (!todo) continue;
             done[w] = (int64_t)((uint64_t)done[w] | todo);
-            while (todo) {
-                int j = __builtin_ctzll(todo);
-                todo &= todo - 1;
-                float *p = row + w * 64 + j;
-                float v = *p;
-                float v0 = (v != v) ? 0.0f : v;
-                float nv = v0 + miss;
-                nv = nv < cmin ? cmin : nv;
-                nv = nv > cmax ? cmax : nv;
-                *p = nv;
+#ifdef HAVE_AVX2_PATH
+            if (simd) {
+                free_word_avx2(row + w * 64, todo, miss, cmin, cmax);
+                continue;
             }
+#endif
+            free_word(row + w * 64, todo, miss, cmin, cmax);
         }
     }
+    (void)simd;
 }
 
 /* OctoMap's key, floor(c * (1 / res)) + 32768; -1 (outside the keys, as any key out of
@@ -259,6 +294,25 @@ static int ray(Map *m, const int64_t *ok, const int64_t *ek, float ox, float oy,
 }
 
 static inline float norm_of(float dx, float dy, float dz) { return (dx * dx + dy * dy) + dz * dz; }
+
+/* Point i's ray as insertPointCloud takes it: -1 for a point below the min range (no ray), else
+ * its end in e (clipped at the max range when it is beyond: then 1, else 0). */
+static inline int ray_end(const float *pts, Py_ssize_t i, float ox, float oy, float oz,
+                          double maxrange, double minrange, float *e) {
+    float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
+    float dx = px - ox, dy = py - oy, dz = pz - oz;
+    double nrm = sqrt((double)norm_of(dx, dy, dz));
+    if (nrm < minrange) return -1;
+    if (maxrange >= 0.0 && nrm > maxrange) {
+        float fl = (float)nrm, fmax = (float)maxrange;
+        e[0] = ox + (dx / fl) * fmax;
+        e[1] = oy + (dy / fl) * fmax;
+        e[2] = oz + (dz / fl) * fmax;
+        return 1;
+    }
+    e[0] = px, e[1] = py, e[2] = pz;
+    return 0;
+}
 
 /* The blocks the ray from the origin (keys ok) to its end (keys ek) may create: one per block
  * boundary it crosses and the first, plus one; none when an end is outside the keys (ray()
@@ -480,23 +534,16 @@ static void trace_scalar(uint64_t *w, int64_t n, int64_t oidx, uint64_t *bm) {
         const double tdx = P[P_DX][q], tdy = P[P_DY][q], tdz = P[P_DZ][q], flen = P[P_FL][q];
         const int64_t ex = EX[q], sx = SX[q], sy = SY[q], sz = SZ[q];
         int64_t ix = oidx;
-        for (;;) {
-            if (tmx < tmy) {
-                if (tmx < tmz) {
-                    ix += sx;
-                    tmx += tdx;
-                } else {
-                    ix += sz;
-                    tmz += tdz;
-                }
+        for (;;) { /* OctoMap's choice: x if it is before y and z, else y if before z, else z */
+            if (tmx < tmy && tmx < tmz) {
+                ix += sx;
+                tmx += tdx;
+            } else if (tmy < tmz) {
+                ix += sy;
+                tmy += tdy;
             } else {
-                if (tmy < tmz) {
-                    ix += sy;
-                    tmy += tdy;
-                } else {
-                    ix += sz;
-                    tmz += tdz;
-                }
+                ix += sz;
+                tmz += tdz;
             }
             if (ix == ex) break;
             double dist = tmy < tmz ? tmy : tmz;
@@ -568,42 +615,6 @@ __attribute__((target("avx2"))) static void trace_avx2(uint64_t *w, int64_t n, i
 }
 #endif
 
-#ifdef HAVE_AVX2_PATH
-/* apply_pending eight voxels at a time: a voxel's update is apply_pending's (NaN taken as 0,
- * plus miss, clamped; the sum is never NaN, so max and min clamp as its comparisons do), kept
- * where its bit is set and the old value elsewhere */
-__attribute__((target("avx2"))) static void apply_pending_avx2(Map *m, float miss, float cmin,
-                                                               float cmax) {
-    const __m256 vmiss = _mm256_set1_ps(miss), vmin = _mm256_set1_ps(cmin),
-                 vmax = _mm256_set1_ps(cmax);
-    const __m256i lanes = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-    int64_t nb = m->nb[0];
-    for (int64_t b = 0; b < nb; b++) {
-        if (m->tags[b] != m->scan) continue;
-        int64_t *done = m->bits + b * BITS_ROW;
-        int64_t *pend = done + WORDS;
-        float *row = m->lo + b * BLOCK_VOXELS;
-        for (int w = 0; w < WORDS; w++) {
-            uint64_t todo = (uint64_t)pend[w] & ~(uint64_t)done[w];
-            pend[w] = 0;
-            if (!todo) continue;
-            done[w] = (int64_t)((uint64_t)done[w] | todo);
-            for (int k = 0; k < 8; k++) {
-                unsigned byte = (unsigned)(todo >> (8 * k)) & 0xFFu;
-                if (!byte) continue;
-                float *p = row + w * 64 + 8 * k;
-                __m256i sel = _mm256_cmpeq_epi32(
-                    _mm256_and_si256(_mm256_set1_epi32((int)byte), lanes), lanes);
-                __m256 v = _mm256_loadu_ps(p);
-                __m256 v0 = _mm256_andnot_ps(_mm256_cmp_ps(v, v, _CMP_UNORD_Q), v);
-                __m256 nv = _mm256_min_ps(_mm256_max_ps(_mm256_add_ps(v0, vmiss), vmin), vmax);
-                _mm256_storeu_ps(p, _mm256_blendv_ps(v, nv, _mm256_castsi256_ps(sel)));
-            }
-        }
-    }
-}
-#endif
-
 static void trace_pool(uint64_t *w, int64_t n, int64_t oidx, uint64_t *bm) {
 #ifdef HAVE_AVX2_PATH
     if (use_simd) {
@@ -627,26 +638,19 @@ static int win_trace(uint64_t *w, const WinGeom *g, const float *pts, Py_ssize_t
     int64_t *EI = (int64_t *)(w + WIN_HEAD + (int64_t)P_EI * PSTRIDE),
             *EST = (int64_t *)(w + WIN_HEAD + (int64_t)P_EST * PSTRIDE);
     const int64_t oidx = win_index(g, ok[0], ok[1], ok[2]);
-    float fmax = (float)maxrange;
     int64_t lo[3] = {ok[0], ok[1], ok[2]}, hi[3] = {ok[0], ok[1], ok[2]};
     int64_t np = 0, any = 0;
     for (Py_ssize_t i = 0; i <= n; i++) {
         if (i < n) {
-            float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
-            float dx = px - ox, dy = py - oy, dz = pz - oz;
-            double nrm = sqrt((double)norm_of(dx, dy, dz));
-            if (nrm < minrange) {
+            float e[3];
+            int clipped = ray_end(pts, i, ox, oy, oz, maxrange, minrange, e);
+            if (clipped < 0) {
                 counts[3] += 1;
                 continue;
             }
             counts[1] += 1;
-            if (nrm > maxrange) {
-                float fl = (float)nrm;
-                px = ox + (dx / fl) * fmax;
-                py = oy + (dy / fl) * fmax;
-                pz = oz + (dz / fl) * fmax;
-                counts[2] += 1;
-            }
+            counts[2] += clipped;
+            const float px = e[0], py = e[1], pz = e[2];
             const int64_t ek[3] = {key_of(px, inv_res), key_of(py, inv_res), key_of(pz, inv_res)};
             if (!(in_range(ek[0]) && in_range(ek[1]) && in_range(ek[2]))) continue;
             if (ek[0] == ok[0] && ek[1] == ok[1] && ek[2] == ok[2]) continue;
@@ -860,23 +864,14 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
         }
         w[H_DIRTY] = 0;
     } else {
-        float fmax = (float)maxrange;
         for (Py_ssize_t i = resume[1]; i < n; i++) {
-            float px = pts[3 * i], py = pts[3 * i + 1], pz = pts[3 * i + 2];
-            float dx = px - ox, dy = py - oy, dz = pz - oz;
-            double nrm = sqrt((double)norm_of(dx, dy, dz));
-            if (nrm < minrange) {
+            float e[3];
+            int clipped = ray_end(pts, i, ox, oy, oz, maxrange, minrange, e);
+            if (clipped < 0) {
                 counts[3] += 1;
                 continue;
             }
-            int clipped = 0;
-            if (maxrange >= 0.0 && nrm > maxrange) {
-                float fl = (float)nrm;
-                px = ox + (dx / fl) * fmax;
-                py = oy + (dy / fl) * fmax;
-                pz = oz + (dz / fl) * fmax;
-                clipped = 1;
-            }
+            const float px = e[0], py = e[1], pz = e[2];
             const int64_t ekeys[3] = {key_of(px, inv_res), key_of(py, inv_res),
                                       key_of(pz, inv_res)};
             int64_t need = blocks_needed(okeys, ekeys);
@@ -895,12 +890,7 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
             counts[2] += clipped;
         }
     }
-#ifdef HAVE_AVX2_PATH
-    if (use_simd)
-        apply_pending_avx2(&m, miss, cmin, cmax);
-    else
-#endif
-        apply_pending(&m, miss, cmin, cmax);
+    apply_pending(&m, miss, cmin, cmax, use_simd);
     resume[0] = 2;
     resume[1] = 0;
 out:
