@@ -843,8 +843,9 @@ static PyObject *integrate_scan(PyObject *self, PyObject *args) {
     if (winok) {
         uint64_t *w = (uint64_t *)b[10].v.buf;
         if (resume[0] == 1) {
-            if (w[H_DIRTY]) /* a scan left unfinished (an error, an interrupt): start clean */
-                memset(w + WIN_FIXED, 0, (size_t)(g.words - WIN_FIXED) * sizeof(uint64_t));
+            if (w[H_DIRTY]) /* a scan left unfinished (an error, an interrupt): start clean,
+                             * the whole buffer (that scan's window may have been larger) */
+                memset(w + WIN_FIXED, 0, (size_t)(rows(&b[10]) - WIN_FIXED) * sizeof(uint64_t));
             w[H_DIRTY] = 1;
             if (win_trace(w, &g, pts, n, ox, oy, oz, okeys, res, inv_res, maxrange, minrange,
                           counts) < 0) {

@@ -343,6 +343,10 @@ def test_the_scan_window_starts_clean_after_an_unfinished_scan() -> None:
                 w = dirty._stores[0].win
                 w[0] = 1  # the "unfinished" flag
                 w[-len(w) // 2 :] = np.uint64(0xFFFF_FFFF_FFFF_FFFF)  # stale marks
+                # the next call's window is smaller (a 2 m reach): it must clear them all,
+                # not only its own part, or the next scan's larger window finds them
+                for g in (clean, dirty):
+                    g.clear_rays(pts[:200] * 3.0, o, 2.0)
     finally:
         _cgrid.paths(before[0], before[1])
     ka, va = clean.to_arrays()
