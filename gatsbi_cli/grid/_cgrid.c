@@ -135,9 +135,9 @@ static void free_word(float *row, uint64_t todo, float miss, float cmin, float c
 }
 
 #ifdef HAVE_AVX2_PATH
-/* free_word eight voxels at a time: each voxel's update is free_word's (NaN taken as 0, plus
- * miss, clamped; the sum is never NaN, so max and min clamp as its comparisons do), kept where
- * its bit is set and the old value elsewhere */
+/* free_word eight voxels at a time: each voxel's new value is free_word's (NaN taken as 0, plus
+ * miss, clamped: the sum is never NaN or -0, as miss < 0, so max and min clamp as its
+ * comparisons do), stored where its bit is set; the other voxels keep their values */
 __attribute__((target("avx2"))) static void free_word_avx2(float *row, uint64_t todo, float miss,
                                                            float cmin, float cmax) {
     const __m256 vmiss = _mm256_set1_ps(miss), vmin = _mm256_set1_ps(cmin),
@@ -359,8 +359,9 @@ enum { P_TX, P_TY, P_TZ, P_DX, P_DY, P_DZ, P_FL, P_EX, P_SX, P_SY, P_SZ, P_PX, P
 #define WIN_MAX_BITS ((int64_t)1 << 28)
 #define NEED_WINDOW 3
 
-/* window header words */
-enum { H_DIRTY, H_WX0, H_WY0, H_WZ0, H_NX, H_NY, H_NZ, H_XLO, H_XHI, H_YLO, H_YHI, H_ZLO, H_ZHI };
+/* window header words: a scan's marks are in the window and not yet all moved into blocks;
+ * the keys the transfer reads (the bounds of the scan's ends, with a margin) */
+enum { H_DIRTY, H_XLO, H_XHI, H_YLO, H_YHI, H_ZLO, H_ZHI };
 
 static int use_window = 1, use_simd = 1;
 
