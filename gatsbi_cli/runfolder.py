@@ -18,6 +18,7 @@ from gatsbi_cli._version import __version__
 from gatsbi_cli.errors import GatsbiError
 from gatsbi_cli.fileio import parse_json, write_json_artifact
 from gatsbi_cli.report import ARTIFACTS
+from gatsbi_cli.viz.view3d import VIEW_NAME
 
 MISSION_SUFFIX = {
     "plan": ".plan",
@@ -34,8 +35,9 @@ RUN_VERSION = 1
 RUN_FILE = "run.json"
 SORTIES_FILE = "sorties.json"
 LOCK_FILE = ".gatsbi-run.lock"
-#: Files ``gatsbi report`` rewrites: not stamped, since a report may legitimately change them.
-REPORT_FILES = ("report.json", "top.png", "side.png")
+#: Files ``gatsbi report`` rewrites: not stamped, since a report may legitimately change them
+#: (the report, the two pictures and the 3D view).
+REPORT_FILES = ("report.json", "top.png", "side.png", VIEW_NAME)
 
 
 def _sha256(path: Path) -> str:

@@ -182,6 +182,18 @@ def test_report_coverage_equals_a_recount_from_the_plan_file(sim_run: dict[str, 
     assert seen.mean() == pytest.approx(rep["fraction_of_all_surface"], abs=1e-4)
 
 
+def test_report_rerenders_twice(sim_run: dict[str, Any]) -> None:
+    """A re-render rewrites view.html with the pictures: the next 'gatsbi report' accepts the
+    folder (view.html used to be stamped in run.json, so the second re-render called the folder
+    a mix of runs)."""
+    assert sim_run["code"] == 0
+    out: Path = sim_run["out"]
+    for _ in range(2):
+        code, _stdout, stderr = run_cli(["report", str(out)])
+        assert code == 0, stderr
+    assert "view.html" not in json.loads((out / "run.json").read_text())["files"]
+
+
 def test_report_rerenders(sim_run: dict[str, Any]) -> None:
     assert sim_run["code"] == 0
     out: Path = sim_run["out"]
