@@ -57,14 +57,13 @@ INCIDENCE_MARGIN_DEG = 5.0
 FOV_MARGIN_DEG = 2.0
 YAW_STEPS = 12
 PITCH_STEP_DEG = 20.0
-#: candidate positions on the lattice and photos chosen, at most: these floors, or per exposed
-#: bridge face (at 2 m inspection voxels a 500 m box girder has 102,000 faces, 20,000 lattice
-#: positions at the default 2 m spacing and 4,300 photos), so that a longer bridge gets the
-#: same lattice and cover as a short one and the work stays linear in its surface (a fixed cap
-#: coarsened the lattice of long bridges and gave them many more fill-in spots, and one that a
-#: 600 m span would reach cut the cover short)
+#: candidate positions on the lattice, at most: a larger site gets a coarser lattice and more
+#: full-resolution fill-in spots (on the 500 m box girder of bench/scale.py that cover sees more
+#: of the true mesh than the site's own 2 m lattice: 96.25 % against 95.63 %, so the cap stays)
 MAX_LATTICE_POSITIONS = 12000
-LATTICE_POSITIONS_PER_FACE = 0.5
+#: photos chosen, at most: this floor or PHOTOS_PER_FACE per exposed bridge face, whichever is
+#: more (the 500 m box girder takes 4,080 photos for its 102,000 faces; a fixed 5,000 would cut
+#: the cover of a span of about 600 m short)
 MAX_PHOTOS = 5000
 PHOTOS_PER_FACE = 0.125
 #: a photo must add this much inspectable area (m^2) not yet covered to be taken
@@ -213,8 +212,7 @@ def candidate_positions(
     K = sight_kernels()
     stride = max(1, int(round(step_m / lim.res)))
     lat = lattice_positions(spot_ok, surf.grid.origin_key, stride)
-    cap = max(MAX_LATTICE_POSITIONS, int(LATTICE_POSITIONS_PER_FACE * surf.n))
-    while len(lat) > cap:
+    while len(lat) > MAX_LATTICE_POSITIONS:
         stride += 1
         lat = lattice_positions(spot_ok, surf.grid.origin_key, stride)
     lists = _Lists()

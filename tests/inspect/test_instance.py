@@ -230,27 +230,21 @@ def test_cli_unsegmented_and_empty_maps(tmp_path: Path) -> None:
     assert not (tmp_path / "x.gtsp").exists()
 
 
-def test_cover_limits_are_per_bridge_face(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The covering plan's lattice and photo limits grow with the bridge's faces: with the fixed
-    floors at 1, a per-face allowance of 0 coarsens the lattice and stops the cover at one
-    photo, and a large one gives the plan the default limits give this small beam."""
+def test_cover_photo_limit_is_per_bridge_face(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The covering plan's photo limit grows with the bridge's faces: with the fixed floor at 1,
+    a per-face allowance of 0 stops the cover at one photo, and a large one gives the cover the
+    default limits give this small beam."""
     from gatsbi_cli.inspect import cover
 
     sm = make_map({(k, 0, 0): CLASS_BRIDGE for k in range(-4, 5)}, takeoff=(4.0, 4.0, -5.0))
     cfg = ViewConfig(view_min=2, view_max=5)
 
-    def counts(floor: int, per_face: float) -> dict:
-        monkeypatch.setattr(cover, "MAX_LATTICE_POSITIONS", floor)
+    def photos(floor: int, per_face: float) -> int:
         monkeypatch.setattr(cover, "MAX_PHOTOS", floor)
-        monkeypatch.setattr(cover, "LATTICE_POSITIONS_PER_FACE", per_face)
         monkeypatch.setattr(cover, "PHOTOS_PER_FACE", per_face)
-        return cover.plan_cover(sm, cfg, "beam").counts
+        return int(cover.plan_cover(sm, cfg, "beam").counts["photos"])
 
-    default = counts(12000, 0.5)
-    assert default["lattice_positions"] > 1000 and default["photos"] > 1
-    tight = counts(1, 0.0)
-    assert tight["lattice_positions"] <= 1 and tight["lattice_m"] > default["lattice_m"]
-    assert tight["photos"] == 1
-    loose = counts(1, 1e6)
-    keys = ("lattice_m", "lattice_positions", "fill_positions", "photos")
-    assert [loose[k] for k in keys] == [default[k] for k in keys]
+    default = photos(5000, 0.125)
+    assert default > 1
+    assert photos(1, 0.0) == 1
+    assert photos(1, 1e6) == default
