@@ -112,10 +112,9 @@ def kernel_paths() -> str:
     """How this process traces rays, for benchmarks: ``"numba"``, or the C kernel's ways
     (``"c, scan window, AVX2"``: a scan with a max range into a dense window around its
     origin, eight rays at a time where the CPU has AVX2; ``"c, blocks"`` when switched off)."""
-    k = _kernels()
-    if not hasattr(k, "paths"):
+    if kernel_backend() == "numba":
         return "numba"
-    window, simd, _ = k.paths()
+    window, simd, _ = _kernels().paths()
     return "c, " + ("scan window" if window else "blocks") + (", AVX2" if simd else ", no AVX2")
 
 
@@ -300,7 +299,7 @@ class OccupancyGrid:
         k = _kernels()
         st.resume[:] = 0
         # the C kernel's window; the numba kernels take none
-        extra = (st.win,) if hasattr(k, "NEED_WINDOW") else ()
+        extra = (st.win,) if kernel_backend() == "c" else ()
         while True:
             status = k.integrate_scan(
                 pts32, o32, self.res, maxrange, self.min_range, self._hit, self._miss, self._cmin,
